@@ -1,0 +1,48 @@
+//! The graph core of Anguilla: an expression graph of n-d `f64` arrays, the [`Op`] trait every
+//! operation implements, derivative transforms that build more graph, and compiled programs.
+//!
+//! - `ids`: typed [`VarId`]/[`OpId`] and [`IdVec`] side tables.
+//! - `shape`, `array`: [`Shape`] (row-major, scalars are `[]`) and arrays/views.
+//! - `op`: the [`Op`] trait, [`Site`], [`EvalCtx`], run settings and state.
+//! - `graph`: [`Graph`] with builders, names, namespaces, reachability, `verify`, `dump`.
+//! - `marks`: design-variable, objective and constraint marks with bounds and scaling.
+//! - `structural`: the operations the transforms need (`constant`, `zeros`, `add`, `scale`).
+//! - `autodiff`: [`vjp`], [`jvp`], [`derivative`], [`hvp`].
+//! - `program`: [`Program`], compiled once and run many times without allocating.
+//! - `jacobian`: [`JacobianProgram`], Jacobians in the cheaper direction.
+//! - `linear`: the [`LinearSolver`]/[`Factorization`] traits and [`SparsityPattern`].
+//! - `check`: [`check_derivatives`] against central finite differences.
+//! - `testing` (feature `testing`): [`testing::check_op`] for operation authors.
+#![warn(missing_docs)]
+
+mod array;
+mod autodiff;
+mod check;
+mod error;
+mod graph;
+mod ids;
+mod jacobian;
+mod linear;
+mod marks;
+mod op;
+mod program;
+mod shape;
+mod structural;
+#[cfg(any(test, feature = "testing"))]
+pub mod testing;
+
+pub use array::{Array, ArrayMut, ArrayRef};
+pub use autodiff::{derivative, hvp, jvp, vjp};
+pub use check::{CheckEntry, CheckOptions, CheckReport, check_derivatives};
+pub use error::{EvalError, EvalErrorKind, FailureReason, GraphError, OpContext, SolveFailure};
+pub use graph::{Graph, Node, Reach, VarSource};
+pub use ids::{Id, IdVec, OpId, VarId};
+pub use jacobian::{Jacobian, JacobianProgram, Mode};
+pub use linear::{Factorization, LinearError, LinearKind, LinearSolver, SparsityPattern};
+pub use marks::{Bounds, Constraint, DesignVariable, Objective};
+pub use op::{
+    AsAny, Dependence, EvalCtx, FiniteCheck, Op, OpState, Par, RunSettings, Site, StateKey, Tangent, arity, same_shapes,
+};
+pub use program::{CompileOptions, Program};
+pub use shape::{Shape, ShapeError, broadcast_shapes};
+pub use structural::{Add, Constant, Scale, Zeros, add, add_tangents, materialize, scale, zeros};
