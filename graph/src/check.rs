@@ -139,7 +139,8 @@ pub fn check_derivatives(
     at: &[(VarId, &[f64])],
     options: &CheckOptions,
 ) -> Result<CheckReport, GraphError> {
-    let settings = RunSettings { tight_solves: options.tight_solves, check_finite: FiniteCheck::Outputs, ..Default::default() };
+    let settings =
+        RunSettings { tight_solves: options.tight_solves, check_finite: FiniteCheck::Outputs, ..Default::default() };
     let mut fwd = JacobianProgram::with_settings(g, of, wrt, Mode::Forward, settings.clone())?;
     let mut rev = JacobianProgram::with_settings(g, of, wrt, Mode::Reverse, settings.clone())?;
     let mut primal = Program::compile_with(g, of, CompileOptions { seeds: vec![], settings })?;

@@ -228,7 +228,12 @@ impl Graph {
         let info = &self.ops[id];
         let origin = info.origin.map(|o| {
             let root = self.root_origin(o);
-            Box::new(OpContext { op: self.ops[root].op.name(), op_id: root, location: self.ops[root].location, origin: None })
+            Box::new(OpContext {
+                op: self.ops[root].op.name(),
+                op_id: root,
+                location: self.ops[root].location,
+                origin: None,
+            })
         });
         OpContext { op: info.op.name(), op_id: id, location: info.location, origin }
     }
@@ -288,11 +293,7 @@ impl Graph {
     }
 
     fn qualified(&self, name: &str) -> String {
-        if self.namespace.is_empty() {
-            name.to_string()
-        } else {
-            format!("{}.{name}", self.namespace.join("."))
-        }
+        if self.namespace.is_empty() { name.to_string() } else { format!("{}.{name}", self.namespace.join(".")) }
     }
 
     /// Runs `build` with `name` pushed onto the namespace, so names created inside read
@@ -413,7 +414,12 @@ impl Graph {
     ///
     /// # Errors
     /// If an input of `sub` needed for `outputs` is not mapped, or shapes differ.
-    pub fn inline(&mut self, sub: &Graph, leaves: &[(VarId, VarId)], outputs: &[VarId]) -> Result<Vec<VarId>, GraphError> {
+    pub fn inline(
+        &mut self,
+        sub: &Graph,
+        leaves: &[(VarId, VarId)],
+        outputs: &[VarId],
+    ) -> Result<Vec<VarId>, GraphError> {
         let mut map: IdVec<VarId, Option<VarId>> = IdVec::filled(sub.n_vars(), None);
         for &(s, here) in leaves {
             sub.check_var(s)?;
@@ -455,7 +461,8 @@ impl Graph {
         outputs
             .iter()
             .map(|&o| {
-                map[o].ok_or_else(|| GraphError::Invalid(format!("inline: output {} is an unmapped input", sub.label(o))))
+                map[o]
+                    .ok_or_else(|| GraphError::Invalid(format!("inline: output {} is an unmapped input", sub.label(o))))
             })
             .collect()
     }

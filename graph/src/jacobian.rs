@@ -1,13 +1,13 @@
 //! Jacobian programs: a derivative graph with its seed as an input, compiled once and run once
 //! per seed, in the direction that needs fewer runs.
 
+use crate::Array;
 use crate::autodiff::{jvp, vjp};
 use crate::error::{EvalError, GraphError};
 use crate::graph::Graph;
 use crate::ids::VarId;
 use crate::op::{RunSettings, Tangent};
 use crate::program::{CompileOptions, Program};
-use crate::Array;
 
 /// Which derivative direction a Jacobian program uses.
 #[derive(Copy, Clone, Debug, PartialEq, Eq, Default)]
@@ -105,8 +105,7 @@ impl JacobianProgram {
         let results: Vec<Tangent> = if forward { jvp(&mut h, of, wrt, &seeds)? } else { vjp(&mut h, of, &seeds, wrt)? };
         let mut outputs: Vec<VarId> = of.to_vec();
         outputs.extend(results.iter().flatten());
-        let program =
-            Program::compile_with(&h, &outputs, CompileOptions { seeds: seeds.clone(), settings })?;
+        let program = Program::compile_with(&h, &outputs, CompileOptions { seeds: seeds.clone(), settings })?;
         let seed_len = if forward { cols } else { rows };
         let sizes = |vs: &[VarId]| vs.iter().map(|&v| g.shape(v).size()).collect::<Vec<_>>();
         let (seed_sizes, result_sizes) = if forward { (sizes(wrt), sizes(of)) } else { (sizes(of), sizes(wrt)) };

@@ -11,6 +11,7 @@
 //! - `program`: [`Program`], compiled once and run many times without allocating.
 //! - `jacobian`: [`JacobianProgram`], Jacobians in the cheaper direction.
 //! - `linear`: the [`LinearSolver`]/[`Factorization`] traits and [`SparsityPattern`].
+//! - `nonlinear`: the [`NonlinearSystem`]/[`NonlinearSolver`] traits implicit operations use.
 //! - `check`: [`check_derivatives`] against central finite differences.
 //! - `testing` (feature `testing`): [`testing::check_op`] for operation authors.
 #![warn(missing_docs)]
@@ -24,6 +25,7 @@ mod ids;
 mod jacobian;
 mod linear;
 mod marks;
+mod nonlinear;
 mod op;
 mod program;
 mod shape;
@@ -40,6 +42,7 @@ pub use ids::{Id, IdVec, OpId, VarId};
 pub use jacobian::{Jacobian, JacobianProgram, Mode};
 pub use linear::{Factorization, LinearError, LinearKind, LinearSolver, SparsityPattern};
 pub use marks::{Bounds, Constraint, DesignVariable, Objective};
+pub use nonlinear::{IterationLog, JacobianError, NonlinearSolver, NonlinearSystem, SolveContext, SolveReport};
 pub use op::{
     AsAny, Dependence, EvalCtx, FiniteCheck, Op, OpState, Par, RunSettings, Site, StateKey, Tangent, arity, same_shapes,
 };

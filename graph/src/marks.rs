@@ -165,7 +165,10 @@ impl Graph {
             )));
         }
         if scaler == 0.0 || !scaler.is_finite() {
-            return Err(GraphError::Invalid(format!("{}: objective scaler must be finite and nonzero", self.label(var))));
+            return Err(GraphError::Invalid(format!(
+                "{}: objective scaler must be finite and nonzero",
+                self.label(var)
+            )));
         }
         self.marks.objective = Some(Objective { var, scaler, adder });
         Ok(())

@@ -232,9 +232,7 @@ pub trait Op: AsAny + fmt::Debug + Send + Sync + 'static {
 
 /// Checks the number of inputs and returns them as an array.
 pub fn arity<'a, const N: usize>(op: &dyn Op, inputs: &'a [Shape]) -> Result<&'a [Shape; N], ShapeError> {
-    inputs
-        .try_into()
-        .map_err(|_| ShapeError::new(format!("{} takes {N} inputs, got {}", op.name(), inputs.len())))
+    inputs.try_into().map_err(|_| ShapeError::new(format!("{} takes {N} inputs, got {}", op.name(), inputs.len())))
 }
 
 /// Checks that all inputs share one shape and returns it (for elementwise operations).

@@ -287,9 +287,11 @@ impl Program {
     /// # Errors
     /// If `v` is not an input of this program or `values` has the wrong length.
     pub fn set(&mut self, v: VarId, values: &[f64]) -> Result<(), EvalError> {
-        let k = self.inputs.iter().position(|&i| i == v).ok_or_else(|| {
-            EvalError::input(format!("{} is not an input of this program", self.label(v)))
-        })?;
+        let k = self
+            .inputs
+            .iter()
+            .position(|&i| i == v)
+            .ok_or_else(|| EvalError::input(format!("{} is not an input of this program", self.label(v))))?;
         let s = self.slots[v].expect("inputs have slots");
         if values.len() != s.len {
             return Err(EvalError::input(format!(

@@ -99,8 +99,8 @@ pub fn check_op<O: Op>(op: O, inputs: &[Array], tol: Tol) -> Result<(), String> 
     let xbars = vjp(&mut g, &ys, &ybars, &xs).map_err(|e| format!("{name}: vjp failed: {e}"))?;
     let xbars: Vec<VarId> = xbars.into_iter().flatten().collect();
     if !xbars.is_empty() {
-        let report =
-            check_derivatives(&g, &xbars, &xs, &at, &opts).map_err(|e| format!("{name}: second-order check failed: {e}"))?;
+        let report = check_derivatives(&g, &xbars, &xs, &at, &opts)
+            .map_err(|e| format!("{name}: second-order check failed: {e}"))?;
         if !report.passed {
             return Err(format!("{name}: second derivatives through vjp\n{report}"));
         }
@@ -118,8 +118,8 @@ pub fn check_op<O: Op>(op: O, inputs: &[Array], tol: Tol) -> Result<(), String> 
     let ydots = jvp(&mut g, &ys, &xs, &xdots).map_err(|e| format!("{name}: jvp failed: {e}"))?;
     let ydots: Vec<VarId> = ydots.into_iter().flatten().collect();
     if !ydots.is_empty() {
-        let report =
-            check_derivatives(&g, &ydots, &xs, &at, &opts).map_err(|e| format!("{name}: second-order check failed: {e}"))?;
+        let report = check_derivatives(&g, &ydots, &xs, &at, &opts)
+            .map_err(|e| format!("{name}: second-order check failed: {e}"))?;
         if !report.passed {
             return Err(format!("{name}: second derivatives through jvp\n{report}"));
         }

@@ -12,9 +12,7 @@ use anguilla_graph::{
 fn broadcast_strides(small: &[usize], big: &[usize]) -> Vec<usize> {
     let s = strides(small);
     let offset = big.len() - small.len();
-    (0..big.len())
-        .map(|i| if i < offset || small[i - offset] == 1 { 0 } else { s[i - offset] })
-        .collect()
+    (0..big.len()).map(|i| if i < offset || small[i - offset] == 1 { 0 } else { s[i - offset] }).collect()
 }
 
 fn check_broadcastable(from: &Shape, to: &Shape) -> Result<(), ShapeError> {
@@ -130,7 +128,8 @@ impl Op for SumTo {
     }
     fn infer(&self, inputs: &[Shape]) -> Result<Vec<Shape>, ShapeError> {
         let [x] = arity::<1>(self, inputs)?;
-        check_broadcastable(&self.shape, x).map_err(|_| ShapeError::new(format!("cannot sum {x} to {}", self.shape)))?;
+        check_broadcastable(&self.shape, x)
+            .map_err(|_| ShapeError::new(format!("cannot sum {x} to {}", self.shape)))?;
         Ok(vec![self.shape.clone()])
     }
     fn evaluate(&self, x: &[ArrayRef<'_>], y: &mut [ArrayMut<'_>], _: &mut EvalCtx<'_>) -> Result<(), EvalError> {
@@ -222,4 +221,3 @@ pub fn broadcast_pair(g: &mut Graph, op: &'static str, a: VarId, b: VarId) -> Re
     };
     Ok((broadcast_to(g, a, common.clone())?, broadcast_to(g, b, common)?))
 }
-
