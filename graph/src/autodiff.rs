@@ -11,27 +11,51 @@ use crate::structural::{add_tangents, materialize};
 ///
 /// Returns one entry per `wrt`; `None` means the outputs do not depend on it (symbolic zero).
 /// The sweep visits only operations that lie between `wrt` and `outputs`, in reverse id order.
+/// Each `wrt` variable counts as independent: when one is computed from another, the result
+/// holds partial derivatives (as forward mode does).
 ///
 /// # Errors
 /// If a seed's shape differs from its output's, or a rule fails (for example
 /// [`GraphError::NotDifferentiable`] from a model operation that declines second derivatives).
 pub fn vjp(g: &mut Graph, outputs: &[VarId], seeds: &[VarId], wrt: &[VarId]) -> Result<Vec<Tangent>, GraphError> {
+    vjp_blocked(g, outputs, seeds, wrt, &[])
+}
+
+/// Reverse mode holding the `blocked` variables fixed: no cotangent flows through them to
+/// whatever they are computed from, which gives partial derivatives (used by the rules of
+/// implicit operations).
+///
+/// # Errors
+/// As [`vjp`].
+pub fn vjp_blocked(
+    g: &mut Graph,
+    outputs: &[VarId],
+    seeds: &[VarId],
+    wrt: &[VarId],
+    blocked: &[VarId],
+) -> Result<Vec<Tangent>, GraphError> {
     check_pairs(g, "vjp", outputs, seeds)?;
-    for &w in wrt {
+    for &w in wrt.iter().chain(blocked) {
         g.check_var(w)?;
     }
-    let active = g.descendants(wrt);
-    let needed = g.ancestors(outputs);
+    let active = g.descendants_blocked(wrt, blocked);
+    let needed = g.ancestors_blocked(outputs, blocked);
     let mut cot: IdVec<VarId, Tangent> = IdVec::filled(g.n_vars(), None);
     for (&o, &s) in outputs.iter().zip(seeds) {
         if active.vars[o] {
             cot[o] = add_tangents(g, cot[o], Some(s))?;
         }
     }
+    // Every `wrt` variable is an independent variable: cotangents stop there and do not flow
+    // on to whatever computes it (so several related `wrt` give partial derivatives).
+    let mut is_wrt: IdVec<VarId, bool> = IdVec::filled(g.n_vars(), false);
+    for &w in wrt {
+        is_wrt[w] = true;
+    }
     let relevant: Vec<_> = g.op_ids().filter(|&op| active.ops[op] && needed.ops[op]).collect();
     for &op in relevant.iter().rev() {
         let site = g.site(op);
-        let y_bar: Vec<Tangent> = site.outputs.iter().map(|&o| cot[o]).collect();
+        let y_bar: Vec<Tangent> = site.outputs.iter().map(|&o| if is_wrt[o] { None } else { cot[o] }).collect();
         if y_bar.iter().all(Option::is_none) {
             continue;
         }
@@ -66,12 +90,27 @@ pub fn vjp(g: &mut Graph, outputs: &[VarId], seeds: &[VarId], wrt: &[VarId]) -> 
 /// # Errors
 /// As [`vjp`].
 pub fn jvp(g: &mut Graph, outputs: &[VarId], wrt: &[VarId], seeds: &[VarId]) -> Result<Vec<Tangent>, GraphError> {
+    jvp_blocked(g, outputs, wrt, seeds, &[])
+}
+
+/// Forward mode holding the `blocked` variables fixed (their tangents are zero whatever they
+/// are computed from), for partial derivatives.
+///
+/// # Errors
+/// As [`vjp`].
+pub fn jvp_blocked(
+    g: &mut Graph,
+    outputs: &[VarId],
+    wrt: &[VarId],
+    seeds: &[VarId],
+    blocked: &[VarId],
+) -> Result<Vec<Tangent>, GraphError> {
     check_pairs(g, "jvp", wrt, seeds)?;
-    for &o in outputs {
+    for &o in outputs.iter().chain(blocked) {
         g.check_var(o)?;
     }
-    let active = g.descendants(wrt);
-    let needed = g.ancestors(outputs);
+    let active = g.descendants_blocked(wrt, blocked);
+    let needed = g.ancestors_blocked(outputs, blocked);
     let n_before = g.n_vars();
     let mut tan: IdVec<VarId, Tangent> = IdVec::filled(n_before, None);
     let mut seeded: IdVec<VarId, bool> = IdVec::filled(n_before, false);
@@ -83,7 +122,7 @@ pub fn jvp(g: &mut Graph, outputs: &[VarId], wrt: &[VarId], seeds: &[VarId]) -> 
     for op in relevant {
         let site = g.site(op);
         let x_dot: Vec<Tangent> = site.inputs.iter().map(|&i| tan[i]).collect();
-        if x_dot.iter().all(Option::is_none) {
+        if x_dot.iter().all(Option::is_none) || site.outputs.iter().all(|&o| seeded[o] || !active.vars[o]) {
             continue;
         }
         let rule = g.op_arc(op);
@@ -97,7 +136,7 @@ pub fn jvp(g: &mut Graph, outputs: &[VarId], wrt: &[VarId], seeds: &[VarId]) -> 
             )));
         }
         for (&o, t) in site.outputs.iter().zip(y_dot) {
-            if seeded[o] {
+            if seeded[o] || !active.vars[o] {
                 continue;
             }
             if let Some(t) = t {

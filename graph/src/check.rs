@@ -210,14 +210,14 @@ pub fn check_derivatives(
         }
     }
     let mut col_max = vec![0.0f64; cols];
-    for i in 0..rows {
-        for j in 0..cols {
-            col_max[j] = col_max[j].max(jd.data[i * cols + j].abs());
+    for row in jd.data.chunks_exact(cols.max(1)) {
+        for (m, v) in col_max.iter_mut().zip(row) {
+            *m = m.max(v.abs());
         }
     }
     let mut entries = Vec::with_capacity(rows * cols);
     let mut n_failed = 0;
-    for i in 0..rows {
+    for (i, row_label) in row_labels.iter().enumerate() {
         for j in 0..cols {
             let k = i * cols + j;
             let fd = jd.data[k];
@@ -235,7 +235,7 @@ pub fn check_derivatives(
                 n_failed += 1;
             }
             entries.push(CheckEntry {
-                of: row_labels[i].clone(),
+                of: row_label.clone(),
                 wrt: col_labels[j].clone(),
                 forward: jf.data[k],
                 reverse: jr.data[k],

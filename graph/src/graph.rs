@@ -469,7 +469,19 @@ impl Graph {
 
     /// Which variables and operations `outputs` depend on (including themselves).
     pub fn ancestors(&self, outputs: &[VarId]) -> Reach {
+        self.ancestors_blocked(outputs, &[])
+    }
+
+    /// Like [`ancestors`](Self::ancestors), not looking past `blocked` variables (they are
+    /// reached, what computes them is not).
+    pub fn ancestors_blocked(&self, outputs: &[VarId], blocked: &[VarId]) -> Reach {
         let mut reach = Reach::new(self);
+        let mut stop: IdVec<VarId, bool> = IdVec::filled(self.n_vars(), false);
+        for &b in blocked {
+            if self.contains(b) {
+                stop[b] = true;
+            }
+        }
         for &o in outputs {
             if self.contains(o) {
                 reach.vars[o] = true;
@@ -477,7 +489,7 @@ impl Graph {
         }
         for op in self.op_ids().rev() {
             let info = &self.ops[op];
-            if info.outputs.iter().any(|&o| reach.vars[o]) {
+            if info.outputs.iter().any(|&o| reach.vars[o] && !stop[o]) {
                 reach.ops[op] = true;
                 for &i in &info.inputs {
                     reach.vars[i] = true;
@@ -489,9 +501,21 @@ impl Graph {
 
     /// Which variables and operations depend on `inputs` (including themselves).
     pub fn descendants(&self, inputs: &[VarId]) -> Reach {
+        self.descendants_blocked(inputs, &[])
+    }
+
+    /// Like [`descendants`](Self::descendants), with dependence not passing through `blocked`
+    /// variables (they and what depends only on them are not reached).
+    pub fn descendants_blocked(&self, inputs: &[VarId], blocked: &[VarId]) -> Reach {
         let mut reach = Reach::new(self);
+        let mut stop: IdVec<VarId, bool> = IdVec::filled(self.n_vars(), false);
+        for &b in blocked {
+            if self.contains(b) {
+                stop[b] = true;
+            }
+        }
         for &i in inputs {
-            if self.contains(i) {
+            if self.contains(i) && !stop[i] {
                 reach.vars[i] = true;
             }
         }
@@ -500,7 +524,9 @@ impl Graph {
             if info.inputs.iter().any(|&i| reach.vars[i]) {
                 reach.ops[op] = true;
                 for &o in &info.outputs {
-                    reach.vars[o] = true;
+                    if !stop[o] {
+                        reach.vars[o] = true;
+                    }
                 }
             }
         }

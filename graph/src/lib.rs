@@ -12,6 +12,7 @@
 //! - `jacobian`: [`JacobianProgram`], Jacobians in the cheaper direction.
 //! - `linear`: the [`LinearSolver`]/[`Factorization`] traits and [`SparsityPattern`].
 //! - `nonlinear`: the [`NonlinearSystem`]/[`NonlinearSolver`] traits implicit operations use.
+//! - `implicit`: [`implicit`] operations (`R(y, p) = 0`) with sparse Jacobians and adjoints.
 //! - `check`: [`check_derivatives`] against central finite differences.
 //! - `testing` (feature `testing`): [`testing::check_op`] for operation authors.
 #![warn(missing_docs)]
@@ -22,6 +23,7 @@ mod check;
 mod error;
 mod graph;
 mod ids;
+mod implicit;
 mod jacobian;
 mod linear;
 mod marks;
@@ -34,11 +36,12 @@ mod structural;
 pub mod testing;
 
 pub use array::{Array, ArrayMut, ArrayRef};
-pub use autodiff::{derivative, hvp, jvp, vjp};
+pub use autodiff::{derivative, hvp, jvp, jvp_blocked, vjp, vjp_blocked};
 pub use check::{CheckEntry, CheckOptions, CheckReport, check_derivatives};
 pub use error::{EvalError, EvalErrorKind, FailureReason, GraphError, OpContext, SolveFailure};
 pub use graph::{Graph, Node, Reach, VarSource};
 pub use ids::{Id, IdVec, OpId, VarId};
+pub use implicit::{ImplicitOptions, color_columns, detect_sparsity, implicit};
 pub use jacobian::{Jacobian, JacobianProgram, Mode};
 pub use linear::{Factorization, LinearError, LinearKind, LinearSolver, SparsityPattern};
 pub use marks::{Bounds, Constraint, DesignVariable, Objective};

@@ -43,6 +43,7 @@ pub trait NonlinearSystem {
     fn solve(&mut self, rhs: &mut [f64]) -> Result<(), LinearError>;
 
     /// The state blocks (one range of unknowns per state variable), for block solvers.
+    #[allow(clippy::single_range_in_vec_init)]
     fn blocks(&self) -> Vec<Range<usize>> {
         vec![0..self.len()]
     }

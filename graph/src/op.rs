@@ -96,6 +96,13 @@ pub trait OpState: Any + Send {
     fn reset(&mut self);
     /// `self` as `Any`, for downcasting to the concrete state.
     fn as_any_mut(&mut self) -> &mut dyn Any;
+    /// Called once per operation of the program that shares this state (its creator included),
+    /// with that operation's name.
+    fn attach(&mut self, _op: &'static str) {}
+    /// Named counters for reports (solves, factorizations, ...).
+    fn counters(&self) -> Vec<(&'static str, u64)> {
+        Vec::new()
+    }
 }
 
 /// How one output of an operation depends on one input, element by element.

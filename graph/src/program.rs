@@ -174,10 +174,8 @@ impl Program {
                 outs.push(s);
             }
             for &v in in_ids.iter().chain(&out_ids) {
-                if !pinned[v] && last_use[v] == k {
-                    if let Some(s) = slots[v] {
-                        planner.give_back(s.offset, s.len);
-                    }
+                if let Some(s) = slots[v].filter(|_| !pinned[v] && last_use[v] == k) {
+                    planner.give_back(s.offset, s.len);
                 }
             }
             let in_shapes: Vec<Shape> = in_ids.iter().map(|&i| g.shape(i).clone()).collect();
@@ -197,6 +195,9 @@ impl Program {
                     },
                 },
             };
+            if let Some(i) = state {
+                states[i].attach(rule.name());
+            }
             steps.push(Step { op: rule, context: g.op_context(op), outputs: out_ids, ins, outs, scratch_len, state });
         }
 
@@ -272,6 +273,23 @@ impl Program {
     /// The run settings (tight solves for derivative checks, finiteness checks, threads).
     pub fn settings_mut(&mut self) -> &mut RunSettings {
         &mut self.settings
+    }
+
+    /// Counters reported by stateful operations (implicit solves: solves, iterations,
+    /// factorizations in the solve and in the adjoint), summed over operations by name.
+    pub fn counters(&self) -> Vec<(&'static str, u64)> {
+        let mut total: BTreeMap<&'static str, u64> = BTreeMap::new();
+        for s in &self.states {
+            for (name, v) in s.counters() {
+                *total.entry(name).or_insert(0) += v;
+            }
+        }
+        total.into_iter().collect()
+    }
+
+    /// The value of one counter (0 when no operation reports it).
+    pub fn counter(&self, name: &str) -> u64 {
+        self.counters().into_iter().find(|(n, _)| *n == name).map(|(_, v)| v).unwrap_or(0)
     }
 
     /// Forgets warm starts and other state carried between runs, so the next run depends on

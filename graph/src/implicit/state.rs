@@ -1,0 +1,263 @@
+//! The run state of an implicit operation inside one program: its compiled residual and
+//! Jacobian programs, the factorization of `∂R/∂y` (kept for the adjoint), and the warm start.
+
+use super::ImplicitDef;
+use super::assemble::ColoredJacobian;
+use crate::error::EvalError;
+use crate::linear::{Factorization, LinearError, SparsityPattern};
+use crate::nonlinear::{JacobianError, NonlinearSystem};
+use crate::op::OpState;
+use crate::program::Program;
+use std::any::Any;
+use std::ops::Range;
+use std::sync::Arc;
+
+/// A diagonal block of `∂R/∂y` for block solvers: its pattern, where its values sit in the
+/// full value array, and its own factorization.
+struct Block {
+    positions: Vec<usize>,
+    values: Vec<f64>,
+    factorization: Box<dyn Factorization>,
+}
+
+pub(crate) struct ImplicitState {
+    pub(crate) def: Arc<ImplicitDef>,
+    residual: Program,
+    jacobian: ColoredJacobian,
+    factorization: Option<Box<dyn Factorization>>,
+    blocks: Vec<Option<Block>>,
+    values: Vec<f64>,
+    /// The state and parameters at which `factorization` was computed.
+    factored_at: Option<(Vec<f64>, Vec<f64>)>,
+    pub(crate) params: Vec<f64>,
+    pub(crate) warm: Option<Vec<f64>>,
+    pub(crate) adjoint_attached: bool,
+    pub(crate) solves: u64,
+    pub(crate) iterations: u64,
+    pub(crate) solve_factorizations: u64,
+    pub(crate) adjoint_factorizations: u64,
+    pub(crate) adjoint_solves: u64,
+}
+
+impl ImplicitState {
+    pub(crate) fn new(def: Arc<ImplicitDef>) -> Self {
+        let (residual, jacobian) = def.programs();
+        let nnz = jacobian.pattern.nnz();
+        let n_blocks = def.states.len();
+        ImplicitState {
+            def,
+            residual,
+            jacobian,
+            factorization: None,
+            blocks: (0..n_blocks).map(|_| None).collect(),
+            values: vec![0.0; nnz],
+            factored_at: None,
+            params: Vec::new(),
+            warm: None,
+            adjoint_attached: false,
+            solves: 0,
+            iterations: 0,
+            solve_factorizations: 0,
+            adjoint_factorizations: 0,
+            adjoint_solves: 0,
+        }
+    }
+
+    /// Sets the parameter values (the implicit operation's inputs) in both programs.
+    pub(crate) fn set_params(&mut self, params: &[&[f64]], tight: bool) -> Result<(), EvalError> {
+        self.params.clear();
+        for (k, p) in params.iter().enumerate() {
+            self.params.extend_from_slice(p);
+            let v = self.def.params[k];
+            if self.residual.has_input(v) {
+                self.residual.set(v, p)?;
+            }
+            self.jacobian.set_param(k, p)?;
+        }
+        self.residual.settings_mut().tight_solves = tight;
+        self.jacobian.settings_mut().tight_solves = tight;
+        Ok(())
+    }
+
+    /// Whether the kept factorization was computed at `y` and the current parameters.
+    pub(crate) fn factored_here(&self, y: &[f64]) -> bool {
+        matches!(&self.factored_at, Some((fy, fp)) if bitwise_eq(fy, y) && bitwise_eq(fp, &self.params))
+    }
+
+    pub(crate) fn factor(&mut self, y: &[f64]) -> Result<(), JacobianError> {
+        self.jacobian.assemble(y, &mut self.values)?;
+        if self.factorization.is_none() {
+            self.factorization = Some(self.def.options.linear.analyze(&self.jacobian.pattern)?);
+        }
+        self.factored_at = None;
+        self.factorization.as_mut().expect("analysed above").factor(&self.values)?;
+        self.factored_at = Some((y.to_vec(), self.params.clone()));
+        Ok(())
+    }
+
+    pub(crate) fn solve_transpose(&mut self, rhs: &mut [f64]) -> Result<(), LinearError> {
+        self.adjoint_solves += 1;
+        match self.factorization.as_mut() {
+            Some(f) => f.solve_transpose_in_place(rhs),
+            None => Err(LinearError::Singular("no factorization of the Jacobian is available".into())),
+        }
+    }
+
+    pub(crate) fn solve_forward(&mut self, rhs: &mut [f64]) -> Result<(), LinearError> {
+        self.adjoint_solves += 1;
+        match self.factorization.as_mut() {
+            Some(f) => f.solve_in_place(rhs),
+            None => Err(LinearError::Singular("no factorization of the Jacobian is available".into())),
+        }
+    }
+
+    pub(crate) fn n(&self) -> usize {
+        self.def.state_sizes.iter().sum()
+    }
+
+    pub(crate) fn block_ranges(&self) -> Vec<Range<usize>> {
+        let mut at = 0;
+        self.def
+            .state_sizes
+            .iter()
+            .map(|&n| {
+                at += n;
+                at - n..at
+            })
+            .collect()
+    }
+}
+
+fn bitwise_eq(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+}
+
+impl OpState for ImplicitState {
+    fn reset(&mut self) {
+        self.warm = None;
+        self.factored_at = None;
+        self.residual.reset_state();
+        self.jacobian.reset_state();
+    }
+    fn as_any_mut(&mut self) -> &mut dyn Any {
+        self
+    }
+    fn attach(&mut self, op: &'static str) {
+        if op != super::op::IMPLICIT {
+            self.adjoint_attached = true;
+        }
+    }
+    fn counters(&self) -> Vec<(&'static str, u64)> {
+        vec![
+            ("implicit_solves", self.solves),
+            ("newton_iterations", self.iterations),
+            ("factorizations_in_solve", self.solve_factorizations),
+            ("factorizations_in_adjoint", self.adjoint_factorizations),
+            ("adjoint_solves", self.adjoint_solves),
+            ("jacobian_colors", self.jacobian.n_colors() as u64),
+        ]
+    }
+}
+
+/// The implicit operation's residual system as the nonlinear solver sees it.
+pub(crate) struct System<'a> {
+    pub(crate) st: &'a mut ImplicitState,
+}
+
+impl NonlinearSystem for System<'_> {
+    fn len(&self) -> usize {
+        self.st.n()
+    }
+
+    fn label(&self) -> &str {
+        &self.st.def.label
+    }
+
+    fn residual(&mut self, y: &[f64], r: &mut [f64]) -> Result<(), EvalError> {
+        let st = &mut *self.st;
+        let mut at = 0;
+        for (k, &s) in st.def.states.iter().enumerate() {
+            let n = st.def.state_sizes[k];
+            if st.residual.has_input(s) {
+                st.residual.set(s, &y[at..at + n])?;
+            }
+            at += n;
+        }
+        st.residual.run()?;
+        let mut at = 0;
+        for &rv in &st.def.residuals {
+            let values = st.residual.get(rv)?;
+            r[at..at + values.len()].copy_from_slice(values);
+            at += values.len();
+        }
+        Ok(())
+    }
+
+    fn factor_jacobian(&mut self, y: &[f64]) -> Result<(), JacobianError> {
+        self.st.solve_factorizations += 1;
+        self.st.factor(y)
+    }
+
+    fn solve(&mut self, rhs: &mut [f64]) -> Result<(), LinearError> {
+        match self.st.factorization.as_mut() {
+            Some(f) => f.solve_in_place(rhs),
+            None => Err(LinearError::Singular("solve called before factor_jacobian".into())),
+        }
+    }
+
+    fn blocks(&self) -> Vec<Range<usize>> {
+        self.st.block_ranges()
+    }
+
+    fn factor_block(&mut self, b: usize, y: &[f64]) -> Result<(), JacobianError> {
+        let st = &mut *self.st;
+        st.jacobian.assemble(y, &mut st.values)?;
+        st.solve_factorizations += 1;
+        let ranges = st.block_ranges();
+        let range = ranges[b].clone();
+        if st.blocks[b].is_none() {
+            let p = &st.jacobian.pattern;
+            let mut entries = Vec::new();
+            for c in range.clone() {
+                for pos in p.col_starts[c]..p.col_starts[c + 1] {
+                    let r = p.row_indices[pos];
+                    if range.contains(&r) {
+                        entries.push((r - range.start, c - range.start));
+                    }
+                }
+            }
+            let n = range.len();
+            let block_pattern = SparsityPattern::from_entries(n, n, &entries);
+            let mut positions = Vec::with_capacity(block_pattern.nnz());
+            for c in 0..n {
+                for &r in &block_pattern.row_indices[block_pattern.col_starts[c]..block_pattern.col_starts[c + 1]] {
+                    positions.push(p.position(r + range.start, c + range.start).expect("entry of the full pattern"));
+                }
+            }
+            let factorization = st.def.options.linear.analyze(&block_pattern)?;
+            let values = vec![0.0; positions.len()];
+            st.blocks[b] = Some(Block { positions, values, factorization });
+        }
+        let block = st.blocks[b].as_mut().expect("created above");
+        for (v, &pos) in block.values.iter_mut().zip(&block.positions) {
+            *v = st.values[pos];
+        }
+        block.factorization.factor(&block.values)?;
+        Ok(())
+    }
+
+    fn solve_block(&mut self, b: usize, rhs: &mut [f64]) -> Result<(), LinearError> {
+        match self.st.blocks[b].as_mut() {
+            Some(block) => block.factorization.solve_in_place(rhs),
+            None => Err(LinearError::Singular(format!("solve_block({b}) called before factor_block"))),
+        }
+    }
+
+    fn lower_bounds(&self) -> Option<&[f64]> {
+        self.st.def.lower.as_deref()
+    }
+
+    fn upper_bounds(&self) -> Option<&[f64]> {
+        self.st.def.upper.as_deref()
+    }
+}
