@@ -110,10 +110,9 @@ impl Op for Pow {
 /// [`GraphError::Shape`] when the shapes do not broadcast.
 #[track_caller]
 pub fn pow(g: &mut Graph, a: VarId, b: VarId) -> Result<VarId, GraphError> {
-    if let Some(c) = g.constant_value(b).filter(|c| c.len() == 1).map(|c| c.data[0]) {
-        if g.shape(b).rank() <= g.shape(a).rank() {
-            return super::unary::powf(g, a, c);
-        }
+    let rank_fits = g.shape(b).rank() <= g.shape(a).rank();
+    if let Some(c) = g.constant_value(b).filter(|c| c.len() == 1 && rank_fits).map(|c| c.data[0]) {
+        return super::unary::powf(g, a, c);
     }
     let (a, b) = broadcast_pair(g, "pow", a, b)?;
     g.apply1(Pow, &[a, b])

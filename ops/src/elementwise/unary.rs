@@ -41,6 +41,8 @@ macro_rules! unary_op {
                 Ok(vec![x.clone()])
             }
             fn evaluate(&self, x: &[ArrayRef<'_>], y: &mut [ArrayMut<'_>], _: &mut EvalCtx<'_>) -> Result<(), EvalError> {
+                // Written as a negation so that NaN inputs count as outside the domain.
+                #[allow(clippy::neg_cmp_op_on_partial_ord)]
                 if let Some(k) = x[0].data.iter().position(|&$dx| !($domain)) {
                     return Err(EvalError::domain(format!("x[{k}] = {} is outside the domain ({})", x[0].data[k], $why)));
                 }
@@ -291,10 +293,8 @@ impl Op for PowI {
     }
     fn evaluate(&self, x: &[ArrayRef<'_>], y: &mut [ArrayMut<'_>], _: &mut EvalCtx<'_>) -> Result<(), EvalError> {
         let n = self.exponent;
-        if n < 0 {
-            if let Some(k) = x[0].data.iter().position(|&v| v == 0.0) {
-                return Err(EvalError::domain(format!("x[{k}] = 0 raised to the negative power {n}")));
-            }
+        if let Some(k) = x[0].data.iter().position(|&v| n < 0 && v == 0.0) {
+            return Err(EvalError::domain(format!("x[{k}] = 0 raised to the negative power {n}")));
         }
         match n {
             2 => map_unary(x[0].data, y[0].data, |v| v * v),
