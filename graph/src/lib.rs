@@ -13,6 +13,7 @@
 //! - `linear`: the [`LinearSolver`]/[`Factorization`] traits and [`SparsityPattern`].
 //! - `nonlinear`: the [`NonlinearSystem`]/[`NonlinearSolver`] traits implicit operations use.
 //! - `implicit`: [`implicit`] operations (`R(y, p) = 0`) with sparse Jacobians and adjoints.
+//! - `scan`: time loops with a carried state and a checkpointed reverse sweep.
 //! - `check`: [`check_derivatives`] against central finite differences.
 //! - `testing` (feature `testing`): [`testing::check_op`] for operation authors.
 #![warn(missing_docs)]
@@ -30,6 +31,7 @@ mod marks;
 mod nonlinear;
 mod op;
 mod program;
+mod scan;
 mod shape;
 mod structural;
 #[cfg(any(test, feature = "testing"))]
@@ -50,5 +52,6 @@ pub use op::{
     AsAny, Dependence, EvalCtx, FiniteCheck, Op, OpState, Par, RunSettings, Site, StateKey, Tangent, arity, same_shapes,
 };
 pub use program::{CompileOptions, Program};
+pub use scan::{ScanOptions, StepOutputs, scan};
 pub use shape::{Shape, ShapeError, broadcast_shapes};
 pub use structural::{Add, Constant, Scale, Zeros, add, add_tangents, materialize, scale, zeros};
