@@ -341,6 +341,11 @@ impl Program {
         Ok(&self.arena[s.offset..s.offset + s.len])
     }
 
+    /// The shape of an input or output.
+    pub fn shape_of(&self, v: VarId) -> Option<&[usize]> {
+        self.slots.get(v).copied().flatten().map(|s| self.shapes[s.shape].dims())
+    }
+
     /// The current value of an input or output as an owned array.
     ///
     /// # Errors

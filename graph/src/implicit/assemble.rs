@@ -1,7 +1,9 @@
-//! Sparse assembly of `∂R/∂y`: the detected pattern, its column coloring, and one seeded
-//! forward-mode run of a compiled tangent program per color.
+//! Sparse assembly of `∂R/∂y`: from the operations' local Jacobians where they provide them
+//! (forward accumulation), otherwise by column coloring of the detected pattern and one
+//! seeded forward-mode run of a compiled tangent program per color.
 
-use super::sparsity::{color_columns, detect_sparsity};
+use super::accumulate::LocalJacobian;
+use super::sparsity::color_columns;
 use crate::array::Array;
 use crate::autodiff::jvp;
 use crate::error::{EvalError, GraphError};
@@ -37,16 +39,15 @@ impl std::fmt::Debug for ColoredJacobian {
 }
 
 impl ColoredJacobian {
-    /// Detects the pattern of `∂residuals/∂states` in `sub`, colors it and compiles the
-    /// tangent program.
+    /// Colors `pattern` (of `∂residuals/∂states` in `sub`) and compiles the tangent program.
     pub(crate) fn new(
         sub: &Graph,
         states: &[VarId],
         params: &[VarId],
         residuals: &[VarId],
+        pattern: SparsityPattern,
         settings: RunSettings,
     ) -> Result<Self, GraphError> {
-        let pattern = detect_sparsity(sub, residuals, states)?;
         let colors = color_columns(&pattern);
         let mut h = sub.clone();
         let seeds: Vec<VarId> = states
@@ -166,5 +167,107 @@ impl ColoredJacobian {
             at += n;
         }
         Ok(())
+    }
+}
+
+/// Assembles `∂R/∂y` by local accumulation, falling back to colored forward runs the first time
+/// an operation on the path provides no local values. Both use the same pattern.
+pub(crate) struct JacobianAssembler {
+    pub(crate) pattern: SparsityPattern,
+    local: Option<LocalJacobian>,
+    colored: Option<ColoredJacobian>,
+    params: Vec<Vec<f64>>,
+    tight: bool,
+}
+
+impl std::fmt::Debug for JacobianAssembler {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("JacobianAssembler")
+            .field("nnz", &self.pattern.nnz())
+            .field("local", &self.local.is_some())
+            .field("colors", &self.colored.as_ref().map(|c| c.n_colors()))
+            .finish()
+    }
+}
+
+impl JacobianAssembler {
+    pub(crate) fn new(
+        sub: &Graph,
+        states: &[VarId],
+        params: &[VarId],
+        residuals: &[VarId],
+    ) -> Result<Self, GraphError> {
+        let (local, pattern) = LocalJacobian::new(sub, states, params, residuals, RunSettings::default())?;
+        Ok(JacobianAssembler {
+            pattern,
+            local: Some(local),
+            colored: None,
+            params: vec![Vec::new(); params.len()],
+            tight: false,
+        })
+    }
+
+    /// Forward runs per assembly (0 while local accumulation is used).
+    pub(crate) fn n_colors(&self) -> usize {
+        self.colored.as_ref().map(|c| c.n_colors()).unwrap_or(0)
+    }
+
+    pub(crate) fn set_param(&mut self, k: usize, values: &[f64]) -> Result<(), EvalError> {
+        self.params[k].clear();
+        self.params[k].extend_from_slice(values);
+        if let Some(l) = &mut self.local {
+            l.set_param(k, values)?;
+        }
+        if let Some(c) = &mut self.colored {
+            c.set_param(k, values)?;
+        }
+        Ok(())
+    }
+
+    pub(crate) fn set_tight(&mut self, tight: bool) {
+        self.tight = tight;
+        if let Some(l) = &mut self.local {
+            l.settings_mut().tight_solves = tight;
+        }
+        if let Some(c) = &mut self.colored {
+            c.settings_mut().tight_solves = tight;
+        }
+    }
+
+    pub(crate) fn reset_state(&mut self) {
+        if let Some(l) = &mut self.local {
+            l.reset_state();
+        }
+        if let Some(c) = &mut self.colored {
+            c.reset_state();
+        }
+    }
+
+    /// Assembles the CSC values of `∂R/∂y` at `y`; `sub` and the variable lists are the
+    /// residual sub-graph's, for building the colored fallback.
+    pub(crate) fn assemble(
+        &mut self,
+        sub: &Graph,
+        vars: (&[VarId], &[VarId], &[VarId]),
+        y: &[f64],
+        values: &mut [f64],
+    ) -> Result<(), EvalError> {
+        if let Some(local) = &mut self.local {
+            if local.assemble(y, values)? {
+                return Ok(());
+            }
+            self.local = None;
+        }
+        if self.colored.is_none() {
+            let (states, params, residuals) = vars;
+            let settings = RunSettings { tight_solves: self.tight, ..RunSettings::default() };
+            let mut c = ColoredJacobian::new(sub, states, params, residuals, self.pattern.clone(), settings)
+                .map_err(|e| EvalError::input(format!("building the colored jacobian: {e}")))?;
+            for (k, p) in self.params.iter().enumerate() {
+                c.set_param(k, p)?;
+            }
+            self.colored = Some(c);
+        }
+        self.colored.as_mut().expect("built above").assemble(y, values)
     }
 }

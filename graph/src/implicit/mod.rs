@@ -9,6 +9,7 @@
 //! costs triangular solves only. Implicit operations nest: one may sit inside another's
 //! residual.
 
+mod accumulate;
 mod assemble;
 mod op;
 mod sparsity;
@@ -22,10 +23,10 @@ use crate::graph::Graph;
 use crate::ids::VarId;
 use crate::linear::LinearSolver;
 use crate::nonlinear::NonlinearSolver;
-use crate::op::{RunSettings, StateKey};
+use crate::op::StateKey;
 use crate::program::Program;
 use crate::shape::{Shape, ShapeError};
-use assemble::ColoredJacobian;
+use assemble::JacobianAssembler;
 use op::ImplicitSolve;
 use std::sync::{Arc, Mutex};
 
@@ -81,7 +82,7 @@ pub(crate) struct ImplicitDef {
     pub(crate) options: ImplicitOptions,
     pub(crate) key: StateKey,
     /// Programs compiled while validating, handed to the first run state.
-    template: Mutex<Option<(Program, ColoredJacobian)>>,
+    template: Mutex<Option<(Program, JacobianAssembler)>>,
 }
 
 impl std::fmt::Debug for ImplicitDef {
@@ -110,14 +111,14 @@ impl ImplicitDef {
         states: &[VarId],
         params: &[VarId],
         residuals: &[VarId],
-    ) -> Result<(Program, ColoredJacobian), GraphError> {
+    ) -> Result<(Program, JacobianAssembler), GraphError> {
         let residual = Program::compile(sub, residuals)?;
-        let jacobian = ColoredJacobian::new(sub, states, params, residuals, RunSettings::default())?;
+        let jacobian = JacobianAssembler::new(sub, states, params, residuals)?;
         Ok((residual, jacobian))
     }
 
     /// The residual and Jacobian programs for a new run state.
-    pub(crate) fn programs(&self) -> (Program, ColoredJacobian) {
+    pub(crate) fn programs(&self) -> (Program, JacobianAssembler) {
         if let Some(t) = self.template.lock().map(|mut t| t.take()).unwrap_or(None) {
             return t;
         }

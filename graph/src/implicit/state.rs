@@ -2,7 +2,7 @@
 //! Jacobian programs, the factorization of `∂R/∂y` (kept for the adjoint), and the warm start.
 
 use super::ImplicitDef;
-use super::assemble::ColoredJacobian;
+use super::assemble::JacobianAssembler;
 use crate::error::EvalError;
 use crate::linear::{Factorization, LinearError, SparsityPattern};
 use crate::nonlinear::{JacobianError, NonlinearSystem};
@@ -23,7 +23,7 @@ struct Block {
 pub(crate) struct ImplicitState {
     pub(crate) def: Arc<ImplicitDef>,
     residual: Program,
-    jacobian: ColoredJacobian,
+    jacobian: JacobianAssembler,
     factorization: Option<Box<dyn Factorization>>,
     blocks: Vec<Option<Block>>,
     values: Vec<f64>,
@@ -75,7 +75,7 @@ impl ImplicitState {
             self.jacobian.set_param(k, p)?;
         }
         self.residual.settings_mut().tight_solves = tight;
-        self.jacobian.settings_mut().tight_solves = tight;
+        self.jacobian.set_tight(tight);
         Ok(())
     }
 
@@ -84,8 +84,13 @@ impl ImplicitState {
         matches!(&self.factored_at, Some((fy, fp)) if bitwise_eq(fy, y) && bitwise_eq(fp, &self.params))
     }
 
+    fn assemble(&mut self, y: &[f64]) -> Result<(), EvalError> {
+        let def = &*self.def;
+        self.jacobian.assemble(&def.sub, (&def.states, &def.params, &def.residuals), y, &mut self.values)
+    }
+
     pub(crate) fn factor(&mut self, y: &[f64]) -> Result<(), JacobianError> {
-        self.jacobian.assemble(y, &mut self.values)?;
+        self.assemble(y)?;
         if self.factorization.is_none() {
             self.factorization = Some(self.def.options.linear.analyze(&self.jacobian.pattern)?);
         }
@@ -211,7 +216,7 @@ impl NonlinearSystem for System<'_> {
 
     fn factor_block(&mut self, b: usize, y: &[f64]) -> Result<(), JacobianError> {
         let st = &mut *self.st;
-        st.jacobian.assemble(y, &mut st.values)?;
+        st.assemble(y)?;
         st.solve_factorizations += 1;
         let ranges = st.block_ranges();
         let range = ranges[b].clone();

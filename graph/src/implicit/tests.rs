@@ -176,9 +176,34 @@ fn options(name: &str) -> ImplicitOptions {
     ImplicitOptions::new(name, Arc::new(TestNewton { max_iterations: 50 }), Arc::new(TestLu))
 }
 
-/// `y = x · x` elementwise (a local multiply op so the graph crate's tests need no ops crate).
+/// `y = a · b` elementwise (a local multiply op so the graph crate's tests need no ops crate);
+/// `Times` provides local Jacobian values, `TimesOpaque` does not (forcing colored assembly).
 #[derive(Debug, Clone)]
 struct Times;
+
+#[derive(Debug, Clone)]
+struct TimesOpaque;
+
+impl Op for TimesOpaque {
+    fn name(&self) -> &'static str {
+        "times_opaque"
+    }
+    fn infer(&self, inputs: &[Shape]) -> Result<Vec<Shape>, ShapeError> {
+        Times.infer(inputs)
+    }
+    fn evaluate(&self, x: &[ArrayRef<'_>], y: &mut [ArrayMut<'_>], ctx: &mut EvalCtx<'_>) -> Result<(), EvalError> {
+        Times.evaluate(x, y, ctx)
+    }
+    fn jvp(&self, g: &mut Graph, at: &Site, x_dot: &[Tangent]) -> Result<Vec<Tangent>, GraphError> {
+        Times.jvp(g, at, x_dot)
+    }
+    fn vjp(&self, g: &mut Graph, at: &Site, y_bar: &[Tangent], wanted: &[bool]) -> Result<Vec<Tangent>, GraphError> {
+        Times.vjp(g, at, y_bar, wanted)
+    }
+    fn dependence(&self, _: usize, _: usize, _: &[Shape]) -> Dependence {
+        Dependence::Diagonal
+    }
+}
 
 impl Op for Times {
     fn name(&self) -> &'static str {
@@ -207,6 +232,17 @@ impl Op for Times {
     }
     fn dependence(&self, _: usize, _: usize, _: &[Shape]) -> Dependence {
         Dependence::Diagonal
+    }
+    fn local_jacobian(
+        &self,
+        _: usize,
+        input: usize,
+        x: &[ArrayRef<'_>],
+        _: &[ArrayRef<'_>],
+        values: &mut [f64],
+    ) -> Option<Result<(), EvalError>> {
+        values.copy_from_slice(x[1 - input].data);
+        Some(Ok(()))
     }
 }
 
@@ -332,7 +368,7 @@ fn failures_are_typed_and_name_the_operation() {
         &[p],
         &[Array::scalar(0.5)],
         |s, y, q| {
-            let y2 = times(s, y[0], y[0]);
+            let y2 = s.apply1(TimesOpaque, &[y[0], y[0]])?;
             Ok(vec![add(s, y2, q[0])?])
         },
         ImplicitOptions::new("no_root", Arc::new(TestNewton { max_iterations: 5 }), Arc::new(TestLu)),
@@ -362,4 +398,40 @@ fn residual_must_not_capture_outer_inputs() {
     )
     .unwrap_err();
     assert!(e.to_string().contains("uses stray"), "{e}");
+}
+
+#[test]
+fn local_and_colored_assembly_agree() {
+    // The same coupled system, once with local Jacobians throughout and once with an op that
+    // provides none (colored forward runs).
+    let solve = |opaque: bool| {
+        let mut g = Graph::new();
+        let p = g.input_with("p", Array::vector(vec![2.0, 3.0, 1.5]));
+        let y = implicit(
+            &mut g,
+            &[p],
+            &[Array::vector(vec![1.0, 1.0, 1.0])],
+            |s, y, q| {
+                let yy = if opaque { s.apply1(TimesOpaque, &[y[0], y[0]])? } else { times(s, y[0], y[0]) };
+                let a = add(s, yy, y[0])?;
+                let m = s.apply1(Scale { factor: -1.0 }, &[q[0]])?;
+                Ok(vec![add(s, a, m)?])
+            },
+            options("local"),
+        )
+        .unwrap()[0];
+        let mut prog = Program::compile(&g, &[y]).unwrap();
+        prog.run().unwrap();
+        let colors = prog.counter("jacobian_colors");
+        let r = check_derivatives(&g, &[y], &[p], &[], &CheckOptions::rtol(1e-6)).unwrap();
+        assert!(r.passed, "{r}");
+        (prog.get(y).unwrap().to_vec(), colors)
+    };
+    let (a, colors_local) = solve(false);
+    let (b, colors_colored) = solve(true);
+    assert_eq!(colors_local, 0, "local accumulation needs no forward runs");
+    assert_eq!(colors_colored, 1, "a diagonal Jacobian needs one color");
+    for (x, y) in a.iter().zip(&b) {
+        assert!((x - y).abs() < 1e-13);
+    }
 }
