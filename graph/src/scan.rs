@@ -663,10 +663,10 @@ impl Sweep<'_, '_, '_> {
         self.st.reverse_steps += 1;
         let (nc, nx) = (def.carry_shapes.len(), def.x_shapes.len());
         let mut at = 0;
-        for k in 0..nc {
+        for (k, bar) in bars[..nc].iter().enumerate() {
             let n = def.carry_shapes[k].size();
-            match bars[k] {
-                Some(v) => self.carry_bar[at..at + n].copy_from_slice(rev.get(v)?),
+            match bar {
+                Some(v) => self.carry_bar[at..at + n].copy_from_slice(rev.get(*v)?),
                 None => self.carry_bar[at..at + n].fill(0.0),
             }
             at += n;

@@ -35,10 +35,13 @@ struct VarPlan {
     nnz: usize,
 }
 
+/// An operation on the path from the states to the residuals, with its inputs and outputs.
+type PathOp = (Arc<dyn crate::op::Op>, Vec<VarId>, Vec<VarId>);
+
 /// Forward accumulation of `∂R/∂y` from local Jacobians.
 pub(crate) struct LocalJacobian {
     program: Program,
-    ops: Vec<(Arc<dyn crate::op::Op>, Vec<VarId>, Vec<VarId>)>,
+    ops: Vec<PathOp>,
     blocks: Vec<LocalBlock>,
     plans: Vec<VarPlan>,
     local: Vec<f64>,
