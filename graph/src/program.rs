@@ -148,6 +148,7 @@ impl Program {
 
         let mut planner = Planner::default();
         let mut slots: IdVec<VarId, Option<Slot>> = IdVec::filled(g.n_vars(), None);
+        let mut freed: IdVec<VarId, bool> = IdVec::filled(g.n_vars(), false);
         let mut shapes = Vec::new();
         let new_slot = |planner: &mut Planner, shapes: &mut Vec<Shape>, v: VarId| {
             let shape = g.shape(v).clone();
@@ -174,7 +175,9 @@ impl Program {
                 outs.push(s);
             }
             for &v in in_ids.iter().chain(&out_ids) {
-                if let Some(s) = slots[v].filter(|_| !pinned[v] && last_use[v] == k) {
+                // `freed` guards against an operation reading one variable twice (x · x).
+                if let Some(s) = slots[v].filter(|_| !pinned[v] && !freed[v] && last_use[v] == k) {
+                    freed[v] = true;
                     planner.give_back(s.offset, s.len);
                 }
             }
@@ -263,6 +266,25 @@ impl Program {
     /// Length of the value arena in `f64`s (peak memory of values, constants included).
     pub fn arena_len(&self) -> usize {
         self.arena.len()
+    }
+
+    /// A listing of the steps with the arena offsets of their inputs and outputs (for
+    /// diagnosing a program: which phase, which buffer).
+    pub fn layout(&self) -> String {
+        let mut s = String::new();
+        for (k, step) in self.steps.iter().enumerate() {
+            let phase = if k < self.static_len {
+                "const"
+            } else if k < self.seeded_from {
+                "primal"
+            } else {
+                "seeded"
+            };
+            let ins: Vec<String> = step.ins.iter().map(|s| format!("@{}+{}", s.offset, s.len)).collect();
+            let outs: Vec<String> = step.outs.iter().map(|s| format!("@{}+{}", s.offset, s.len)).collect();
+            s.push_str(&format!("{k:>4} {phase:<6} {} ({}) -> {}\n", step.context, ins.join(", "), outs.join(", ")));
+        }
+        s
     }
 
     /// How many times the program has run.
@@ -505,4 +527,44 @@ fn recycle_muts<'a, 'b>(v: &'a mut Vec<ArrayMut<'static>>) -> &'a mut Vec<ArrayM
     debug_assert!(v.is_empty());
     // SAFETY: as in `recycle_refs`.
     unsafe { &mut *(v as *mut Vec<ArrayMut<'static>>).cast::<Vec<ArrayMut<'b>>>() }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::structural::{add, scale};
+
+    #[test]
+    fn a_variable_read_twice_is_freed_once() {
+        // t is read twice by one step; freeing its buffer twice would hand it to both v and w.
+        let mut g = Graph::new();
+        let x = g.input_with("x", Array::vector(vec![1.0, 2.0]));
+        let t = add(&mut g, x, x).unwrap();
+        let u = add(&mut g, t, t).unwrap();
+        let v = scale(&mut g, x, 3.0).unwrap();
+        let w = scale(&mut g, x, 5.0).unwrap();
+        let uv = add(&mut g, u, v).unwrap();
+        let out = add(&mut g, uv, w).unwrap();
+        let mut p = Program::compile(&g, &[out]).unwrap();
+        p.run().unwrap();
+        assert_eq!(p.get(out).unwrap(), &[12.0, 24.0]);
+    }
+
+    #[test]
+    fn outputs_only_run_what_they_need_and_constants_fold() {
+        let mut g = Graph::new();
+        let x = g.input_with("x", Array::scalar(2.0));
+        let c = g.scalar(3.0);
+        let c2 = add(&mut g, c, c).unwrap();
+        let y = add(&mut g, x, c2).unwrap();
+        let _unused = scale(&mut g, x, 7.0).unwrap();
+        let mut p = Program::compile(&g, &[y]).unwrap();
+        assert_eq!(p.n_steps(), 1, "the constant part is folded and the unused scale pruned");
+        p.run().unwrap();
+        assert_eq!(p.get(y).unwrap(), &[8.0]);
+        p.set(x, &[5.0]).unwrap();
+        p.run().unwrap();
+        assert_eq!(p.get(y).unwrap(), &[11.0]);
+        assert!(p.get(c2).is_err(), "intermediates are not readable");
+    }
 }
