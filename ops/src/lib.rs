@@ -4,12 +4,29 @@
 //!
 //! - `elementwise`: arithmetic with broadcasting, exp/log/trig/powers, smooth max/min.
 //! - `broadcast`: `broadcast_to` and its transpose `sum_to`.
+//! - `reduce`: sum, mean, product and Euclidean norm over axes; the linear recurrence (scan).
+//! - `layout`: reshape, axis permutation and transpose, expand_dims/squeeze/flatten.
+//! - `index`: strided slices, `pad` and `slice_update`, `gather`/`scatter_add` by index arrays.
+//! - `concat`: `concat`, `stack` and the multi-output `split`.
 #![warn(missing_docs)]
 
 mod broadcast;
+mod concat;
 mod elementwise;
+mod index;
 mod kernel;
+mod layout;
+mod reduce;
 
 pub use anguilla_graph::{scale, zeros};
 pub use broadcast::{BroadcastTo, SumTo, broadcast_pair, broadcast_to, sum_to};
+pub use concat::{Concat, Split, Stack, concat, split, stack};
 pub use elementwise::*;
+pub use index::{
+    AxisSlice, Gather, Indices, Pad, ScatterAdd, Slice, SliceUpdate, gather, pad, scatter_add, slice, slice_axes,
+    slice_update,
+};
+pub use layout::{Permute, Reshape, expand_dims, flatten, permute, reshape, squeeze, transpose};
+pub use reduce::{
+    LinearRecurrence, Mean, Norm, Prod, Sum, linear_recurrence, mean, mean_all, norm, prod, sum, sum_all,
+};
