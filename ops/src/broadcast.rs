@@ -1,18 +1,25 @@
 //! Broadcasting as its own operation (`broadcast_to`) and its transpose (`sum_to`), so no other
 //! rule ever has to reduce a cotangent back to a smaller shape.
 
-use crate::kernel::{strided_walk, strides};
+use crate::kernel::strided_walk;
 use anguilla_graph::{
     ArrayMut, ArrayRef, Dependence, EvalCtx, EvalError, Graph, GraphError, Op, Shape, ShapeError, Site, Tangent, VarId,
     arity, broadcast_shapes,
 };
 
 /// Strides for reading an array of shape `small` at every position of `big` (numpy alignment:
-/// trailing axes match, broadcast axes get stride 0).
-fn broadcast_strides(small: &[usize], big: &[usize]) -> Vec<usize> {
-    let s = strides(small);
+/// trailing axes match, broadcast axes get stride 0); the first `big.len()` entries are used.
+/// On the stack, so `evaluate` does not allocate.
+fn broadcast_strides(small: &[usize], big: &[usize]) -> [usize; 16] {
+    assert!(big.len() <= 16, "arrays of rank above 16 are not supported");
+    let mut st = [0; 16];
     let offset = big.len() - small.len();
-    (0..big.len()).map(|i| if i < offset || small[i - offset] == 1 { 0 } else { s[i - offset] }).collect()
+    let mut acc = 1;
+    for i in (0..small.len()).rev() {
+        st[i + offset] = if small[i] == 1 { 0 } else { acc };
+        acc *= small[i];
+    }
+    st
 }
 
 fn check_broadcastable(from: &Shape, to: &Shape) -> Result<(), ShapeError> {
@@ -29,7 +36,7 @@ fn gather_pattern(big: &[usize], small: &[usize], big_to_small: bool) -> Depende
     if big_to_small {
         // sum_to: row i of the small output collects every big element mapped to it.
         let mut rows: Vec<Vec<usize>> = vec![Vec::new(); n_small];
-        strided_walk(big, &st, |o, i| rows[i].push(o));
+        strided_walk(big, &st[..big.len()], |o, i| rows[i].push(o));
         let mut row_starts = Vec::with_capacity(n_small + 1);
         let mut cols = Vec::with_capacity(n_big);
         row_starts.push(0);
@@ -40,7 +47,7 @@ fn gather_pattern(big: &[usize], small: &[usize], big_to_small: bool) -> Depende
         Dependence::Pattern { row_starts, cols }
     } else {
         let mut cols = vec![0; n_big];
-        strided_walk(big, &st, |o, i| cols[o] = i);
+        strided_walk(big, &st[..big.len()], |o, i| cols[o] = i);
         Dependence::Pattern { row_starts: (0..=n_big).collect(), cols }
     }
 }
@@ -77,7 +84,7 @@ impl Op for BroadcastTo {
         } else {
             let st = broadcast_strides(x.shape, &self.shape);
             let (src, dst) = (x.data, &mut *y.data);
-            strided_walk(&self.shape, &st, |o, i| dst[o] = src[i]);
+            strided_walk(&self.shape, &st[..self.shape.len()], |o, i| dst[o] = src[i]);
         }
         Ok(())
     }
@@ -147,7 +154,7 @@ impl Op for SumTo {
             y.data.fill(0.0);
             let st = broadcast_strides(&self.shape, x.shape);
             let (src, dst) = (x.data, &mut *y.data);
-            strided_walk(x.shape, &st, |o, i| dst[i] += src[o]);
+            strided_walk(x.shape, &st[..x.shape.len()], |o, i| dst[i] += src[o]);
         }
         Ok(())
     }

@@ -4,6 +4,7 @@
 //! Every layout operation copies: variables are immutable arrays, not views. `transpose`,
 //! `expand_dims`, `squeeze` and `flatten` are builders that add a [`Permute`] or [`Reshape`].
 
+use crate::kernel::strides;
 use anguilla_graph::{
     ArrayMut, ArrayRef, Dependence, EvalCtx, EvalError, Graph, GraphError, Op, Shape, ShapeError, Site, Tangent, VarId,
     arity,
@@ -306,7 +307,7 @@ impl Op for Permute {
     fn dependence(&self, _: usize, _: usize, inputs: &[Shape]) -> Dependence {
         let x = &inputs[0];
         let rank = x.rank();
-        let in_st = row_major(x);
+        let in_st = strides(x);
         let out: Vec<usize> = self.axes.iter().map(|&a| x[a]).collect();
         let src: Vec<usize> = self.axes.iter().map(|&a| in_st[a]).collect();
         let mut cols = Vec::with_capacity(x.size());
