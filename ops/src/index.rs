@@ -367,6 +367,20 @@ pub fn pad(g: &mut Graph, v: VarId, shape: impl Into<Shape>, spans: &[AxisSlice]
 ///
 /// # Errors
 /// [`GraphError::Shape`] when the slice is invalid for `x` or `v` does not have its shape.
+///
+/// # Examples
+/// ```
+/// use anguilla_graph::{Array, Graph, Program};
+/// use anguilla_ops::{AxisSlice, slice_update};
+/// let mut g = Graph::new();
+/// let x = g.input_with("x", Array::vector(vec![1.0, 2.0, 3.0, 4.0]));
+/// let v = g.input_with("v", Array::vector(vec![-1.0, -3.0]));
+/// let y = slice_update(&mut g, x, v, &[AxisSlice::new(0, 0, 4, 2)])?; // x[0:4:2] = v
+/// let mut p = Program::compile(&g, &[y])?;
+/// p.run()?;
+/// assert_eq!(p.get(y)?, &[-1.0, 2.0, -3.0, 4.0]);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[track_caller]
 pub fn slice_update(g: &mut Graph, x: VarId, v: VarId, spans: &[AxisSlice]) -> Result<VarId, GraphError> {
     g.apply1(SliceUpdate { spans: spans.to_vec() }, &[x, v])
@@ -669,6 +683,22 @@ fn scatter_rows(u: &[f64], y: &mut [f64], idx: &[usize], outer: usize, n: usize,
 /// [`GraphError::Shape`] when `axis` is out of range, the index array is empty or its count
 /// does not match its shape, or an index is not below `x.shape[axis]` (the message names the
 /// index, its position and the bound).
+///
+/// # Examples
+/// ```
+/// use anguilla_graph::{Array, Graph, Program};
+/// use anguilla_ops::{Indices, gather};
+/// let mut g = Graph::new();
+/// // Three nodes in 2-d, one triangle: its corner coordinates have shape (1, 3, 2).
+/// let nodes = g.input_with("nodes", Array::new([3, 2], vec![0.0, 0.0, 1.0, 0.0, 1.0, 1.0]));
+/// let triangles = Indices::new([1, 3], vec![0, 2, 1]);
+/// let corners = gather(&mut g, nodes, 0, &triangles)?;
+/// assert_eq!(g.shape(corners).dims(), &[1, 3, 2]);
+/// let mut p = Program::compile(&g, &[corners])?;
+/// p.run()?;
+/// assert_eq!(p.get(corners)?, &[0.0, 0.0, 1.0, 1.0, 1.0, 0.0]);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[track_caller]
 pub fn gather(g: &mut Graph, x: VarId, axis: usize, indices: &Indices) -> Result<VarId, GraphError> {
     g.apply1(Gather { axis, indices: indices.clone() }, &[x])

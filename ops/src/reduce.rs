@@ -483,20 +483,18 @@ fn shift_along(g: &mut Graph, x: VarId, axis: usize, delay: bool) -> Result<VarI
 /// `p[k] = Π_{m≠k} x[m]` along `axis`, as prefix products times suffix products.
 fn prod_of_others(g: &mut Graph, x: VarId, axis: usize) -> Result<VarId, GraphError> {
     let shape = g.shape(x).clone();
-    let (outer, n, inner) = around_axis(&shape, axis);
+    let n = shape[axis];
     if n == 1 {
         return Ok(g.constant(Array::filled(shape, 1.0)));
     }
-    let unit_at = |g: &mut Graph, k: usize| {
-        let mut e = vec![0.0; shape.size()];
-        for o in 0..outer {
-            e[(o * n + k) * inner..(o * n + k + 1) * inner].fill(1.0);
-        }
-        g.constant(Array::new(shape.clone(), e))
-    };
+    // Ones at position k along the axis and zeros elsewhere (a small constant, padded).
+    let mut keep = shape.dims().to_vec();
+    keep[axis] = 1;
+    let one = g.constant(Array::filled(keep, 1.0));
+    let unit_at = |g: &mut Graph, k: usize| pad(g, one, shape.clone(), &[AxisSlice::range(axis, k, k + 1)]);
     // prefix[k] = x[k−1]·prefix[k−1], prefix[0] = 1; suffix[k] = x[k+1]·suffix[k+1], suffix[n−1] = 1.
-    let first = unit_at(g, 0);
-    let last = unit_at(g, n - 1);
+    let first = unit_at(g, 0)?;
+    let last = unit_at(g, n - 1)?;
     let a = shift_along(g, x, axis, true)?;
     let prefix = linear_recurrence(g, a, first, axis, false)?;
     let a = shift_along(g, x, axis, false)?;
@@ -538,6 +536,9 @@ impl Op for LinearRecurrence {
     fn evaluate(&self, x: &[ArrayRef<'_>], y: &mut [ArrayMut<'_>], _: &mut EvalCtx<'_>) -> Result<(), EvalError> {
         let (a, b, h) = (x[0].data, x[1].data, &mut *y[0].data);
         let (outer, n, inner) = around_axis(x[0].shape, self.axis);
+        if h.is_empty() {
+            return Ok(());
+        }
         for o in 0..outer {
             let base = o * n * inner;
             let line = &mut h[base..base + n * inner];
@@ -647,6 +648,21 @@ pub fn mean_all(g: &mut Graph, x: VarId) -> Result<VarId, GraphError> {
 ///
 /// # Errors
 /// [`GraphError::Shape`] for an axis out of range or repeated.
+///
+/// # Examples
+/// ```
+/// use anguilla_graph::{Array, Graph, Program, derivative};
+/// use anguilla_ops::prod;
+/// let mut g = Graph::new();
+/// let x = g.input_with("x", Array::vector(vec![2.0, 0.0, 3.0]));
+/// let y = prod(&mut g, x, &[0])?;
+/// let dy = derivative(&mut g, y, &[x])?[0];
+/// let mut p = Program::compile(&g, &[y, dy])?;
+/// p.run()?;
+/// assert_eq!(p.get(y)?, &[0.0]);
+/// assert_eq!(p.get(dy)?, &[0.0, 6.0, 0.0]); // no 0/0
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[track_caller]
 pub fn prod(g: &mut Graph, x: VarId, axes: &[usize]) -> Result<VarId, GraphError> {
     shape_of(g, x)?;
