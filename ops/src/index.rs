@@ -348,7 +348,7 @@ pub fn slice(
 /// Adds a slice along several axes at once (one [`AxisSlice`] per sliced axis).
 ///
 /// # Errors
-/// As [`slice`], and when an axis is sliced twice.
+/// As [`slice()`], and when an axis is sliced twice.
 #[track_caller]
 pub fn slice_axes(g: &mut Graph, x: VarId, spans: &[AxisSlice]) -> Result<VarId, GraphError> {
     g.apply1(Slice { spans: spans.to_vec() }, &[x])
