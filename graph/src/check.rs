@@ -216,12 +216,14 @@ pub fn check_derivatives(
         }
     }
     let mut entries = Vec::with_capacity(rows * cols);
+    let mut allowed_all = vec![0.0; rows * cols];
     let mut n_failed = 0;
     for (i, row_label) in row_labels.iter().enumerate() {
         for j in 0..cols {
             let k = i * cols + j;
             let fd = jd.data[k];
             let allowed = options.atol + options.rtol * (fd.abs() + 1e-6 * col_max[j]) + noise[k];
+            allowed_all[k] = allowed;
             let dev = (jf.data[k] - fd).abs().max((jr.data[k] - fd).abs());
             let violation = if dev == 0.0 {
                 0.0
@@ -258,8 +260,16 @@ pub fn check_derivatives(
     rev.apply(&ybar, &mut jty)?;
     let dot_forward: f64 = ybar.iter().zip(&jx).map(|(a, b)| a * b).sum();
     let dot_reverse: f64 = jty.iter().zip(&xdot).map(|(a, b)| a * b).sum();
+    // Relative agreement, plus what the entry tolerances already allow (a Jacobian that is
+    // zero in exact arithmetic may come out as round-off in one mode and 0 in the other).
     let scale = norm(&ybar) * norm(&jx) + norm(&jty) * norm(&xdot);
-    let dot_passed = (dot_forward - dot_reverse).abs() <= 1e-10 * scale || scale == 0.0;
+    let mut entry_floor = 0.0;
+    for (i, yb) in ybar.iter().enumerate() {
+        for (j, xd) in xdot.iter().enumerate() {
+            entry_floor += yb.abs() * allowed_all[i * cols + j] * xd.abs();
+        }
+    }
+    let dot_passed = (dot_forward - dot_reverse).abs() <= 1e-10 * scale + entry_floor || scale == 0.0;
 
     Ok(CheckReport {
         passed: n_failed == 0 && dot_passed,

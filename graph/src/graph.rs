@@ -125,7 +125,11 @@ impl Graph {
         v.index() < self.vars.len()
     }
 
-    pub(crate) fn check_var(&self, v: VarId) -> Result<(), GraphError> {
+    /// `Ok` when `v` belongs to this graph.
+    ///
+    /// # Errors
+    /// [`GraphError::UnknownVar`] otherwise.
+    pub fn check_var(&self, v: VarId) -> Result<(), GraphError> {
         if self.contains(v) { Ok(()) } else { Err(GraphError::UnknownVar(v)) }
     }
 

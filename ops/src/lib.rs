@@ -8,6 +8,7 @@
 //! - `layout`: reshape, axis permutation and transpose, expand_dims/squeeze/flatten.
 //! - `index`: strided slices, `pad` and `slice_update`, `gather`/`scatter_add` by index arrays.
 //! - `concat`: `concat`, `stack` and the multi-output `split`.
+//! - `model`: [`build`], [`Model`] and [`Var`]: operator overloading for model authors.
 #![warn(missing_docs)]
 
 mod broadcast;
@@ -16,6 +17,7 @@ mod elementwise;
 mod index;
 mod kernel;
 mod layout;
+mod model;
 mod reduce;
 
 pub use anguilla_graph::{scale, zeros};
@@ -27,6 +29,7 @@ pub use index::{
     slice_update,
 };
 pub use layout::{Permute, Reshape, expand_dims, flatten, permute, reshape, squeeze, transpose};
+pub use model::{Model, Var, build};
 pub use reduce::{
     LinearRecurrence, Mean, Norm, Prod, Sum, linear_recurrence, mean, mean_all, norm, prod, sum, sum_all,
 };

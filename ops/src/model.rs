@@ -138,7 +138,11 @@ impl<'m> Var<'m> {
 
     /// Applies a core builder to this variable and another.
     #[track_caller]
-    pub fn apply2(self, other: Var<'m>, f: impl FnOnce(&mut Graph, VarId, VarId) -> Result<VarId, GraphError>) -> Var<'m> {
+    pub fn apply2(
+        self,
+        other: Var<'m>,
+        f: impl FnOnce(&mut Graph, VarId, VarId) -> Result<VarId, GraphError>,
+    ) -> Var<'m> {
         let id = unwrap(f(&mut self.m.g.borrow_mut(), self.id, other.id));
         Var { id, m: self.m }
     }
