@@ -4,12 +4,15 @@
 //!
 //! - `elementwise`: arithmetic with broadcasting, exp/log/trig/powers, smooth max/min.
 //! - `broadcast`: `broadcast_to` and its transpose `sum_to`.
+//! - `expr`: text expressions (the `anguilla expr` grammar) parsed into graph nodes.
 #![warn(missing_docs)]
 
 mod broadcast;
 mod elementwise;
+mod expr;
 mod kernel;
 
 pub use anguilla_graph::{scale, zeros};
 pub use broadcast::{BroadcastTo, SumTo, broadcast_pair, broadcast_to, sum_to};
 pub use elementwise::*;
+pub use expr::{ExprError, ParsedExpression, is_variable_name, parse_expression};
