@@ -173,7 +173,7 @@ pub fn is_variable_name(text: &str) -> bool {
 /// program.run().unwrap();
 /// assert_eq!(program.get(parsed.value).unwrap(), [-8.0]);
 ///
-/// let err = parse_expression(&mut g, "x + * y", &mut |_, _| None).unwrap_err();
+/// let err = parse_expression(&mut g, "1 + * 2", &mut |_, _| None).unwrap_err();
 /// assert_eq!(err.to_string(), "column 5: expected an operand, found '*'");
 /// ```
 pub fn parse_expression(
