@@ -1,3 +1,15 @@
 //! The models of Anguilla, built on its graph: fixed benchmark workloads (`bench`), and later
 //! geometry, structure, fluid, the eel co-design and measured-data assimilation.
+//!
+//! - `bench`: the fixed workloads of BENCHMARKS.md, shared by `anguilla bench` and `benches/`.
+//! - `error`: [`ModelError`].
 #![warn(missing_docs)]
+
+mod bench;
+mod error;
+
+pub use bench::{
+    AllocationCounter, B0Graph, B0Options, B0Report, BenchOptions, BenchRecord, Benchmark, CountingAllocator,
+    NotAvailable, UnknownBenchmark, build_b0, run_b0, run_benchmark,
+};
+pub use error::ModelError;
