@@ -300,10 +300,9 @@ fn lex(text: &str) -> Result<Vec<Token>, ExprError> {
                 let text: String = chars[i..j].iter().collect();
                 // The lexer accepted only digits, one '.', and one exponent, which `f64`
                 // parsing always accepts (rounding correctly).
-                let value: f64 = text.parse().map_err(|_| ExprError {
-                    column,
-                    message: format!("the number {text} cannot be read"),
-                })?;
+                let value: f64 = text
+                    .parse()
+                    .map_err(|_| ExprError { column, message: format!("the number {text} cannot be read") })?;
                 if !value.is_finite() {
                     return Err(ExprError { column, message: format!("the number {text} is too large for an f64") });
                 }
@@ -750,7 +749,8 @@ mod tests {
         assert_eq!(failing_column(&g, &p, &[p.value]), 7);
 
         let mut g = Graph::new();
-        let p = parse_expression(&mut g, "2 * abs(x)", &mut |g, _| Some(g.input_with("x", Array::scalar(0.0)))).unwrap();
+        let p =
+            parse_expression(&mut g, "2 * abs(x)", &mut |g, _| Some(g.input_with("x", Array::scalar(0.0)))).unwrap();
         let x = g.find("x").unwrap();
         let d = derivative(&mut g, p.value, &[x]).unwrap();
         assert_eq!(failing_column(&g, &p, &[p.value, d[0]]), 5);

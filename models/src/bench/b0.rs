@@ -116,7 +116,10 @@ pub fn run_b0(options: &B0Options, allocations: AllocationCounter) -> Result<B0R
     if options.batches == 0 || options.runs == 0 {
         return Err(ModelError::InvalidOption {
             option: "b0".into(),
-            message: format!("needs at least one run and one batch, got {} runs in {} batches", options.runs, options.batches),
+            message: format!(
+                "needs at least one run and one batch, got {} runs in {} batches",
+                options.runs, options.batches
+            ),
         });
     }
     let b = build_b0(options.nodes, options.elements)?;

@@ -126,10 +126,13 @@ pub fn run_benchmark(
         Benchmark::B0 => {
             let mut b0 = B0Options::default();
             if let Some(size) = &options.size {
-                b0.elements = size.parse().ok().filter(|&n: &usize| n > 0).ok_or_else(|| ModelError::InvalidOption {
-                    option: "--size".into(),
-                    message: format!("B0 takes the number of elements per value (a positive integer), got '{size}'"),
-                })?;
+                b0.elements =
+                    size.parse().ok().filter(|&n: &usize| n > 0).ok_or_else(|| ModelError::InvalidOption {
+                        option: "--size".into(),
+                        message: format!(
+                            "B0 takes the number of elements per value (a positive integer), got '{size}'"
+                        ),
+                    })?;
             }
             emit(&BenchRecord::B0(run_b0(&b0, options.allocations)?));
             return Ok(());
@@ -164,10 +167,7 @@ mod tests {
         let mut records = Vec::new();
         run_benchmark(Benchmark::B5, &options, &mut |r| records.push(r.clone())).unwrap();
         let line = serde_json::to_string(&records[0]).unwrap();
-        assert_eq!(
-            line,
-            r#"{"bench":"B5","status":"not_available","reason":"the fluid model does not exist yet"}"#
-        );
+        assert_eq!(line, r#"{"bench":"B5","status":"not_available","reason":"the fluid model does not exist yet"}"#);
     }
 
     #[test]

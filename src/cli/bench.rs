@@ -1,0 +1,62 @@
+//! `anguilla bench`: runs the fixed benchmark workloads of BENCHMARKS.md and prints one JSON
+//! object per line.
+
+use super::{CliError, print_line};
+use anguilla::models::{BenchOptions, Benchmark, run_benchmark};
+use clap::Args;
+
+/// Arguments of `anguilla bench`.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// B0 … B6 (any case), or all. A benchmark whose workload does not exist yet prints
+    /// {"bench", "status": "not_available", "reason"}; all runs every one in order.
+    #[arg(value_name = "NAME", value_parser = parse_selection)]
+    pub name: Selection,
+    /// Workload size, read by each benchmark in its own way (B0: elements per value, default 1
+    /// = scalars).
+    #[arg(long)]
+    pub size: Option<String>,
+}
+
+/// Which benchmarks to run.
+#[derive(Clone, Debug)]
+pub enum Selection {
+    /// One benchmark.
+    One(Benchmark),
+    /// Every benchmark, in order.
+    All,
+}
+
+fn parse_selection(text: &str) -> Result<Selection, String> {
+    if text.eq_ignore_ascii_case("all") {
+        return Ok(Selection::All);
+    }
+    text.parse().map(Selection::One).map_err(|_: anguilla::models::UnknownBenchmark| {
+        format!("unknown benchmark '{text}' (expected B0 … B6 or all)")
+    })
+}
+
+/// Runs the selected benchmarks, printing each record as it is produced.
+///
+/// # Errors
+/// Exit code 1 when a workload fails or `--size` does not fit it.
+pub fn run(args: BenchArgs) -> Result<(), CliError> {
+    let selected = match args.name {
+        Selection::One(b) => vec![b],
+        Selection::All => Benchmark::ALL.to_vec(),
+    };
+    let options = BenchOptions { size: args.size, allocations: crate::allocations };
+    for bench in selected {
+        let mut printed = Ok(());
+        run_benchmark(bench, &options, &mut |record| {
+            if printed.is_ok() {
+                printed = serde_json::to_string(record)
+                    .map_err(|e| CliError::error(format!("{bench}: cannot write the JSON: {e}")))
+                    .and_then(|line| print_line(&line));
+            }
+        })
+        .map_err(|e| CliError::error(format!("{bench}: {e}")))?;
+        printed?;
+    }
+    Ok(())
+}

@@ -1,0 +1,87 @@
+//! The subcommands of `anguilla` (CLI.md), one file each with its clap `Args` and a
+//! `run(args) -> Result<(), CliError>`, and the error type that carries the exit code.
+//!
+//! To add a command: a file with `FooArgs` and `run`, a variant of [`Command`], and its arm in
+//! [`run`]. Commands print results to stdout with [`print_line`] and return errors as
+//! [`CliError`]; `main` prints the message as one line on stderr and exits with its code.
+
+mod bench;
+mod expr;
+
+use clap::{Parser, Subcommand};
+use std::fmt;
+use std::io::Write;
+
+/// Exit code: the command failed (bad input, failed model).
+pub const EXIT_ERROR: u8 = 1;
+/// Exit code: `optimize` stopped without converging (its summary is still written).
+#[allow(dead_code, reason = "reserved by CLI.md for the optimize command")]
+pub const EXIT_NOT_CONVERGED: u8 = 3;
+
+/// Computational-graph framework for multidisciplinary design optimization, and the soft
+/// eel-robot co-design built on it.
+///
+/// Results go to stdout (JSON where stated), messages to stderr. Exit codes: 0 done, 1 error,
+/// 2 usage, 3 an optimization that did not converge.
+#[derive(Debug, Parser)]
+#[command(name = "anguilla", version)]
+pub struct Cli {
+    /// The job to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// One subcommand per job.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Evaluate an expression at a point, with its gradient and optionally its Hessian (JSON).
+    Expr(expr::ExprArgs),
+    /// Run a fixed benchmark workload of BENCHMARKS.md (one JSON object per line).
+    Bench(bench::BenchArgs),
+}
+
+/// Runs the chosen subcommand.
+///
+/// # Errors
+/// The subcommand's error, with its exit code.
+pub fn run(cli: Cli) -> Result<(), CliError> {
+    match cli.command {
+        Command::Expr(args) => expr::run(args),
+        Command::Bench(args) => bench::run(args),
+    }
+}
+
+/// A failed command: the exit code and the message `main` prints as one line on stderr.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct CliError {
+    /// The process exit code ([`EXIT_ERROR`] or [`EXIT_NOT_CONVERGED`]; usage errors are clap's).
+    pub code: u8,
+    /// What went wrong, naming the file and line, the column, the operation or the parameter.
+    pub message: String,
+}
+
+impl CliError {
+    /// An error with exit code 1.
+    pub fn error(message: impl Into<String>) -> Self {
+        CliError { code: EXIT_ERROR, message: message.into() }
+    }
+}
+
+impl fmt::Display for CliError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.message)
+    }
+}
+
+impl std::error::Error for CliError {}
+
+/// Writes one line to stdout and flushes it (so lines appear as they are produced).
+///
+/// # Errors
+/// When stdout cannot be written (a closed pipe), as an error rather than a panic.
+pub fn print_line(line: &str) -> Result<(), CliError> {
+    let mut out = std::io::stdout().lock();
+    writeln!(out, "{line}")
+        .and_then(|()| out.flush())
+        .map_err(|e| CliError::error(format!("cannot write to stdout: {e}")))
+}
