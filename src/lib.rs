@@ -11,3 +11,8 @@ pub use anguilla_graph as graph;
 pub use anguilla_models as models;
 pub use anguilla_ops as ops;
 pub use anguilla_solvers as solvers;
+
+/// The README's Rust example, compiled and run by `cargo test`.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeExample;
