@@ -9,11 +9,13 @@
 //! - `index`: strided slices, `pad` and `slice_update`, `gather`/`scatter_add` by index arrays.
 //! - `concat`: `concat`, `stack` and the multi-output `split`.
 //! - `model`: [`build`], [`Model`] and [`Var`]: operator overloading for model authors.
+//! - `expr`: text expressions (the `anguilla expr` grammar) parsed into graph nodes.
 #![warn(missing_docs)]
 
 mod broadcast;
 mod concat;
 mod elementwise;
+mod expr;
 mod index;
 mod kernel;
 mod layout;
@@ -24,6 +26,7 @@ pub use anguilla_graph::{scale, zeros};
 pub use broadcast::{BroadcastTo, SumTo, broadcast_pair, broadcast_to, sum_to};
 pub use concat::{Concat, Split, Stack, concat, split, stack};
 pub use elementwise::*;
+pub use expr::{ExprError, ParsedExpression, is_variable_name, parse_expression};
 pub use index::{
     AxisSlice, Gather, Indices, Pad, ScatterAdd, Slice, SliceUpdate, gather, pad, scatter_add, slice, slice_axes,
     slice_update,
