@@ -36,10 +36,10 @@ impl std::fmt::Debug for Var<'_> {
 /// let mut g = Graph::new();
 /// let (x, f) = anguilla_ops::build(&mut g, |m| {
 ///     let x = m.input_with("x", Array::vector(vec![1.0, 2.0]));
-///     let f = (x * x + 1.0).log() * 0.5;
+///     let f = ((x * x + 1.0).log() * 0.5).sum();
 ///     (x.id(), f.id())
 /// });
-/// let dfdx = derivative(&mut g, anguilla_ops::sum_all(&mut g, f).unwrap(), &[x]).unwrap();
+/// let dfdx = derivative(&mut g, f, &[x]).unwrap();
 /// let mut p = Program::compile(&g, &dfdx).unwrap();
 /// p.run().unwrap();
 /// assert!((p.get(dfdx[0]).unwrap()[1] - 2.0 / 5.0).abs() < 1e-15);
