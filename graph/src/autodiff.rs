@@ -76,7 +76,8 @@ pub fn vjp_blocked(
                 continue;
             }
             check_rule_shape(g, op, i, t)?;
-            cot[i] = add_tangents(g, cot[i], Some(t))?;
+            let sum = g.with_origin(op, |g| add_tangents(g, cot[i], Some(t)))?;
+            cot[i] = sum;
         }
     }
     Ok(wrt.iter().map(|&w| cot[w]).collect())
