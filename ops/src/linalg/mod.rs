@@ -3,10 +3,13 @@
 //!
 //! - `einsum`: [`Einsum`], one- and two-operand Einstein summation with einsum rules.
 //! - `products`: `matmul`, `mat_vec`, `dot`, `outer` as einsum builders.
+//! - `small`: batched 3×3 `det3`, `cofactor3`, `inv3` and `cross`.
 
 mod einsum;
 mod einsum_kernel;
 mod products;
+mod small;
 
 pub use einsum::{Einsum, einsum};
 pub use products::{dot, mat_vec, matmul, outer};
+pub use small::{Cofactor3, CofactorPair, Cross, Det3, Inv3, cofactor_pair, cofactor3, cross, det3, inv3};

@@ -9,7 +9,7 @@ use anguilla_graph::{Graph, GraphError, Shape, VarId};
 
 const BATCH_LABELS: &[u8] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZ";
 
-fn batch_labels(g: &Graph, op: &'static str, rank: usize) -> Result<String, GraphError> {
+pub(crate) fn batch_labels(g: &Graph, op: &'static str, rank: usize) -> Result<String, GraphError> {
     if rank > BATCH_LABELS.len() {
         return Err(g.shape_error(op, format!("at most {} batch axes are supported, found {rank}", BATCH_LABELS.len())));
     }
