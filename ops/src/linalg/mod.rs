@@ -3,6 +3,7 @@
 //!
 //! - `einsum`: [`Einsum`], one- and two-operand Einstein summation with einsum rules.
 //! - `products`: `matmul`, `mat_vec`, `dot`, `outer` as einsum builders.
+//! - `sparse`: [`SparseMatrix`] (constant, from triplets) and `sparse_mat_vec`.
 //! - `solve`: [`LinearSolve`], dense `solve` and `solve_transposed` by LU.
 //! - `small`: batched 3×3 `det3`, `cofactor3`, `inv3` and `cross`.
 
@@ -11,8 +12,10 @@ mod einsum_kernel;
 mod products;
 mod small;
 mod solve;
+mod sparse;
 
 pub use einsum::{Einsum, einsum};
 pub use products::{dot, mat_vec, matmul, outer};
 pub use small::{Cofactor3, CofactorPair, Cross, Det3, Inv3, cofactor_pair, cofactor3, cross, det3, inv3};
 pub use solve::{LinearSolve, solve, solve_transposed};
+pub use sparse::{SparseMatVec, SparseMatrix, sparse_mat_vec};
