@@ -105,9 +105,8 @@ impl Einsum {
         shapes: &[Shape],
         extra: &[(u8, usize)],
     ) -> Result<Einsum, ShapeError> {
-        let sizes = label_sizes(&operands, &output, shapes, extra).map_err(|e| {
-            ShapeError::new(format!("spec {:?}: {e}", spec_string(&operands, &output)))
-        })?;
+        let sizes = label_sizes(&operands, &output, shapes, extra)
+            .map_err(|e| ShapeError::new(format!("spec {:?}: {e}", spec_string(&operands, &output))))?;
         let size = |l: u8| sizes.iter().find(|p| p.0 == l).map_or(0, |p| p.1);
         let plan = Arc::new(Plan::new(&operands, &output, size));
         Ok(Einsum { operands, output, sizes, plan })
@@ -134,7 +133,13 @@ impl Einsum {
     }
 
     /// Builds `einsum(operands -> output)` on `inputs` in `g`, with the label sizes of `self`.
-    fn build(&self, g: &mut Graph, operands: Vec<Vec<u8>>, output: Vec<u8>, inputs: &[VarId]) -> Result<VarId, GraphError> {
+    fn build(
+        &self,
+        g: &mut Graph,
+        operands: Vec<Vec<u8>>,
+        output: Vec<u8>,
+        inputs: &[VarId],
+    ) -> Result<VarId, GraphError> {
         let shapes: Vec<Shape> = inputs.iter().map(|&v| g.shape(v).clone()).collect();
         let extra: Vec<(u8, usize)> =
             output.iter().filter(|l| !operands.iter().any(|o| o.contains(l))).map(|&l| (l, self.size(l))).collect();
@@ -391,7 +396,7 @@ mod tests {
         let b = Array::new([2, 2], vec![5.0, 6.0, 7.0, 8.0]);
         let e = Einsum::new("ij,jk->ik", &[a.shape.clone(), b.shape.clone()]).unwrap();
         assert_eq!(run(&e, &[a.clone(), b]), vec![19.0, 22.0, 43.0, 50.0]);
-        let t = Einsum::new("ii->", &[a.shape.clone()]).unwrap();
+        let t = Einsum::new("ii->", std::slice::from_ref(&a.shape)).unwrap();
         assert_eq!(run(&t, &[a]), vec![5.0]);
     }
 
@@ -419,8 +424,9 @@ mod tests {
         let y = run(&d, std::slice::from_ref(&x));
         assert_eq!(y, vec![x.data[0], 0.0, 0.0, 0.0, x.data[1], 0.0, 0.0, 0.0, x.data[2]]);
         check_op(d, &[x], Tol::default()).unwrap();
-        let b = Einsum::with_parts(vec![b"e".to_vec(), b"eij".to_vec()], b"eij".to_vec(), &[s(&[2]), s(&[2, 3, 3])], &[])
-            .unwrap();
+        let b =
+            Einsum::with_parts(vec![b"e".to_vec(), b"eij".to_vec()], b"eij".to_vec(), &[s(&[2]), s(&[2, 3, 3])], &[])
+                .unwrap();
         check_op(b, &[arr(&[2], 3), arr(&[2, 3, 3], 4)], Tol::default()).unwrap();
     }
 

@@ -31,6 +31,9 @@ struct Axis {
     c: usize,
 }
 
+/// Reads one array's stride off an axis.
+type StrideFn = fn(&Axis) -> usize;
+
 /// An odometer over axes (outermost first) reading up to three arrays with their own strides.
 #[derive(Clone, Debug, Default)]
 struct Walk {
@@ -68,7 +71,7 @@ impl Walk {
     }
 
     /// Calls `f(offset_a, offset_b, offset_c)` for every position, last axis fastest.
-    #[inline]
+    #[inline(always)]
     fn run(&self, mut f: impl FnMut(usize, usize, usize)) {
         let rank = self.dims.len();
         if rank == 0 {
@@ -150,7 +153,7 @@ enum Layout {
     /// The per-batch block is the packed matrix, column-major.
     ColMajor,
     /// Copied into (or, for the output, out of) packed row-major scratch through this walk.
-    Packed(Walk),
+    Packed(Box<Walk>),
 }
 
 fn layout(rows: &[Axis], cols: &[Axis], stride: impl Fn(&Axis) -> usize + Copy) -> Layout {
@@ -165,7 +168,7 @@ fn layout(rows: &[Axis], cols: &[Axis], stride: impl Fn(&Axis) -> usize + Copy) 
         w.a = row_major.iter().map(stride).collect();
         w.b = vec![0; row_major.len()];
         w.c = vec![0; row_major.len()];
-        Layout::Packed(w)
+        Layout::Packed(Box::new(w))
     }
 }
 
@@ -252,7 +255,7 @@ impl Plan {
         // Labels of one input only are summed like contracted ones (the other reads stride 0).
         let mut k_axes = pick(&|l| !in_c(l));
         for group in [&mut batch, &mut m_axes, &mut n_axes] {
-            group.sort_by(|x, y| y.c.cmp(&x.c));
+            group.sort_by_key(|x| std::cmp::Reverse(x.c));
         }
         k_axes.sort_by(|x, y| y.b.cmp(&x.b).then(y.a.cmp(&x.a)));
         let prod = |g: &[Axis]| g.iter().map(|x| x.size).product::<usize>();
@@ -266,7 +269,11 @@ impl Plan {
             let packed = |l: &Layout, len: usize| if matches!(l, Layout::Packed(_)) { len } else { 0 };
             let scratch = packed(&a, m * k) + packed(&b, k * n) + packed(&c, m * n);
             let path = Path::Large { a, b, c };
-            return Plan { kind: Kind::Binary(Box::new(Binary { swap: false, batch, m, n, k, path })), zero_out, scratch };
+            return Plan {
+                kind: Kind::Binary(Box::new(Binary { swap: false, batch, m, n, k, path })),
+                zero_out,
+                scratch,
+            };
         }
 
         // Small products: choose the loop order (and which input is the left one) that copies
@@ -274,8 +281,7 @@ impl Plan {
         let mut best: Option<(f64, bool, bool)> = None;
         for swap in [false, true] {
             let (ma, na) = if swap { (&n_axes, &m_axes) } else { (&m_axes, &n_axes) };
-            let (sl, sr): (fn(&Axis) -> usize, fn(&Axis) -> usize) =
-                if swap { (|x| x.b, |x| x.a) } else { (|x| x.a, |x| x.b) };
+            let (sl, sr): (StrideFn, StrideFn) = if swap { (|x| x.b, |x| x.a) } else { (|x| x.a, |x| x.b) };
             let (mm, nn) = if swap { (n, m) } else { (m, n) };
             let sc = |x: &Axis| x.c;
             let out: Vec<Axis> = ma.iter().chain(na.iter()).copied().collect();
@@ -284,7 +290,10 @@ impl Plan {
                 let (left, right): (Vec<Axis>, Vec<Axis>) = if dot {
                     (ma.iter().chain(&k_axes).copied().collect(), na.iter().chain(&k_axes).copied().collect())
                 } else {
-                    (k_axes.iter().chain(ma.iter()).copied().collect(), k_axes.iter().chain(na.iter()).copied().collect())
+                    (
+                        k_axes.iter().chain(ma.iter()).copied().collect(),
+                        k_axes.iter().chain(na.iter()).copied().collect(),
+                    )
                 };
                 let a_cost = if is_row_major(&left, sl) { 0 } else { mm * k };
                 let b_cost = if is_row_major(&right, sr) { 0 } else { k * nn };
@@ -298,8 +307,7 @@ impl Plan {
         let (_, swap, dot) = best.expect("two candidates were scored");
         let (ma, na) = if swap { (n_axes, m_axes) } else { (m_axes, n_axes) };
         let (mm, nn) = if swap { (n, m) } else { (m, n) };
-        let (sl, sr): (fn(&Axis) -> usize, fn(&Axis) -> usize) =
-            if swap { (|x| x.b, |x| x.a) } else { (|x| x.a, |x| x.b) };
+        let (sl, sr): (StrideFn, StrideFn) = if swap { (|x| x.b, |x| x.a) } else { (|x| x.a, |x| x.b) };
         let (left, right): (Vec<Axis>, Vec<Axis>) = if dot {
             (ma.iter().chain(&k_axes).copied().collect(), na.iter().chain(&k_axes).copied().collect())
         } else {
@@ -307,7 +315,8 @@ impl Plan {
         };
         let out: Vec<Axis> = ma.iter().chain(&na).copied().collect();
         let (a, b, c) = (table(&left, sl), table(&right, sr), table(&out, |x| x.c));
-        let scratch = a.as_ref().map_or(0, |_| mm * k) + b.as_ref().map_or(0, |_| k * nn) + c.as_ref().map_or(0, |_| mm * nn);
+        let scratch =
+            a.as_ref().map_or(0, |_| mm * k) + b.as_ref().map_or(0, |_| k * nn) + c.as_ref().map_or(0, |_| mm * nn);
         let mut batch = batch;
         if swap {
             std::mem::swap(&mut batch.a, &mut batch.b);
@@ -335,23 +344,35 @@ impl Plan {
             Kind::Binary(p) => {
                 let (a, b) = if p.swap { (b, a) } else { (a, b) };
                 match &p.path {
-                    Path::Small { dot, a: ta, b: tb, c: tc } => p.batch.run(|ba, bb, bc| {
-                        small_product(p, *dot, (a, ba, ta), (b, bb, tb), (c, bc, tc), scratch)
-                    }),
-                    Path::Large { a: la, b: lb, c: lc } => p.batch.run(|ba, bb, bc| {
-                        large_product(p, (a, ba, la), (b, bb, lb), (c, bc, lc), scratch)
-                    }),
+                    Path::Small { dot, a: ta, b: tb, c: tc } => run_small(p, *dot, (a, ta), (b, tb), (c, tc), scratch),
+                    Path::Large { a: la, b: lb, c: lc } => {
+                        p.batch.run(|ba, bb, bc| large_product(p, (a, ba, la), (b, bb, lb), (c, bc, lc), scratch))
+                    }
                 }
             }
         }
     }
 }
 
+type Operand<'a, 't> = (&'a [f64], &'t Option<Vec<usize>>);
+
+/// All batches of a small product.
+fn run_small(
+    p: &Binary,
+    dot: bool,
+    (a, ta): Operand<'_, '_>,
+    (b, tb): Operand<'_, '_>,
+    (c, tc): (&mut [f64], &Option<Vec<usize>>),
+    scratch: &mut [f64],
+) {
+    p.batch.run(|ba, bb, bc| small_product(p, dot, (a, ba, ta), (b, bb, tb), (c, bc, tc), scratch))
+}
+
 type Gather<'a, 't> = (&'a [f64], usize, &'t Option<Vec<usize>>);
 
 /// Copies the block at `base` into `buf` through the table, or borrows it when it is already
 /// packed.
-#[inline]
+#[inline(always)]
 fn gathered<'a>(src: &'a [f64], base: usize, table: &Option<Vec<usize>>, len: usize, buf: &'a mut [f64]) -> &'a [f64] {
     match table {
         None => &src[base..base + len],
@@ -365,7 +386,7 @@ fn gathered<'a>(src: &'a [f64], base: usize, table: &Option<Vec<usize>>, len: us
     }
 }
 
-#[inline]
+#[inline(always)]
 fn small_product(
     p: &Binary,
     dot: bool,
@@ -390,12 +411,27 @@ fn small_product(
             }
         }
     } else {
-        cp.fill(0.0);
-        for (acol, brow) in ap.chunks_exact(m).zip(bp.chunks_exact(n)) {
-            for (&av, crow) in acol.iter().zip(cp.chunks_exact_mut(n)) {
-                for (cv, &bv) in crow.iter_mut().zip(brow) {
-                    *cv += av * bv;
+        // Each output row accumulates over k in registers, eight columns at a time.
+        for (mi, crow) in cp.chunks_exact_mut(n).enumerate() {
+            let mut n0 = 0;
+            while n0 + 8 <= n {
+                let mut acc = [0.0f64; 8];
+                for kk in 0..k {
+                    let av = ap[kk * m + mi];
+                    let b = &bp[kk * n + n0..kk * n + n0 + 8];
+                    for t in 0..8 {
+                        acc[t] += av * b[t];
+                    }
                 }
+                crow[n0..n0 + 8].copy_from_slice(&acc);
+                n0 += 8;
+            }
+            for (nn, cv) in crow.iter_mut().enumerate().skip(n0) {
+                let mut acc = 0.0;
+                for kk in 0..k {
+                    acc += ap[kk * m + mi] * bp[kk * n + nn];
+                }
+                *cv = acc;
             }
         }
     }
@@ -408,7 +444,7 @@ fn small_product(
 }
 
 /// `Σ x[i]·y[i]` with four partial sums (fixed order, so results are reproducible).
-#[inline]
+#[inline(always)]
 fn dot_product(x: &[f64], y: &[f64]) -> f64 {
     let mut s = [0.0f64; 4];
     let (xc, yc) = (x.chunks_exact(4), y.chunks_exact(4));

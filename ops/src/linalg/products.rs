@@ -68,7 +68,9 @@ pub fn mat_vec(g: &mut Graph, a: VarId, x: VarId) -> Result<VarId, GraphError> {
     if sa.rank() < 2 || sx.rank() + 1 != sa.rank() || sa[..sa.rank() - 2] != sx[..sx.rank() - 1] {
         return Err(g.shape_error(
             "mat_vec",
-            format!("expected a of shape (…, m, n) and x of shape (…, n) with equal leading axes: a is {sa}, x is {sx}"),
+            format!(
+                "expected a of shape (…, m, n) and x of shape (…, n) with equal leading axes: a is {sa}, x is {sx}"
+            ),
         ));
     }
     if sa[sa.rank() - 1] != sx[sx.rank() - 1] {

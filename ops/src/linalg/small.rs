@@ -234,9 +234,10 @@ impl Op for Inv3 {
         for (k, (o, m)) in y[0].data.chunks_exact_mut(9).zip(x[0].data.chunks_exact(9)).enumerate() {
             cofactor(m, &mut c);
             let d = m[0] * c[0] + m[1] * c[1] + m[2] * c[2];
-            let row = |i: usize| (m[3 * i] * m[3 * i] + m[3 * i + 1] * m[3 * i + 1] + m[3 * i + 2] * m[3 * i + 2]).sqrt();
+            let row =
+                |i: usize| (m[3 * i] * m[3 * i] + m[3 * i + 1] * m[3 * i + 1] + m[3 * i + 2] * m[3 * i + 2]).sqrt();
             let bound = row(0) * row(1) * row(2);
-            if !(d.abs() > 16.0 * f64::EPSILON * bound) || !d.is_finite() {
+            if !d.is_finite() || d.abs() <= 16.0 * f64::EPSILON * bound {
                 return Err(EvalError::domain(format!(
                     "matrix {k} of {n} in F {} is singular to working precision: det = {d:e}, row-norm product = {bound:e}",
                     Shape::from(x[0].shape)
@@ -381,7 +382,8 @@ mod tests {
 
     fn eval1(op: impl Op, inputs: &[Array]) -> Result<Array, EvalError> {
         let mut g = Graph::new();
-        let xs: Vec<VarId> = inputs.iter().enumerate().map(|(k, a)| g.input_with(&format!("x{k}"), a.clone())).collect();
+        let xs: Vec<VarId> =
+            inputs.iter().enumerate().map(|(k, a)| g.input_with(&format!("x{k}"), a.clone())).collect();
         let y = g.apply1(op, &xs).unwrap();
         let mut p = Program::compile(&g, &[y]).unwrap();
         p.run()?;

@@ -250,7 +250,10 @@ mod tests {
     fn singular_and_misshapen_systems_are_errors() {
         let a = Array::new([3, 3], vec![1.0, 2.0, 3.0, 2.0, 4.0, 6.0, 0.0, 1.0, 1.0]);
         let e = run(a, Array::vector(vec![1.0, 2.0, 3.0]), false).unwrap_err().to_string();
-        assert!(e.starts_with("solve (op0, built at") && e.contains("A (3, 3) is singular to working precision"), "{e}");
+        assert!(
+            e.starts_with("solve (op0, built at") && e.contains("A (3, 3) is singular to working precision"),
+            "{e}"
+        );
         let z = run(Array::zeros([2, 2]), Array::vector(vec![1.0, 2.0]), true).unwrap_err().to_string();
         assert!(z.contains("singular"), "{z}");
         let nan = run(Array::new([1, 1], vec![f64::NAN]), Array::vector(vec![1.0]), false).unwrap_err().to_string();

@@ -21,7 +21,7 @@ struct Csr {
 impl Csr {
     /// From triplets already checked to be in range; duplicates are summed.
     fn from_sorted(nrows: usize, ncols: usize, mut t: Vec<(usize, usize, f64)>) -> Csr {
-        t.sort_by(|a, b| (a.0, a.1).cmp(&(b.0, b.1)));
+        t.sort_by_key(|e| (e.0, e.1));
         let mut row_starts = vec![0; nrows + 1];
         let mut cols: Vec<usize> = Vec::with_capacity(t.len());
         let mut values: Vec<f64> = Vec::with_capacity(t.len());
@@ -168,7 +168,9 @@ impl Op for SparseMatVec {
         let [x] = arity::<1>(self, inputs)?;
         let (m, n) = (self.matrix.nrows(), self.matrix.ncols());
         if x.rank() == 0 || x.rank() > 2 || x[0] != n {
-            return Err(ShapeError::new(format!("S is ({m}, {n}) but x is {x}: expected x of shape ({n},) or ({n}, k)")));
+            return Err(ShapeError::new(format!(
+                "S is ({m}, {n}) but x is {x}: expected x of shape ({n},) or ({n}, k)"
+            )));
         }
         let mut out = x.dims().to_vec();
         out[0] = m;
@@ -279,8 +281,10 @@ mod tests {
     fn sparse_mat_vec_passes_check_op() {
         let s = example();
         check_op(SparseMatVec { matrix: s.clone() }, &[Array::vector(random_values(5, 1))], Tol::default()).unwrap();
-        check_op(SparseMatVec { matrix: s.clone() }, &[Array::new([5, 3], random_values(15, 2))], Tol::default()).unwrap();
-        check_op(SparseMatVec { matrix: s.transpose() }, &[Array::new([4, 2], random_values(8, 3))], Tol::default()).unwrap();
+        check_op(SparseMatVec { matrix: s.clone() }, &[Array::new([5, 3], random_values(15, 2))], Tol::default())
+            .unwrap();
+        check_op(SparseMatVec { matrix: s.transpose() }, &[Array::new([4, 2], random_values(8, 3))], Tol::default())
+            .unwrap();
     }
 
     #[test]
@@ -288,7 +292,9 @@ mod tests {
         let s = example();
         let op = SparseMatVec { matrix: s.clone() };
         let shape = [Shape::from([5, 2])];
-        let Dependence::Pattern { row_starts, cols } = op.dependence(0, 0, &shape) else { panic!("expected a pattern") };
+        let Dependence::Pattern { row_starts, cols } = op.dependence(0, 0, &shape) else {
+            panic!("expected a pattern")
+        };
         let mut values = vec![0.0; cols.len()];
         let x = Array::zeros([5, 2]);
         let y = Array::zeros([4, 2]);
@@ -313,6 +319,9 @@ mod tests {
         let mut g = Graph::new();
         let x = g.input("x", [4]);
         let e = sparse_mat_vec(&mut g, &example(), x).unwrap_err().to_string();
-        assert!(e.contains("sparse_mat_vec") && e.contains("S is (4, 5) but x is (4,): expected x of shape (5,)"), "{e}");
+        assert!(
+            e.contains("sparse_mat_vec") && e.contains("S is (4, 5) but x is (4,): expected x of shape (5,)"),
+            "{e}"
+        );
     }
 }
