@@ -1,9 +1,9 @@
 //! Einstein summation over one or two operands with an explicit output (`"eai,eqaj->eqij"`),
 //! whose derivative rules are einsums again.
 
-use super::einsum_kernel::Plan;
+use super::einsum_kernel::{Plan, label_stride};
 use anguilla_graph::{
-    ArrayMut, ArrayRef, EvalCtx, EvalError, Graph, GraphError, Op, Shape, ShapeError, Site, Tangent, VarId,
+    ArrayMut, ArrayRef, Dependence, EvalCtx, EvalError, Graph, GraphError, Op, Shape, ShapeError, Site, Tangent, VarId,
     add_tangents,
 };
 use std::fmt;
@@ -259,8 +259,82 @@ impl Op for Einsum {
         }
         Ok(out)
     }
+    fn dependence(&self, _output: usize, input: usize, inputs: &[Shape]) -> Dependence {
+        self.pattern(input, inputs).unwrap_or(Dependence::Dense)
+    }
     fn describe(&self) -> String {
         self.spec()
+    }
+}
+
+impl Einsum {
+    /// Output element `c` depends on the elements of operand `input` that agree with `c` on the
+    /// labels both share, whatever that operand's other labels are. `None` when that is (close
+    /// to) dense or the operand is unknown.
+    fn pattern(&self, input: usize, inputs: &[Shape]) -> Option<Dependence> {
+        let labels = self.operands.get(input)?;
+        let shape = inputs.get(input)?;
+        let out_shape = self.output_shape();
+        let (n_out, n_in) = (out_shape.size(), shape.size());
+        let mut distinct: Vec<u8> = Vec::new();
+        for &l in labels {
+            if !distinct.contains(&l) {
+                distinct.push(l);
+            }
+        }
+        let (shared, own): (Vec<u8>, Vec<u8>) = distinct.iter().partition(|l| self.output.contains(l));
+        let own_count: usize = own.iter().map(|&l| self.size(l)).product();
+        if n_out == 0 || n_in == 0 || own_count.saturating_mul(4) > n_in {
+            return None;
+        }
+        let stride_in = |l: u8| label_stride(labels, shape, l);
+        // Offsets over the operand's own labels, ascending (strides of distinct labels are
+        // distinct sums of row-major strides, so the offsets are distinct).
+        let mut offsets = vec![0usize];
+        for &l in &own {
+            let st = stride_in(l);
+            offsets = offsets.iter().flat_map(|&o| (0..self.size(l)).map(move |i| o + i * st)).collect();
+        }
+        offsets.sort_unstable();
+        // Base offset in the operand for every output position the einsum writes.
+        let mut out_labels: Vec<u8> = Vec::new();
+        for &l in &self.output {
+            if !out_labels.contains(&l) {
+                out_labels.push(l);
+            }
+        }
+        let mut base: Vec<Option<usize>> = vec![None; n_out];
+        let sizes: Vec<usize> = out_labels.iter().map(|&l| self.size(l)).collect();
+        let mut idx = vec![0usize; out_labels.len()];
+        'walk: loop {
+            let mut pos = 0;
+            let mut at = 0;
+            for (k, &l) in out_labels.iter().enumerate() {
+                pos += idx[k] * label_stride(&self.output, &out_shape, l);
+                if shared.contains(&l) {
+                    at += idx[k] * stride_in(l);
+                }
+            }
+            base[pos] = Some(at);
+            for k in (0..idx.len()).rev() {
+                idx[k] += 1;
+                if idx[k] < sizes[k] {
+                    continue 'walk;
+                }
+                idx[k] = 0;
+            }
+            break;
+        }
+        let mut row_starts = Vec::with_capacity(n_out + 1);
+        let mut cols = Vec::with_capacity(n_out * offsets.len());
+        row_starts.push(0);
+        for b in base {
+            if let Some(b) = b {
+                cols.extend(offsets.iter().map(|&o| b + o));
+            }
+            row_starts.push(cols.len());
+        }
+        Some(Dependence::Pattern { row_starts, cols })
     }
 }
 
@@ -455,6 +529,38 @@ mod tests {
         let sq = g.input("sq", [2, 3]);
         let e = err(&mut g, "ii->", &[sq]);
         assert!(e.contains("label 'i' has size 2 in operand 0 (shape (2, 3)) but 3"), "{e}");
+    }
+
+    #[test]
+    fn dependence_matches_the_jacobian_nonzeros() {
+        for (spec, shapes) in [
+            ("eai,eqaj->eqij", &[&[5, 4, 3][..], &[5, 2, 4, 3]][..]),
+            ("eqij,eqaj->eai", &[&[5, 2, 3, 3], &[5, 2, 4, 3]]),
+            ("ii->i", &[&[6, 6]]),
+            ("e,eij->eij", &[&[8], &[8, 3, 3]]),
+        ] {
+            let (e, inputs) = case(spec, shapes, 3);
+            let in_shapes: Vec<Shape> = inputs.iter().map(|a| a.shape.clone()).collect();
+            for k in 0..inputs.len() {
+                let Dependence::Pattern { row_starts, cols } = e.dependence(0, k, &in_shapes) else {
+                    panic!("{spec}: operand {k} should be sparse")
+                };
+                // Perturb each input element and see which outputs move.
+                let base = run(&e, &inputs);
+                for j in 0..inputs[k].len() {
+                    let mut moved = inputs.clone();
+                    moved[k].data[j] += 1.0;
+                    let y = run(&e, &moved);
+                    for (i, (a, b)) in y.iter().zip(&base).enumerate() {
+                        let declared = cols[row_starts[i]..row_starts[i + 1]].contains(&j);
+                        assert!(a == b || declared, "{spec}: output {i} depends on operand {k}[{j}]");
+                    }
+                }
+            }
+        }
+        let (e, inputs) = case("ij,jk->ik", &[&[3, 4], &[4, 2]], 1);
+        let shapes: Vec<Shape> = inputs.iter().map(|a| a.shape.clone()).collect();
+        assert_eq!(e.dependence(0, 0, &shapes), Dependence::Dense);
     }
 
     #[test]

@@ -2,6 +2,7 @@
 //! matrices times variables, dense linear solves, and batched 3×3 algebra.
 //!
 //! - `einsum`: [`Einsum`], one- and two-operand Einstein summation with einsum rules.
+//! - `einsum_kernel`: the evaluation plan (label groups, gather tables, loop order) and loops.
 //! - `products`: `matmul`, `mat_vec`, `dot`, `outer` as einsum builders.
 //! - `sparse`: [`SparseMatrix`] (constant, from triplets) and `sparse_mat_vec`.
 //! - `solve`: [`LinearSolve`], dense `solve` and `solve_transposed` by LU.
