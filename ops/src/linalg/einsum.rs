@@ -628,8 +628,8 @@ mod tests {
         fn random_einsum_derivatives_pass(( spec, shapes, seed) in random_case()) {
             let refs: Vec<&[usize]> = shapes.iter().map(|s| &s[..]).collect();
             let (e, inputs) = case(&spec, &refs, seed % 1000);
-            let first_only = Tol { second_order: false, ..Tol::default() };
-            prop_assert!(check_op(e, &inputs, first_only).is_ok(), "{}", spec);
+            let checked = check_op(e, &inputs, Tol::default());
+            prop_assert!(checked.is_ok(), "{}: {:?}", spec, checked);
         }
     }
 }
