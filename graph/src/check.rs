@@ -11,8 +11,10 @@ use std::fmt;
 
 /// Tolerances and steps for [`check_derivatives`].
 ///
-/// An entry passes when `|J − J_fd| ≤ atol + rtol·(|J_fd| + 1e-6·max_col|J_fd|) + noise`, where
-/// `noise = 8ε·max(|f(x ± h)|)/(2h)` bounds the rounding error of the central difference itself.
+/// `J_fd` is the Richardson extrapolation `(4·D(h) − D(2h))/3` of central differences `D`, so
+/// its truncation error is O(h⁴). An entry passes when
+/// `|J − J_fd| ≤ atol + rtol·(|J_fd| + 1e-6·max_col|J_fd|) + noise`, where
+/// `noise = 12ε·max|f(x ± h), f(x ± 2h)|/(2h)` bounds the rounding error of the differences.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CheckOptions {
     /// Relative tolerance (1e-6 for explicit operations, 1e-5 through solvers).
@@ -186,10 +188,18 @@ pub fn check_derivatives(
             let minus = x0 - h_target;
             let f_plus = eval_at(&mut primal, w, &x[k], j, plus, of)?;
             let f_minus = eval_at(&mut primal, w, &x[k], j, minus, of)?;
+            let f_plus2 = eval_at(&mut primal, w, &x[k], j, x0 + 2.0 * h_target, of)?;
+            let f_minus2 = eval_at(&mut primal, w, &x[k], j, x0 - 2.0 * h_target, of)?;
             let h2 = plus - minus;
+            let h4 = (x0 + 2.0 * h_target) - (x0 - 2.0 * h_target);
             for i in 0..rows {
-                jd.data[i * cols + col] = (f_plus[i] - f_minus[i]) / h2;
-                noise[i * cols + col] = 8.0 * eps * f_plus[i].abs().max(f_minus[i].abs()) / h2;
+                // Richardson extrapolation of two central differences cancels the h² term, so
+                // the truncation error (large when the step is big against |x|) drops out.
+                let d1 = (f_plus[i] - f_minus[i]) / h2;
+                let d2 = (f_plus2[i] - f_minus2[i]) / h4;
+                jd.data[i * cols + col] = (4.0 * d1 - d2) / 3.0;
+                let f_max = f_plus[i].abs().max(f_minus[i].abs()).max(f_plus2[i].abs()).max(f_minus2[i].abs());
+                noise[i * cols + col] = 12.0 * eps * f_max / h2;
             }
             col += 1;
         }

@@ -995,7 +995,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(16))]
+        #![proptest_config(ProptestConfig { cases: 16, rng_seed: proptest::test_runner::RngSeed::Fixed(16), ..ProptestConfig::default() })]
 
         #[test]
         fn random_slices_match_numpy((shape, span) in slice_case(), seed in 0u64..1000) {

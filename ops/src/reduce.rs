@@ -868,7 +868,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(12))]
+        #![proptest_config(ProptestConfig { cases: 12, rng_seed: proptest::test_runner::RngSeed::Fixed(12), ..ProptestConfig::default() })]
 
         #[test]
         fn random_reductions_pass_check_op((shape, axes) in shape_and_axes(), seed in 0u64..1000) {

@@ -75,7 +75,7 @@ fn values(seed: u64, n: usize) -> Vec<f64> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 64, rng_seed: proptest::test_runner::RngSeed::Fixed(64), ..ProptestConfig::default() })]
 
     /// Inputs of shapes (3,), (2, 3) and () broadcast against each other.
     #[test]

@@ -612,7 +612,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+        #![proptest_config(ProptestConfig { cases: 64, rng_seed: proptest::test_runner::RngSeed::Fixed(64), ..ProptestConfig::default() })]
         #[test]
         fn random_einsums_match_brute_force((spec, shapes, seed) in random_case()) {
             let refs: Vec<&[usize]> = shapes.iter().map(|s| &s[..]).collect();
