@@ -1,0 +1,139 @@
+//! Linear solvers implementing the graph crate's [`LinearSolver`] / [`Factorization`] traits:
+//! faer sparse LU (general and transposed systems), faer sparse Cholesky (SPD matrices, lower
+//! triangle read), and dense LU for small systems.
+//!
+//! Every solver analyses a pattern once ([`LinearSolver::analyze`]: validation, structural rank,
+//! fill-reducing ordering and symbolic factorization), after which
+//! [`Factorization::factor`] refactorizes new values reusing the symbolic structure, the
+//! numeric storage and the workspace. All faer calls run sequentially (`Par::Seq`).
+//!
+//! # Failure modes
+//! - a malformed pattern or wrong lengths: [`LinearError::Dimension`];
+//! - a structurally singular pattern (empty row or column, structural rank deficit, a missing
+//!   diagonal for Cholesky): [`LinearError::Singular`] from `analyze`;
+//! - a numerically singular matrix (zero pivot) or a non-positive Cholesky pivot:
+//!   [`LinearError::Singular`] from `factor`, naming the column;
+//! - non-finite input values or a non-finite solution: [`LinearError::NonFinite`];
+//! - a panic inside faer: caught and returned as [`LinearError::Singular`] carrying its message.
+//!
+//! # Choosing a kind
+//! [`LinearKind::Auto`] uses dense LU below [`DENSE_THRESHOLD`] unknowns and sparse LU from
+//! there on. The threshold comes from `examples/linear_crossover.rs` (release mode, this
+//! project's 2-core machine): on 2-D five-point and banded patterns dense LU is faster up to
+//! about 40–60 unknowns, because faer's sparse machinery costs a few microseconds per
+//! refactorization regardless of size.
+
+mod dense;
+mod sparse;
+mod structure;
+
+use anguilla_graph::{Factorization, LinearError, LinearKind, LinearSolver, SparsityPattern};
+use dense::DenseLu;
+use sparse::{SparseLlt, SparseLu};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// Below this many unknowns [`LinearKind::Auto`] uses dense LU, at and above it sparse LU.
+pub const DENSE_THRESHOLD: usize = 48;
+
+/// The faer-backed linear solver for every [`LinearKind`].
+///
+/// Clones share one factorization counter, so [`total_factorizations`](Self::total_factorizations)
+/// counts the numeric factorizations of every [`Factorization`] created through any clone.
+///
+/// # Examples
+/// ```
+/// use anguilla_graph::{LinearKind, LinearSolver, SparsityPattern};
+/// use anguilla_solvers::FaerLinearSolver;
+///
+/// // [[4, 1], [1, 3]] in CSC order.
+/// let pattern = SparsityPattern::from_entries(2, 2, &[(0, 0), (1, 0), (0, 1), (1, 1)]);
+/// let solver = FaerLinearSolver::new(LinearKind::SparseLu);
+/// let mut lu = solver.analyze(&pattern)?;
+/// lu.factor(&[4.0, 1.0, 1.0, 3.0])?;
+/// let mut x = vec![1.0, 2.0];
+/// lu.solve_in_place(&mut x)?;
+/// assert!((4.0 * x[0] + x[1] - 1.0).abs() < 1e-14 && (x[0] + 3.0 * x[1] - 2.0).abs() < 1e-14);
+/// assert_eq!(solver.total_factorizations(), 1);
+/// # Ok::<(), anguilla_graph::LinearError>(())
+/// ```
+#[derive(Clone, Debug)]
+pub struct FaerLinearSolver {
+    kind: LinearKind,
+    dense_threshold: usize,
+    counter: Arc<AtomicUsize>,
+}
+
+impl FaerLinearSolver {
+    /// A solver of the given kind (with [`DENSE_THRESHOLD`] for `Auto`).
+    pub fn new(kind: LinearKind) -> Self {
+        FaerLinearSolver { kind, dense_threshold: DENSE_THRESHOLD, counter: Arc::new(AtomicUsize::new(0)) }
+    }
+
+    /// Sets the size below which [`LinearKind::Auto`] uses dense LU.
+    pub fn with_dense_threshold(mut self, dense_threshold: usize) -> Self {
+        self.dense_threshold = dense_threshold;
+        self
+    }
+
+    /// The configured kind.
+    pub fn kind(&self) -> LinearKind {
+        self.kind
+    }
+
+    /// The kind `analyze` uses for an `n × n` pattern (`Auto` resolved by size).
+    pub fn resolve(&self, n: usize) -> LinearKind {
+        match self.kind {
+            LinearKind::Auto if n < self.dense_threshold => LinearKind::DenseLu,
+            LinearKind::Auto => LinearKind::SparseLu,
+            kind => kind,
+        }
+    }
+
+    /// Numeric factorizations performed by every factorization this solver (or a clone) created.
+    pub fn total_factorizations(&self) -> usize {
+        self.counter.load(Ordering::Relaxed)
+    }
+}
+
+impl Default for FaerLinearSolver {
+    fn default() -> Self {
+        Self::new(LinearKind::Auto)
+    }
+}
+
+fn kind_name(kind: LinearKind) -> &'static str {
+    match kind {
+        LinearKind::Auto => "auto",
+        LinearKind::DenseLu => "dense_lu",
+        LinearKind::SparseLu => "sparse_lu",
+        LinearKind::SparseLlt => "sparse_llt",
+    }
+}
+
+impl LinearSolver for FaerLinearSolver {
+    fn name(&self) -> &'static str {
+        kind_name(self.kind)
+    }
+
+    fn analyze(&self, pattern: &SparsityPattern) -> Result<Box<dyn Factorization>, LinearError> {
+        let kind = self.resolve(pattern.ncols);
+        let name = kind_name(kind);
+        structure::validate_pattern(name, pattern)?;
+        structure::check_structural_rank(name, pattern)?;
+        let counter = Arc::clone(&self.counter);
+        Ok(match kind {
+            LinearKind::DenseLu => Box::new(DenseLu::new(pattern, counter)),
+            LinearKind::SparseLlt => {
+                structure::check_diagonal(name, pattern)?;
+                Box::new(SparseLlt::new(pattern, counter)?)
+            }
+            _ => Box::new(SparseLu::new(pattern, counter)?),
+        })
+    }
+}
+
+/// A shared linear solver of the given kind (a [`FaerLinearSolver`]).
+pub fn linear_solver(kind: LinearKind) -> Arc<dyn LinearSolver> {
+    Arc::new(FaerLinearSolver::new(kind))
+}

@@ -1,0 +1,1 @@
+//! Nonlinear solvers for implicit operations.
