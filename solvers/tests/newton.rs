@@ -301,7 +301,10 @@ fn bratu_beyond_the_turning_point_fails_with_a_typed_error() {
     let options = NewtonOptions { max_iterations: 40, ..Default::default() };
     let failure = Newton::new(options).solve(&mut system, &mut u, &mut quiet()).unwrap_err();
     assert!(
-        matches!(failure.reason, FailureReason::NotConverged | FailureReason::LineSearchFailed | FailureReason::SingularJacobian),
+        matches!(
+            failure.reason,
+            FailureReason::NotConverged | FailureReason::LineSearchFailed | FailureReason::SingularJacobian
+        ),
         "{failure}"
     );
     assert_eq!(failure.residual_history.len(), failure.iterations + 1);

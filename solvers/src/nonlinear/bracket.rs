@@ -7,11 +7,10 @@ use anguilla_graph::{FailureReason, NonlinearSolver, NonlinearSystem, SolveConte
 /// Bracketed search for `R(y) = 0` when element `i` of `R` depends only on `y_i`.
 ///
 /// Each element keeps a bracket `[lo_i, hi_i]` with a sign change of `R_i`; every iteration
-/// evaluates the residual once at the vector of trial points. The trial point of an element is
-/// the Illinois (modified regula falsi) point, replaced by the midpoint whenever the bracket
-/// has not halved over the last two iterations, so convergence is superlinear on smooth roots
-/// and never slower than about half the speed of bisection. The starting `y` is used when it
-/// lies inside a bracket: its sign shrinks the bracket. An element stops moving once
+/// evaluates the residual once at the vector of trial points. Each element runs Brent's method
+/// (inverse quadratic interpolation or secant steps, safeguarded by bisection), so convergence
+/// is superlinear on smooth roots and the bracket keeps shrinking on rough ones. The starting
+/// `y` is used when it lies inside a bracket: its sign shrinks the bracket. An element stops moving once
 /// `|R_i| ≤ target / √n`; the elements it holds fixed are checked to keep their residual, which
 /// catches systems that are not elementwise independent.
 ///
@@ -74,14 +73,6 @@ fn brackets(bracket: &Bracket, system: &dyn NonlinearSystem) -> Result<(Vec<f64>
     Ok((lo, hi))
 }
 
-/// Which end of a bracket the last update kept (for the Illinois modification).
-#[derive(Copy, Clone, PartialEq, Eq)]
-enum Kept {
-    Neither,
-    Lo,
-    Hi,
-}
-
 impl NonlinearSolver for BracketedSearch {
     fn name(&self) -> &'static str {
         "bracketed_search"
@@ -104,7 +95,7 @@ impl NonlinearSolver for BracketedSearch {
             o.max_iterations
         );
         let mut monitor = Monitor::new("bracketed_search", system, o.verbose, &settings);
-        let (mut lo, mut hi) =
+        let (lo, hi) =
             brackets(&o.bracket, system).map_err(|e| monitor.fail(FailureReason::NotConverged, 0, None, e))?;
 
         // The starting point (clipped into the brackets) sets |R0| and may shrink the brackets.
@@ -122,6 +113,7 @@ impl NonlinearSolver for BracketedSearch {
         monitor.record(ctx, 0, norm0, 0.0, "");
         let target = Target::new(o.atol, o.rtol, ctx.tight, norm0);
         let element_goal = target.goal / (n.max(1) as f64).sqrt();
+        let fixed_tolerance = 1e-6 * element_goal;
 
         let mut f_lo = vec![0.0; n];
         let mut f_hi = vec![0.0; n];
@@ -147,119 +139,194 @@ impl NonlinearSolver for BracketedSearch {
             return Err(monitor.fail(FailureReason::NotConverged, 0, Some(&r), detail));
         }
 
-        // done[i]: y[i] is fixed (|R_i| small or the bracket collapsed); r_fixed[i] its residual.
-        let mut done = vec![false; n];
-        let mut kept = vec![Kept::Neither; n];
-        let mut width_before = vec![f64::INFINITY; n];
-        let mut width_last = vec![f64::INFINITY; n];
-        for i in 0..n {
+        if target.met(norm0) {
+            return finish(o, system, y, &r, (0, norm0, ""), &monitor);
+        }
+        let mut elements: Vec<Brent> = (0..n).map(|i| Brent::new(lo[i], hi[i], f_lo[i], f_hi[i])).collect();
+        for (i, e) in elements.iter_mut().enumerate() {
             if r[i].abs() <= element_goal {
-                done[i] = true;
-            } else if f_lo[i] == 0.0 {
-                // A root at a bracket end: the degenerate bracket makes the next trial that end.
-                hi[i] = lo[i];
-            } else if f_hi[i] == 0.0 {
-                lo[i] = hi[i];
+                e.finish_at(y[i], r[i]);
             } else if y[i] > lo[i] && y[i] < hi[i] {
-                if r[i] * f_lo[i] > 0.0 {
-                    (lo[i], f_lo[i]) = (y[i], r[i]);
-                } else {
-                    (hi[i], f_hi[i]) = (y[i], r[i]);
-                }
+                e.shrink(y[i], r[i]);
             }
         }
-        let mut r_fixed = r.clone();
+        // r_fixed[i]: the residual of a finished element, once evaluated at its final point.
+        let mut r_fixed: Vec<Option<f64>> = (0..n).map(|i| elements[i].done.then_some(r[i])).collect();
         let mut norm = norm0;
         let mut iterations = 0;
-        let fixed_tolerance = 1e-6 * element_goal;
-        while !target.met(norm) {
+        loop {
+            let mut bisections = 0;
+            let mut moved = false;
+            for (i, e) in elements.iter_mut().enumerate() {
+                if e.done {
+                    continue;
+                }
+                match e.next_point(element_goal) {
+                    Some((x, bisection)) => {
+                        y[i] = x;
+                        bisections += usize::from(bisection);
+                    }
+                    None => y[i] = e.b,
+                }
+                moved = true;
+            }
+            let open = elements.iter().filter(|e| !e.done).count();
+            if open == 0 && !moved {
+                break;
+            }
             if iterations == o.max_iterations {
-                let open = done.iter().filter(|d| !**d).count();
                 let detail = format!(
                     "|R| = {norm:.3e} after {iterations} iterations, target {:.3e}; {open} of {n} elements still bracketing",
                     target.goal
                 );
                 return Err(monitor.fail(FailureReason::NotConverged, iterations, Some(&r), detail));
             }
-            let mut bisections = 0;
-            for i in (0..n).filter(|&i| !done[i]) {
-                let width = hi[i] - lo[i];
-                let falsi = (lo[i] * f_hi[i] - hi[i] * f_lo[i]) / (f_hi[i] - f_lo[i]);
-                let slow = width > 0.5 * width_before[i];
-                y[i] = if slow || !(falsi > lo[i] && falsi < hi[i]) {
-                    bisections += 1;
-                    0.5 * (lo[i] + hi[i])
-                } else {
-                    falsi
-                };
-                width_before[i] = width_last[i];
-                width_last[i] = width;
-            }
             if let failure @ (Evaluation::Failed(_) | Evaluation::NonFinite(..)) = evaluate(system, y, &mut r) {
                 let detail = format!("at the trial points of iteration {}: {}", iterations + 1, failure.describe());
                 return Err(monitor.fail(FailureReason::NonFiniteResidual, iterations, None, detail));
             }
             iterations += 1;
-            if let Some(i) =
-                (0..n).find(|&i| done[i] && (r[i] - r_fixed[i]).abs() > fixed_tolerance.max(1e-12 * r_fixed[i].abs()))
-            {
-                let detail = format!(
-                    "R[{i}] changed from {:.6e} to {:.6e} while y[{i}] was held fixed: the equations are not independent, use Newton",
-                    r_fixed[i], r[i]
-                );
-                return Err(monitor.fail(FailureReason::NotConverged, iterations, Some(&r), detail));
-            }
-            for i in 0..n {
-                if done[i] {
-                    continue;
-                }
-                if r[i] == 0.0 || r[i].abs() <= element_goal {
-                    done[i] = true;
-                } else {
-                    if r[i] * f_lo[i] > 0.0 {
-                        (lo[i], f_lo[i]) = (y[i], r[i]);
-                        if kept[i] == Kept::Hi {
-                            f_hi[i] *= 0.5;
-                        }
-                        kept[i] = Kept::Hi;
-                    } else {
-                        (hi[i], f_hi[i]) = (y[i], r[i]);
-                        if kept[i] == Kept::Lo {
-                            f_lo[i] *= 0.5;
-                        }
-                        kept[i] = Kept::Lo;
+            for (i, e) in elements.iter_mut().enumerate() {
+                match (e.done, r_fixed[i]) {
+                    (true, Some(fixed)) if (r[i] - fixed).abs() > fixed_tolerance.max(1e-12 * fixed.abs()) => {
+                        let detail = format!(
+                            "R[{i}] changed from {fixed:.6e} to {:.6e} while y[{i}] was held fixed: the equations are not independent, use Newton",
+                            r[i]
+                        );
+                        return Err(monitor.fail(FailureReason::NotConverged, iterations, Some(&r), detail));
                     }
-                    let mid = 0.5 * (lo[i] + hi[i]);
-                    if mid <= lo[i] || mid >= hi[i] {
-                        // No float strictly inside: the bracket is as small as it gets.
-                        done[i] = true;
-                    }
+                    (true, Some(_)) => {}
+                    (true, None) => r_fixed[i] = Some(r[i]),
+                    (false, _) => e.update(r[i]),
                 }
-                r_fixed[i] = r[i];
             }
             norm = norm2(&r);
-            let open = done.iter().filter(|d| !**d).count();
-            let note = format!("{open} open, {bisections} bisections");
-            monitor.record(ctx, iterations, norm, 1.0, &note);
-            if open == 0 && !target.met(norm) {
-                if target.met_at_rounding_floor(norm) {
-                    let how = " (tight; every bracket is down to adjacent floats)";
-                    return finish(o, system, y, &r, (iterations, norm, how), &monitor);
-                }
-                let jumps: Vec<String> = (0..n)
-                    .filter(|&i| r[i].abs() > element_goal)
-                    .take(5)
-                    .map(|i| format!("y[{i}] = {:.17e}: R = {:.3e}", y[i], r[i]))
-                    .collect();
-                let detail = format!(
-                    "every bracket collapsed, but |R| = {norm:.3e} > {:.3e}: the residual changes sign without a root (a discontinuity) at {}",
-                    target.goal,
-                    jumps.join("; ")
-                );
-                return Err(monitor.fail(FailureReason::NotConverged, iterations, Some(&r), detail));
+            let open = elements.iter().filter(|e| !e.done).count();
+            monitor.record(ctx, iterations, norm, 1.0, &format!("{open} open, {bisections} bisections"));
+            if target.met(norm) {
+                return finish(o, system, y, &r, (iterations, norm, ""), &monitor);
             }
         }
-        finish(o, system, y, &r, (iterations, norm, ""), &monitor)
+        // Every element has stopped at its best point, but the norm target is not met.
+        if target.met_at_rounding_floor(norm) {
+            let how = " (tight; every bracket is down to adjacent floats)";
+            return finish(o, system, y, &r, (iterations, norm, how), &monitor);
+        }
+        let jumps: Vec<String> = (0..n)
+            .filter(|&i| r[i].abs() > element_goal)
+            .take(5)
+            .map(|i| format!("y[{i}] = {:.17e}: R = {:.3e}", y[i], r[i]))
+            .collect();
+        let detail = format!(
+            "every bracket collapsed, but |R| = {norm:.3e} > {:.3e}: the residual changes sign without a root (a discontinuity) at {}",
+            target.goal,
+            jumps.join("; ")
+        );
+        Err(monitor.fail(FailureReason::NotConverged, iterations, Some(&r), detail))
+    }
+}
+
+/// Brent's method for one element (after Brent 1973 / `zbrent`): `b` is the best point,
+/// `[b, c]` (either order) brackets the root, `a` is the previous `b`; `d` and `e` are the
+/// last two step sizes. Each iteration proposes one point by inverse quadratic interpolation or
+/// secant, falling back to bisection when the interpolated step is not clearly shrinking.
+#[derive(Clone, Debug)]
+struct Brent {
+    a: f64,
+    b: f64,
+    c: f64,
+    fa: f64,
+    fb: f64,
+    fc: f64,
+    d: f64,
+    e: f64,
+    done: bool,
+}
+
+impl Brent {
+    fn new(lo: f64, hi: f64, f_lo: f64, f_hi: f64) -> Self {
+        let mut e = Brent { a: lo, b: hi, c: hi, fa: f_lo, fb: f_hi, fc: f_hi, d: hi - lo, e: hi - lo, done: false };
+        if f_lo == 0.0 {
+            e.finish_at(lo, 0.0);
+        } else if f_hi == 0.0 {
+            e.finish_at(hi, 0.0);
+        }
+        e
+    }
+
+    /// Stops at `x` (residual `fx`).
+    fn finish_at(&mut self, x: f64, fx: f64) {
+        self.b = x;
+        self.fb = fx;
+        self.done = true;
+    }
+
+    /// Replaces the end of `[a, b]` that has the sign of `fx` by `x` (a warm start inside).
+    fn shrink(&mut self, x: f64, fx: f64) {
+        if fx * self.fa > 0.0 {
+            (self.a, self.fa) = (x, fx);
+        } else {
+            (self.b, self.fb) = (x, fx);
+        }
+        (self.c, self.fc) = (self.b, self.fb);
+        self.d = self.b - self.a;
+        self.e = self.d;
+    }
+
+    /// The next trial point and whether it is a bisection; `None` (and `done`) when `b` is
+    /// good enough or the bracket is down to adjacent floats.
+    fn next_point(&mut self, goal: f64) -> Option<(f64, bool)> {
+        if self.fb * self.fc > 0.0 {
+            (self.c, self.fc) = (self.a, self.fa);
+            self.d = self.b - self.a;
+            self.e = self.d;
+        }
+        if self.fc.abs() < self.fb.abs() {
+            (self.a, self.fa) = (self.b, self.fb);
+            (self.b, self.fb) = (self.c, self.fc);
+            (self.c, self.fc) = (self.a, self.fa);
+        }
+        let tol = 2.0 * f64::EPSILON * self.b.abs() + f64::MIN_POSITIVE;
+        let xm = 0.5 * (self.c - self.b);
+        if self.fb.abs() <= goal || xm.abs() <= tol {
+            self.done = true;
+            return None;
+        }
+        let mut bisection = true;
+        if self.e.abs() >= tol && self.fa.abs() > self.fb.abs() {
+            let s = self.fb / self.fa;
+            let (mut p, mut q);
+            if self.a == self.c {
+                p = 2.0 * xm * s;
+                q = 1.0 - s;
+            } else {
+                let qa = self.fa / self.fc;
+                let r = self.fb / self.fc;
+                p = s * (2.0 * xm * qa * (qa - r) - (self.b - self.a) * (r - 1.0));
+                q = (qa - 1.0) * (r - 1.0) * (s - 1.0);
+            }
+            if p > 0.0 {
+                q = -q;
+            }
+            p = p.abs();
+            if 2.0 * p < (3.0 * xm * q - (tol * q).abs()).min((self.e * q).abs()) {
+                self.e = self.d;
+                self.d = p / q;
+                bisection = false;
+            }
+        }
+        if bisection {
+            self.d = xm;
+            self.e = xm;
+        }
+        (self.a, self.fa) = (self.b, self.fb);
+        self.b += if self.d.abs() > tol { self.d } else { tol.copysign(xm) };
+        Some((self.b, bisection))
+    }
+
+    /// Takes the residual at the point `next_point` proposed.
+    fn update(&mut self, fb: f64) {
+        self.fb = fb;
     }
 }
 
