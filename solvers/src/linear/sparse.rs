@@ -9,7 +9,9 @@ use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::LltError;
 use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::sparse::linalg::LuError;
-use faer::sparse::linalg::cholesky::{LltRef, SymbolicCholesky, SymmetricOrdering, factorize_symbolic_cholesky};
+use faer::sparse::linalg::cholesky::{
+    LltRef, SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering, factorize_symbolic_cholesky,
+};
 use faer::sparse::linalg::lu::{LuRef, NumericLu, SymbolicLu, factorize_symbolic_lu};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
 use faer::{Conj, MatMut, Par, Side};
@@ -276,6 +278,12 @@ impl Factorization for SparseLlt {
             match result {
                 Ok(_) => Ok(()),
                 Err(LltError::NonPositivePivot { index }) => {
+                    // faer 0.24's simplicial kernel reports the step one-based, the supernodal
+                    // kernel zero-based.
+                    let index = match symbolic.raw() {
+                        SymbolicCholeskyRaw::Simplicial(_) => index.saturating_sub(1),
+                        SymbolicCholeskyRaw::Supernodal(_) => index,
+                    };
                     let column = symbolic.perm().and_then(|p| p.arrays().0.get(index).copied()).unwrap_or(index);
                     Err(LinearError::Singular(format!(
                         "{LLT}: the matrix is not positive definite: pivot for column {column} (elimination step {index} of {n}) is not positive"
