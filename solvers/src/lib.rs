@@ -9,7 +9,7 @@
 mod linear;
 mod nonlinear;
 
-pub use linear::{DENSE_THRESHOLD, FaerLinearSolver, linear_solver};
+pub use linear::{DENSE_FILL_MAX_N, DENSE_THRESHOLD, FaerLinearSolver, linear_solver};
 pub use nonlinear::{
     BlockOptions, BoundEnforcement, Bracket, BracketOptions, BracketedSearch, GaussSeidel, Jacobi, LineSearch, Newton,
     NewtonOptions,

@@ -5,7 +5,7 @@
 mod common;
 
 use anguilla_graph::{Factorization, LinearError, LinearKind, LinearSolver, SparsityPattern};
-use anguilla_solvers::{DENSE_THRESHOLD, FaerLinearSolver, linear_solver};
+use anguilla_solvers::{DENSE_FILL_MAX_N, DENSE_THRESHOLD, FaerLinearSolver, linear_solver};
 use common::SplitMix;
 use common::bratu::Bratu;
 
@@ -255,12 +255,21 @@ fn bad_values_and_right_hand_sides_are_reported() {
 }
 
 #[test]
-fn auto_picks_dense_below_the_threshold() {
+fn auto_picks_dense_for_small_or_filled_patterns() {
     let solver = FaerLinearSolver::new(LinearKind::Auto);
-    assert_eq!(solver.resolve(DENSE_THRESHOLD - 1), LinearKind::DenseLu);
-    assert_eq!(solver.resolve(DENSE_THRESHOLD), LinearKind::SparseLu);
-    assert_eq!(solver.clone().with_dense_threshold(10).resolve(20), LinearKind::SparseLu);
-    assert_eq!(FaerLinearSolver::new(LinearKind::SparseLlt).resolve(3), LinearKind::SparseLlt);
+    let chain = |n: usize| {
+        let e: Vec<(usize, usize)> = (0..n).flat_map(|c| [(c, c), (c, (c + 1) % n)]).collect();
+        SparsityPattern::from_entries(n, n, &e)
+    };
+    assert_eq!(solver.resolve(&chain(DENSE_THRESHOLD - 1)), LinearKind::DenseLu);
+    assert_eq!(solver.resolve(&chain(DENSE_THRESHOLD)), LinearKind::SparseLu);
+    assert_eq!(solver.resolve(&SparsityPattern::dense(100, 100)), LinearKind::DenseLu);
+    assert_eq!(
+        solver.resolve(&SparsityPattern::dense(DENSE_FILL_MAX_N + 1, DENSE_FILL_MAX_N + 1)),
+        LinearKind::SparseLu
+    );
+    assert_eq!(solver.clone().with_dense_threshold(10).resolve(&chain(20)), LinearKind::SparseLu);
+    assert_eq!(FaerLinearSolver::new(LinearKind::SparseLlt).resolve(&chain(3)), LinearKind::SparseLlt);
     assert_eq!(solver.name(), "auto");
     assert_eq!(linear_solver(LinearKind::SparseLu).name(), "sparse_lu");
     let f: Box<dyn Factorization> = solver.analyze(&SparsityPattern::dense(4, 4)).unwrap();

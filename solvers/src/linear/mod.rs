@@ -17,11 +17,14 @@
 //! - a panic inside faer: caught and returned as [`LinearError::Singular`] carrying its message.
 //!
 //! # Choosing a kind
-//! [`LinearKind::Auto`] uses dense LU below [`DENSE_THRESHOLD`] unknowns and sparse LU from
-//! there on. The threshold comes from `examples/linear_crossover.rs` (release mode, this
-//! project's 2-core machine): on 2-D five-point and banded patterns dense LU is faster up to
-//! about 40–60 unknowns, because faer's sparse machinery costs a few microseconds per
-//! refactorization regardless of size.
+//! [`LinearKind::Auto`] uses dense LU for patterns below [`DENSE_THRESHOLD`] unknowns, and for
+//! patterns with at least half of their entries stored up to [`DENSE_FILL_MAX_N`] unknowns;
+//! sparse LU otherwise. The numbers come from `examples/linear_crossover.rs` (release mode,
+//! this project's 2-core machine, time of one refactorization plus one solve): sparse LU
+//! overtakes dense LU at n ≈ 16 on a tridiagonal chain and at n ≈ 36 on a 2-D five-point grid
+//! (faer's sparse machinery costs a few microseconds per refactorization whatever the size),
+//! while on fully coupled and half-filled random patterns dense LU stays 1.6–11× faster at
+//! every size measured (up to 512).
 
 mod dense;
 mod sparse;
@@ -33,8 +36,12 @@ use sparse::{SparseLlt, SparseLu};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-/// Below this many unknowns [`LinearKind::Auto`] uses dense LU, at and above it sparse LU.
-pub const DENSE_THRESHOLD: usize = 48;
+/// Below this many unknowns [`LinearKind::Auto`] uses dense LU whatever the pattern.
+pub const DENSE_THRESHOLD: usize = 32;
+
+/// Up to this many unknowns [`LinearKind::Auto`] uses dense LU for patterns with at least half
+/// of their `n²` entries stored.
+pub const DENSE_FILL_MAX_N: usize = 512;
 
 /// The faer-backed linear solver for every [`LinearKind`].
 ///
@@ -81,10 +88,14 @@ impl FaerLinearSolver {
         self.kind
     }
 
-    /// The kind `analyze` uses for an `n × n` pattern (`Auto` resolved by size).
-    pub fn resolve(&self, n: usize) -> LinearKind {
+    /// The kind `analyze` uses for `pattern` (`Auto` resolved by size and fill).
+    pub fn resolve(&self, pattern: &SparsityPattern) -> LinearKind {
+        let n = pattern.ncols;
+        let half_filled = 2 * pattern.nnz() >= n * n;
         match self.kind {
-            LinearKind::Auto if n < self.dense_threshold => LinearKind::DenseLu,
+            LinearKind::Auto if n < self.dense_threshold || (half_filled && n <= DENSE_FILL_MAX_N) => {
+                LinearKind::DenseLu
+            }
             LinearKind::Auto => LinearKind::SparseLu,
             kind => kind,
         }
@@ -117,7 +128,7 @@ impl LinearSolver for FaerLinearSolver {
     }
 
     fn analyze(&self, pattern: &SparsityPattern) -> Result<Box<dyn Factorization>, LinearError> {
-        let kind = self.resolve(pattern.ncols);
+        let kind = self.resolve(pattern);
         let name = kind_name(kind);
         structure::validate_pattern(name, pattern)?;
         structure::check_structural_rank(name, pattern)?;
