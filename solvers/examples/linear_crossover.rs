@@ -68,10 +68,11 @@ fn values(p: &SparsityPattern) -> Vec<f64> {
     let mut v = vec![0.0; p.nnz()];
     let mut seed = 0x1234_5678_u64;
     for c in 0..p.ncols {
-        for k in p.col_starts[c]..p.col_starts[c + 1] {
+        let range = p.col_starts[c]..p.col_starts[c + 1];
+        for (value, &row) in v[range.clone()].iter_mut().zip(&p.row_indices[range]) {
             seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             let u = (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
-            v[k] = if p.row_indices[k] == c { p.ncols as f64 } else { u };
+            *value = if row == c { p.ncols as f64 } else { u };
         }
     }
     v
@@ -96,8 +97,11 @@ fn time_us(kind: LinearKind, p: &SparsityPattern, vals: &[f64]) -> f64 {
     samples[3]
 }
 
+/// A pattern family: its name, its generator by size, and the sizes to measure.
+type Family = (&'static str, fn(usize) -> SparsityPattern, &'static [usize]);
+
 fn main() {
-    let families: [(&str, fn(usize) -> SparsityPattern, &[usize]); 4] = [
+    let families: [Family; 4] = [
         ("2-D five-point grid", grid, &[4, 9, 16, 25, 36, 49, 64, 81, 100, 144, 196, 256]),
         ("tridiagonal chain", chain, &[4, 8, 16, 24, 32, 48, 64, 96, 128, 192, 256]),
         ("fully coupled", full, &[4, 8, 16, 24, 32, 48, 64, 96, 128, 256, 512]),

@@ -2,6 +2,8 @@
 //! refactorization with a reused analysis, the lower-triangle contract of Cholesky, and every
 //! failure mode.
 
+#![allow(clippy::needless_range_loop, reason = "CSC loops over columns and their entries read best indexed")]
+
 mod common;
 
 use anguilla_graph::{Factorization, LinearError, LinearKind, LinearSolver, SparsityPattern};

@@ -74,12 +74,12 @@ fn arctan_from_far_diverges_undamped_and_converges_with_line_search() {
     assert!(h.iter().skip(1).all(|&r| r > h[0]), "history {h:?}");
 
     let mut log: Vec<IterationLog> = Vec::new();
-    let mut sink = collect_log(&mut log);
-    let mut ctx = SolveContext { tight: false, log: Some(&mut sink) };
     let mut y = [10.0];
-    let report = Newton::default().solve(&mut arctan_system(), &mut y, &mut ctx).unwrap();
-    drop(ctx);
-    drop(sink);
+    let report = {
+        let mut sink = collect_log(&mut log);
+        let mut ctx = SolveContext { tight: false, log: Some(&mut sink) };
+        Newton::default().solve(&mut arctan_system(), &mut y, &mut ctx).unwrap()
+    };
     assert!((y[0] - 1f64.tan()).abs() < 1e-10, "y = {}", y[0]);
     // The first step is damped; the last ones are full Newton steps.
     assert!(log[1].step_length < 1.0, "{log:?}");
@@ -99,12 +99,12 @@ fn failed_trial_evaluation_shortens_the_step() {
         |y| 1.0 / y,
     );
     let mut log = Vec::new();
-    let mut sink = collect_log(&mut log);
-    let mut ctx = SolveContext { tight: false, log: Some(&mut sink) };
     let mut y = [10.0];
-    Newton::default().solve(&mut system, &mut y, &mut ctx).unwrap();
-    drop(ctx);
-    drop(sink);
+    {
+        let mut sink = collect_log(&mut log);
+        let mut ctx = SolveContext { tight: false, log: Some(&mut sink) };
+        Newton::default().solve(&mut system, &mut y, &mut ctx).unwrap();
+    }
     assert!((y[0] - 1f64.exp()).abs() < 1e-10);
     assert_eq!(log[1].step_length, 0.5);
     assert!(system.trace.iter().any(|t| t[0] < 0.0), "the full step was not tried");

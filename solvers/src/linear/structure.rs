@@ -78,10 +78,10 @@ pub(crate) fn check_structural_rank(name: &str, pattern: &SparsityPattern) -> Re
     const NONE: usize = usize::MAX;
     let mut row_match = vec![NONE; n];
     let mut col_match = vec![NONE; n];
-    for c in 0..n {
+    for (c, matched) in col_match.iter_mut().enumerate() {
         if let Some(&r) = col(c).iter().find(|&&r| row_match[r] == NONE) {
             row_match[r] = c;
-            col_match[c] = r;
+            *matched = r;
         }
     }
     // Augmenting-path search: `visited[r] == stamp` marks rows seen in the current search;

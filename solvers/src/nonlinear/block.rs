@@ -405,6 +405,7 @@ mod tests {
     use super::check_blocks;
 
     #[test]
+    #[allow(clippy::single_range_in_vec_init, reason = "one block that covers only part of the unknowns")]
     fn blocks_must_partition_the_unknowns() {
         assert!(check_blocks(&[0..2, 2..5], 5).is_ok());
         assert!(check_blocks(&[2..5, 0..2], 5).is_ok());

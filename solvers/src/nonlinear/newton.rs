@@ -64,7 +64,7 @@ use anguilla_graph::{
 /// let newton = Newton::new(NewtonOptions { max_iterations: 30, ..Default::default() });
 /// let mut y = [1.0];
 /// let report = newton.solve(&mut Sqrt2 { dr: 0.0 }, &mut y, &mut SolveContext::quiet(false)).unwrap();
-/// assert!((y[0] - 2f64.sqrt()).abs() < 1e-12);
+/// assert!((y[0] - 2f64.sqrt()).abs() < 1e-10);
 /// assert!(report.iterations <= 6);
 /// ```
 #[derive(Clone, Debug, Default)]

@@ -113,7 +113,7 @@ impl NewtonOptions {
             return Err(format!("min_step must be in (0, 1], found {}", self.min_step));
         }
         if let Some(m) = self.max_step
-            && !(m > 0.0)
+            && (m.is_nan() || m <= 0.0)
         {
             return Err(format!("max_step must be positive, found {m}"));
         }
@@ -265,7 +265,7 @@ fn check_tolerances(atol: f64, rtol: f64) -> Result<(), String> {
     if !(atol >= 0.0 && atol.is_finite()) {
         return Err(format!("atol must be finite and non-negative, found {atol}"));
     }
-    if !(rtol >= 0.0 && rtol < 1.0) {
+    if !(0.0..1.0).contains(&rtol) {
         return Err(format!("rtol must be in [0, 1), found {rtol}"));
     }
     Ok(())

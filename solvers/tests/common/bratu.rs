@@ -128,6 +128,7 @@ impl NonlinearSystem for Bratu {
         }
         self.factorization.solve_in_place(rhs)
     }
+    #[allow(clippy::single_range_in_vec_init, reason = "one block holding every unknown")]
     fn blocks(&self) -> Vec<Range<usize>> {
         vec![0..self.len()]
     }

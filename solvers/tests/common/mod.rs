@@ -43,6 +43,7 @@ impl DenseSystem {
         jacobian: impl FnMut(&[f64], &mut [f64]) + 'static,
     ) -> Self {
         let solver = FaerLinearSolver::new(LinearKind::DenseLu);
+        #[allow(clippy::single_range_in_vec_init, reason = "one block holding every unknown")]
         DenseSystem {
             label: label.to_string(),
             n,
