@@ -84,7 +84,7 @@ fn sweep_limit_is_not_converged() {
     assert_eq!(failure.reason, FailureReason::NotConverged);
     assert_eq!((failure.iterations, failure.residual_history.len()), (2, 3));
     assert_eq!(failure.worst_entries.len(), 5);
-    assert!(failure.detail.contains("after 2 sweeps"), "{}", failure.detail);
+    assert!(failure.detail.starts_with("sweep limit reached; the target is |R| <= "), "{}", failure.detail);
 }
 
 #[test]

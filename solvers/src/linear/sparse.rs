@@ -155,8 +155,9 @@ impl Factorization for SparseLu {
         self.probe.fill(1.0);
         lu_solve(&self.symbolic, &self.numeric, &mut self.buffer, &mut self.probe, false)?;
         if let Some(i) = self.probe.iter().position(|v| !v.is_finite()) {
+            let bad = self.probe.iter().filter(|v| !v.is_finite()).count();
             return Err(LinearError::Singular(format!(
-                "{LU}: zero pivot: the factor is not invertible (a probe solve gives x[{i}] = {}), the matrix is numerically singular",
+                "{LU}: zero pivot: the matrix is numerically singular (a probe solve with its factor gives NaN or inf in {bad} of {n} entries, first x[{i}] = {})",
                 self.probe[i]
             )));
         }

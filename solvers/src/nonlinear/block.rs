@@ -267,7 +267,7 @@ fn run(
     while !target.met(norm) {
         if iterations == o.max_iterations {
             let detail = format!(
-                "|R| = {norm:.3e} after {iterations} sweeps, target {:.3e} (|R0| = {:.3e})",
+                "sweep limit reached; the target is |R| <= {:.3e} (|R0| = {:.3e})",
                 target.goal, monitor.history[0]
             );
             return Err(monitor.fail(FailureReason::NotConverged, iterations, Some(&r), detail));

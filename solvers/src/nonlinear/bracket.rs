@@ -175,10 +175,8 @@ impl NonlinearSolver for BracketedSearch {
                 break;
             }
             if iterations == o.max_iterations {
-                let detail = format!(
-                    "|R| = {norm:.3e} after {iterations} iterations, target {:.3e}; {open} of {n} elements still bracketing",
-                    target.goal
-                );
+                let detail =
+                    format!("the target is |R| <= {:.3e}; {open} of {n} elements still bracketing", target.goal);
                 return Err(monitor.fail(FailureReason::NotConverged, iterations, Some(&r), detail));
             }
             if let failure @ (Evaluation::Failed(_) | Evaluation::NonFinite(..)) = evaluate(system, y, &mut r) {

@@ -9,6 +9,11 @@ pub(crate) const TIGHT_RTOL: f64 = 1e-13;
 /// How many of the largest residual entries a failure reports.
 pub(crate) const N_WORST: usize = 5;
 
+/// `"1 backtrack"`, `"3 backtracks"`: a count with its noun, plural when needed.
+pub(crate) fn count(n: usize, singular: &str, plural: &str) -> String {
+    format!("{n} {}", if n == 1 { singular } else { plural })
+}
+
 /// The Euclidean norm.
 pub(crate) fn norm2(v: &[f64]) -> f64 {
     v.iter().map(|x| x * x).sum::<f64>().sqrt()
@@ -81,7 +86,7 @@ impl Monitor {
     pub(crate) fn new(solver: &'static str, system: &dyn NonlinearSystem, verbose: bool, settings: &str) -> Self {
         let label = system.label().to_string();
         if verbose {
-            eprintln!("{solver} `{label}`: {} unknowns, {settings}", system.len());
+            eprintln!("{solver} `{label}`: {}, {settings}", count(system.len(), "unknown", "unknowns"));
             eprintln!("{:>5}  {:>12}  {:>10}  {:>8}  note", "iter", "|R|", "|R|/|R0|", "step");
         }
         Monitor { solver, label, verbose, history: Vec::new() }

@@ -2,7 +2,7 @@
 //! from trial points where the residual cannot be evaluated. Shared by Newton (full system) and
 //! the block solvers (one block moves, its residual block is the merit).
 
-use super::common::{Bounds, Evaluation, evaluate, norm2};
+use super::common::{Bounds, Evaluation, count, evaluate, norm2};
 use super::params::BoundEnforcement;
 use anguilla_graph::{FailureReason, NonlinearSystem};
 use std::ops::Range;
@@ -54,13 +54,13 @@ impl Accepted {
     pub(crate) fn note(&self) -> String {
         let mut parts = Vec::new();
         if self.backtracks > 0 {
-            parts.push(format!("{} backtracks", self.backtracks));
+            parts.push(count(self.backtracks, "backtrack", "backtracks"));
         }
         if self.failed_evaluations > 0 {
-            parts.push(format!("{} trial evaluations failed", self.failed_evaluations));
+            parts.push(format!("{} failed", count(self.failed_evaluations, "trial evaluation", "trial evaluations")));
         }
         if self.clipped > 0 {
-            parts.push(format!("{} components held at bounds", self.clipped));
+            parts.push(format!("{} held at bounds", count(self.clipped, "component", "components")));
         }
         parts.join(", ")
     }
@@ -160,7 +160,8 @@ pub(crate) fn line_search(
                 "no step length from 1 down to {alpha:.3e} decreased |R| enough ({tried} tried; |R| = {merit0:.6e} at the current state, best trial {merit:.6e} at step {at:.3e})"
             );
             if failed_evaluations > 0 {
-                detail.push_str(&format!("; {failed_evaluations} trial evaluations failed, the last: {last_failure}"));
+                let failed = count(failed_evaluations, "trial evaluation", "trial evaluations");
+                detail.push_str(&format!("; {failed} failed, the last: {last_failure}"));
             }
             Err(Rejected { reason: FailureReason::LineSearchFailed, detail })
         }

@@ -149,7 +149,7 @@ impl NonlinearSolver for Newton {
         while !target.met(norm) {
             if iterations == o.max_iterations {
                 let detail = format!(
-                    "|R| = {norm:.3e} after {iterations} iterations, target {:.3e} (atol {:.1e}, rtol {:.1e} x |R0| {:.3e})",
+                    "the target is |R| <= {:.3e} (atol {:.1e}, rtol {:.1e} x |R0| {:.3e})",
                     target.goal,
                     o.atol,
                     if ctx.tight { super::common::TIGHT_RTOL } else { o.rtol },
