@@ -73,6 +73,7 @@ fn gauss_seidel_jacobi_and_newton_agree() {
     }
     // Block factorizations plus one full factorization at the solution for the adjoint.
     assert_eq!(gs_system.full_factorizations, 1);
+    assert_eq!(gs_system.factored_at.as_deref(), Some(&y_gs[..]));
     assert_eq!(gs.factorizations, gs_system.block_factorizations + 1);
 }
 

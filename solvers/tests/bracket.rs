@@ -154,3 +154,30 @@ fn tight_bracketing_reaches_1e13_relative() {
         .unwrap();
     assert!(report.residual_norm <= 1e-13 * report.residual_history[0], "{report:?}");
 }
+
+#[test]
+fn roots_at_bracket_ends_are_taken() {
+    let mut system = DenseSystem::new(
+        "ends",
+        3,
+        |y, r| {
+            r[0] = y[0] - 1.0;
+            r[1] = y[1] * y[1] - 4.0;
+            r[2] = 3.0 - y[2];
+            Ok(())
+        },
+        |_, j| j.fill(0.0),
+    );
+    let options = BracketOptions {
+        bracket: Bracket::Uniform { lo: 1.0, hi: 3.0 },
+        factor_at_solution: false,
+        ..Default::default()
+    };
+    let mut y = vec![2.5; 3];
+    let report = BracketedSearch::new(options).solve(&mut system, &mut y, &mut SolveContext::quiet(false)).unwrap();
+    assert_eq!((y[0], y[2]), (1.0, 3.0));
+    assert!((y[1] - 2.0).abs() < 1e-9, "{y:?}");
+    // The last evaluation is at the returned state.
+    assert_eq!(system.trace.last().unwrap(), &y);
+    assert!(report.residual_norm < 1e-9);
+}

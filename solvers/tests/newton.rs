@@ -30,6 +30,8 @@ fn cubic_converges_quadratically() {
     // One factorization per iteration plus the one at the solution for the adjoint.
     assert_eq!(report.factorizations, report.iterations + 1);
     assert_eq!(system.full_factorizations, report.factorizations);
+    // The factorization the system keeps (for the adjoint) is the one at the solution.
+    assert_eq!(system.factored_at.as_deref(), Some(&y[..]));
 }
 
 #[test]

@@ -143,20 +143,27 @@ impl NonlinearSolver for BracketedSearch {
             return finish(o, system, y, &r, (0, norm0, ""), &monitor);
         }
         let mut elements: Vec<Brent> = (0..n).map(|i| Brent::new(lo[i], hi[i], f_lo[i], f_hi[i])).collect();
+        // r_fixed[i]: the residual of a finished element, once evaluated at its final point.
+        let mut r_fixed: Vec<Option<f64>> = vec![None; n];
+        // Whether y has changed since the residual in r was evaluated.
+        let mut stale = false;
         for (i, e) in elements.iter_mut().enumerate() {
-            if r[i].abs() <= element_goal {
+            if e.done {
+                // A root at a bracket end.
+                y[i] = e.b;
+                stale = true;
+            } else if r[i].abs() <= element_goal {
                 e.finish_at(y[i], r[i]);
+                r_fixed[i] = Some(r[i]);
             } else if y[i] > lo[i] && y[i] < hi[i] {
                 e.shrink(y[i], r[i]);
             }
         }
-        // r_fixed[i]: the residual of a finished element, once evaluated at its final point.
-        let mut r_fixed: Vec<Option<f64>> = (0..n).map(|i| elements[i].done.then_some(r[i])).collect();
         let mut norm = norm0;
         let mut iterations = 0;
         loop {
             let mut bisections = 0;
-            let mut moved = false;
+            let mut moved = std::mem::take(&mut stale);
             for (i, e) in elements.iter_mut().enumerate() {
                 if e.done {
                     continue;

@@ -31,6 +31,8 @@ pub struct DenseSystem {
     pub trace: Vec<Vec<f64>>,
     /// Calls of `factor_jacobian`.
     pub full_factorizations: usize,
+    /// The state of the last `factor_jacobian` call.
+    pub factored_at: Option<Vec<f64>>,
     /// Calls of `factor_block`.
     pub block_factorizations: usize,
 }
@@ -57,6 +59,7 @@ impl DenseSystem {
             block_lus: Vec::new(),
             trace: Vec::new(),
             full_factorizations: 0,
+            factored_at: None,
             block_factorizations: 0,
         }
     }
@@ -89,6 +92,7 @@ impl NonlinearSystem for DenseSystem {
     }
     fn factor_jacobian(&mut self, y: &[f64]) -> Result<(), JacobianError> {
         self.full_factorizations += 1;
+        self.factored_at = Some(y.to_vec());
         (self.jacobian)(y, &mut self.jac);
         self.lu.factor(&self.jac)?;
         Ok(())
