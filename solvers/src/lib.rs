@@ -4,11 +4,15 @@
 //! - `linear`: faer sparse LU / Cholesky and dense LU behind the graph's `LinearSolver` trait.
 //! - `nonlinear`: Newton with line search and bounds, Gauss–Seidel / Jacobi over blocks, and
 //!   bracketed scalar search behind the graph's `NonlinearSolver` trait.
+//! - `implicit`: one-line `ImplicitOptions` (Newton and automatic linear solves) for
+//!   implicit operations.
 #![warn(missing_docs)]
 
+mod implicit;
 mod linear;
 mod nonlinear;
 
+pub use implicit::{implicit_options, implicit_options_using, implicit_options_with};
 pub use linear::{DENSE_FILL_MAX_N, DENSE_THRESHOLD, FaerLinearSolver, linear_solver};
 pub use nonlinear::{
     BlockOptions, BoundEnforcement, Bracket, BracketOptions, BracketedSearch, GaussSeidel, Jacobi, LineSearch, Newton,
