@@ -5,15 +5,16 @@
 //! the kept factorization by the adjoint.
 
 use anguilla::graph::{
-    Array, CheckOptions, FailureReason, Graph, GraphError, ImplicitOptions, JacobianProgram, LinearKind, Mode, Program,
-    VarId, check_derivatives, derivative, detect_sparsity, implicit, jvp, vjp,
+    Array, ArrayMut, ArrayRef, CheckOptions, Dependence, EvalCtx, EvalError, FailureReason, Graph, GraphError,
+    ImplicitOptions, JacobianProgram, LinearKind, Mode, Op, Program, Shape, ShapeError, Site, Tangent, VarId,
+    check_derivatives, derivative, detect_sparsity, implicit, jvp, vjp,
 };
 use anguilla::ops::{self, AxisSlice, SparseMatrix};
 use anguilla::solvers::{
     BlockOptions, GaussSeidel, LineSearch, NewtonOptions, implicit_options, implicit_options_using,
     implicit_options_with, linear_solver,
 };
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 fn assert_close(found: f64, expected: f64, rtol: f64, what: &str) {
     assert!(
@@ -674,7 +675,109 @@ fn a_solve_that_runs_out_of_iterations_reports_its_history_and_worst_entries() {
 }
 
 #[test]
-fn bounds_on_the_states_select_the_root_and_are_never_left() {
+fn a_residual_outside_its_domain_at_the_start_names_the_operation_that_failed() {
+    // ln(y) = p from y = −1: the residual cannot be evaluated at the initial guess.
+    let mut g = Graph::new();
+    let p = g.input_with("p", Array::scalar(1.0));
+    let y = implicit(
+        &mut g,
+        &[p],
+        &[Array::scalar(-1.0)],
+        |s, y, q| {
+            let l = ops::log(s, y[0])?;
+            Ok(vec![ops::sub(s, l, q[0])?])
+        },
+        implicit_options("wake_length"),
+    )
+    .unwrap()[0];
+    let e = Program::compile(&g, &[y]).unwrap().run().unwrap_err();
+    let f = e.solve_failure().expect("a solve failure");
+    assert_eq!(f.reason, FailureReason::NonFiniteResidual);
+    assert_eq!((f.iterations, f.residual_history.len()), (0, 0));
+    assert!(
+        f.detail.starts_with("at the starting point: the residual could not be evaluated: log (op"),
+        "{}",
+        f.detail
+    );
+    assert!(f.detail.contains("tests/implicit.rs"), "{}", f.detail);
+    assert!(f.detail.contains("x[0] = -1 is outside the domain"), "{}", f.detail);
+}
+
+/// The identity, recording the smallest value it is evaluated at (every residual evaluation of
+/// the solve, trial points of the line search included, passes through it).
+#[derive(Debug, Clone)]
+struct Probe(Arc<Mutex<f64>>);
+
+impl Op for Probe {
+    fn name(&self) -> &'static str {
+        "probe"
+    }
+    fn infer(&self, inputs: &[Shape]) -> Result<Vec<Shape>, ShapeError> {
+        Ok(vec![inputs[0].clone()])
+    }
+    fn evaluate(&self, x: &[ArrayRef<'_>], y: &mut [ArrayMut<'_>], _: &mut EvalCtx<'_>) -> Result<(), EvalError> {
+        let mut min = self.0.lock().unwrap();
+        *min = x[0].data.iter().fold(*min, |m, &v| m.min(v));
+        y[0].data.copy_from_slice(x[0].data);
+        Ok(())
+    }
+    fn jvp(&self, _: &mut Graph, _: &Site, x_dot: &[Tangent]) -> Result<Vec<Tangent>, GraphError> {
+        Ok(x_dot.to_vec())
+    }
+    fn vjp(&self, _: &mut Graph, _: &Site, y_bar: &[Tangent], wanted: &[bool]) -> Result<Vec<Tangent>, GraphError> {
+        Ok(vec![if wanted[0] { y_bar[0] } else { None }])
+    }
+    fn dependence(&self, _: usize, _: usize, _: &[Shape]) -> Dependence {
+        Dependence::Diagonal
+    }
+    fn local_jacobian(
+        &self,
+        _: usize,
+        _: usize,
+        _: &[ArrayRef<'_>],
+        _: &[ArrayRef<'_>],
+        values: &mut [f64],
+    ) -> Option<Result<(), EvalError>> {
+        values.fill(1.0);
+        Some(Ok(()))
+    }
+}
+
+#[test]
+fn bounded_states_stay_inside_their_bounds_at_every_trial_point() {
+    // arctan(y − 3) = p with p = 0 from y = 6: the full Newton step lands at y ≈ −6.5.
+    let solve = |lower: Option<Vec<f64>>| {
+        let seen = Arc::new(Mutex::new(f64::INFINITY));
+        let mut g = Graph::new();
+        let p = g.input_with("p", Array::scalar(0.0));
+        let probe = Probe(seen.clone());
+        let y = implicit(
+            &mut g,
+            &[p],
+            &[Array::scalar(6.0)],
+            move |s, y, q| {
+                let y = s.apply1(probe, &[y[0]])?;
+                let a = ops::shift(s, y, -3.0)?;
+                let a = ops::atan(s, a)?;
+                Ok(vec![ops::sub(s, a, q[0])?])
+            },
+            ImplicitOptions { lower, ..implicit_options("bounded") },
+        )
+        .unwrap()[0];
+        let yv = values(&g, &[y])[0][0];
+        let min = *seen.lock().unwrap();
+        (yv, min)
+    };
+    let (y_free, min_free) = solve(None);
+    assert_close(y_free, 3.0, 1e-10, "unbounded root");
+    assert!(min_free < -6.0, "without bounds the first trial point is y = {min_free}");
+    let (y_bounded, min_bounded) = solve(Some(vec![0.0]));
+    assert_close(y_bounded, 3.0, 1e-10, "bounded root");
+    assert_eq!(min_bounded, 0.0, "the trial point is projected onto the bound y = 0, never below it");
+}
+
+#[test]
+fn bounds_on_the_states_select_the_root_inside_them() {
     // (y − 1)(y + 2) = p with p = 0, from y = −0.6: unbounded Newton finds −2, with y ≥ 0 it finds 1.
     let build = |lower: Option<Vec<f64>>, upper: Option<Vec<f64>>| {
         let mut g = Graph::new();
