@@ -9,7 +9,8 @@ mod bench;
 mod error;
 
 pub use bench::{
-    AllocationCounter, B0Graph, B0Options, B0Report, BenchOptions, BenchRecord, Benchmark, CountingAllocator,
-    NotAvailable, UnknownBenchmark, build_b0, run_b0, run_benchmark,
+    AllocationCounter, B0Graph, B0Options, B0Report, B3Graph, B3Options, B3Report, BenchOptions, BenchRecord,
+    Benchmark, CountingAllocator, NotAvailable, UnknownBenchmark, b3_implicit_options, build_b0, build_b3,
+    negative_laplacian, run_b0, run_b3, run_benchmark,
 };
 pub use error::ModelError;

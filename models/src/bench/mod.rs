@@ -6,9 +6,11 @@
 //! its arm in [`run_benchmark`].
 
 mod b0;
+mod b3;
 mod counting;
 
 pub use b0::{B0Graph, B0Options, B0Report, build_b0, run_b0};
+pub use b3::{B3Graph, B3Options, B3Report, b3_implicit_options, build_b3, negative_laplacian, run_b3};
 pub use counting::CountingAllocator;
 
 use crate::error::ModelError;
@@ -84,7 +86,8 @@ impl FromStr for Benchmark {
 #[derive(Clone, Debug)]
 pub struct BenchOptions {
     /// The workload size, read by each benchmark in its own way (B0: elements per value, a
-    /// positive integer; 1 means scalars); `None` for the default size.
+    /// positive integer; 1 means scalars; B3: interior grid points per side, default 320);
+    /// `None` for the default size.
     pub size: Option<String>,
     /// The allocation counter of the running binary.
     pub allocations: AllocationCounter,
@@ -107,6 +110,8 @@ pub struct NotAvailable {
 pub enum BenchRecord {
     /// B0's measurement.
     B0(B0Report),
+    /// B3's measurement.
+    B3(B3Report),
     /// A benchmark that does not exist yet.
     NotAvailable(NotAvailable),
 }
@@ -139,7 +144,17 @@ pub fn run_benchmark(
         }
         Benchmark::B1 => "the gather, batched-product and determinant operations it is built from do not exist yet",
         Benchmark::B2 => "the hyperelastic FEM structure model and the Newton solver do not exist yet",
-        Benchmark::B3 => "implicit operations with a Newton solver and sparse factorizations do not exist yet",
+        Benchmark::B3 => {
+            let mut b3 = B3Options::default();
+            if let Some(size) = &options.size {
+                b3.n = size.parse().ok().filter(|&n: &usize| n > 0).ok_or_else(|| ModelError::InvalidOption {
+                    option: "--size".into(),
+                    message: format!("B3 takes the interior grid points per side (a positive integer), got '{size}'"),
+                })?;
+            }
+            emit(&BenchRecord::B3(run_b3(&b3)?));
+            return Ok(());
+        }
         Benchmark::B4 => "the SQP optimizer does not exist yet",
         Benchmark::B5 => "the fluid model does not exist yet",
         Benchmark::B6 => "the eel co-design does not exist yet",
@@ -168,6 +183,18 @@ mod tests {
         run_benchmark(Benchmark::B5, &options, &mut |r| records.push(r.clone())).unwrap();
         let line = serde_json::to_string(&records[0]).unwrap();
         assert_eq!(line, r#"{"bench":"B5","status":"not_available","reason":"the fluid model does not exist yet"}"#);
+    }
+
+    #[test]
+    fn b3_reads_its_grid_size() {
+        let options = BenchOptions { size: Some("12".into()), allocations: || 0 };
+        let mut records = Vec::new();
+        run_benchmark(Benchmark::B3, &options, &mut |r| records.push(r.clone())).unwrap();
+        let BenchRecord::B3(r) = &records[0] else { panic!("a B3 record: {records:?}") };
+        assert_eq!(r.states, 144);
+        let options = BenchOptions { size: Some("-3".into()), allocations: || 0 };
+        let e = run_benchmark(Benchmark::B3, &options, &mut |_| {}).unwrap_err();
+        assert!(e.to_string().starts_with("--size: B3 takes the interior grid points per side"), "{e}");
     }
 
     #[test]
