@@ -27,6 +27,24 @@ fn b0_prints_its_line_with_zero_allocations_per_run() {
 }
 
 #[test]
+fn b3_prints_its_line_with_no_factorization_in_the_adjoint() {
+    let out = anguilla(&["bench", "b3", "--size", "16"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let records = lines(&out);
+    assert_eq!(records.len(), 1);
+    let r = &records[0];
+    assert_eq!((r["bench"].as_str(), r["problem"].as_str()), (Some("B3"), Some("bratu2d")));
+    assert_eq!(r["states"], 256);
+    assert_eq!(r["factorizations_in_adjoint"], 0);
+    assert!(r["newton_iterations"].as_u64().unwrap() >= 3);
+    for field in ["t_solve_s", "t_newton_iteration_s", "t_adjoint_s", "ratio"] {
+        assert!(r[field].as_f64().unwrap() > 0.0, "{field}: {r}");
+    }
+    let (adjoint, fd) = (r["dJ_dlambda"].as_f64().unwrap(), r["dJ_dlambda_fd"].as_f64().unwrap());
+    assert!((adjoint - fd).abs() < 1e-6 * fd.abs(), "{adjoint} vs {fd}");
+}
+
+#[test]
 fn missing_benchmarks_say_so() {
     let out = anguilla(&["bench", "b5"]);
     assert!(out.status.success());
