@@ -193,7 +193,7 @@ fn median(mut samples: Vec<Duration>) -> f64 {
 /// [`ModelError::InvalidOption`] for `n = 0`, no repetitions or a non-positive `fd_step`;
 /// evaluation errors (a failed Newton solve) otherwise.
 pub fn run_b3(options: &B3Options) -> Result<B3Report, ModelError> {
-    if options.repetitions == 0 || !(options.fd_step > 0.0) {
+    if options.repetitions == 0 || options.fd_step.is_nan() || options.fd_step <= 0.0 {
         return Err(ModelError::InvalidOption {
             option: "b3".into(),
             message: format!(
