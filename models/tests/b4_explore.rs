@@ -18,8 +18,11 @@ fn explore() {
         let mut wins = 0;
         for (k, name) in b4::PROBLEMS.iter().enumerate() {
             let r = b4::run_problem(name, &o).unwrap();
-            let ok = r.report.status == anguilla_solvers::Status::Converged && (r.report.f - r.fstar).abs() <= 1e-6 * r.fstar.abs().max(1.0);
-            if r.report.n_gev <= scipy[k] { wins += 1; }
+            let ok = r.report.status == anguilla_solvers::Status::Converged
+                && (r.report.f - r.fstar).abs() <= 1e-6 * r.fstar.abs().max(1.0);
+            if r.report.n_gev <= scipy[k] {
+                wins += 1;
+            }
             line += &format!(" {}{}/{}", if ok { "" } else { "!" }, r.report.n_gev, r.report.n_fev);
         }
         eprintln!("{line}  wins {wins}");
@@ -32,7 +35,10 @@ fn trace() {
     let hs = b4::problem(&which).unwrap();
     let mut p = anguilla_solvers::Problem::from_graph(&hs.graph).unwrap();
     let mut obs = |_: &anguilla_solvers::Problem, it: &anguilla_solvers::Iteration| {
-        eprintln!("{:3} f={:.12e} opt={:.3e} feas={:.3e} step={:.3e} a={:.3} el={} x={:?}", it.iteration, it.f, it.optimality, it.feasibility, it.step, it.step_length, it.elastic, it.x);
+        eprintln!(
+            "{:3} f={:.12e} opt={:.3e} feas={:.3e} step={:.3e} a={:.3} el={} x={:?}",
+            it.iteration, it.f, it.optimality, it.feasibility, it.step, it.step_length, it.elastic, it.x
+        );
         anguilla_solvers::Control::Continue
     };
     let r = anguilla_solvers::sqp(&mut p, &SqpOptions::default(), &mut obs);

@@ -66,7 +66,8 @@ type R = Result<VarId, GraphError>;
 impl Build {
     fn new(start: &[f64]) -> Self {
         let mut g = Graph::new();
-        let x = start.iter().enumerate().map(|(i, &v)| g.input_with(&format!("x{}", i + 1), Array::scalar(v))).collect();
+        let x =
+            start.iter().enumerate().map(|(i, &v)| g.input_with(&format!("x{}", i + 1), Array::scalar(v))).collect();
         Build { g, x, bounds: vec![(f64::NEG_INFINITY, f64::INFINITY); start.len()] }
     }
     fn x(&self, i: usize) -> VarId {
@@ -380,8 +381,7 @@ fn hs076() -> Result<HsProblem, GraphError> {
     let x13 = b.mul(b.x(1), b.x(3))?;
     let x34 = b.mul(b.x(3), b.x(4))?;
     let lin = b.linear(&[(1, -1.0), (2, -3.0), (3, 1.0), (4, -1.0)], 0.0)?;
-    let f =
-        b.sum(&[(sq[0], 1.0), (sq[1], 0.5), (sq[2], 1.0), (sq[3], 0.5), (x13, -1.0), (x34, 1.0), (lin, 1.0)])?;
+    let f = b.sum(&[(sq[0], 1.0), (sq[1], 0.5), (sq[2], 1.0), (sq[3], 0.5), (x13, -1.0), (x34, 1.0), (lin, 1.0)])?;
     for i in 1..=4 {
         b.bound(i, 0.0, f64::INFINITY)?;
     }

@@ -145,7 +145,9 @@ pub fn evaluation_from_json(v: &Value) -> Result<EvaluationRecord, String> {
         let values = if v.get("f").is_some() { Some(Values { f: float(v, "f")?, c: floats(v, "c")? }) } else { None };
         match kind {
             EvaluationKind::Values => Outcome::Values(values.ok_or("values evaluation without `f`")?),
-            EvaluationKind::Gradients => Outcome::Gradients(Gradients { g: floats(v, "g")?, jac: floats(v, "jac")? }, values),
+            EvaluationKind::Gradients => {
+                Outcome::Gradients(Gradients { g: floats(v, "g")?, jac: floats(v, "jac")? }, values)
+            }
         }
     };
     Ok(EvaluationRecord { kind, x, outcome })
@@ -267,7 +269,8 @@ impl History {
             }
         }
         let existing = line_ends.len();
-        let history = History { path: path.to_path_buf(), file, line_ends, existing, confirmed: 0, provenance, error: None };
+        let history =
+            History { path: path.to_path_buf(), file, line_ends, existing, confirmed: 0, provenance, error: None };
         Ok((history, records))
     }
 
@@ -338,11 +341,7 @@ fn check_sizes(r: &EvaluationRecord, problem: &Problem) -> Result<(), String> {
             Outcome::Gradients(d, v) => d.g.len() == n && d.jac.len() == n * m && v.as_ref().is_none_or(ok_values),
             Outcome::Failed(_) => true,
         };
-    if ok {
-        Ok(())
-    } else {
-        Err(format!("an evaluation does not fit this problem ({n} variables, {m} constraints)"))
-    }
+    if ok { Ok(()) } else { Err(format!("an evaluation does not fit this problem ({n} variables, {m} constraints)")) }
 }
 
 /// Writes `contents` to `path` atomically: a temporary file in the same directory, synced,

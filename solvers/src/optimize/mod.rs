@@ -19,7 +19,7 @@ pub use history::{
     write_atomic,
 };
 pub use problem::{
-    ConstraintSpec, EvaluationKind, EvaluationRecord, Functions, GraphFunctions, Gradients, Outcome, Problem,
+    ConstraintSpec, EvaluationKind, EvaluationRecord, Functions, Gradients, GraphFunctions, Outcome, Problem,
     ProblemSpec, ScaledGradients, ScaledValues, Values, VariableSpec, error_kind_name, rebuild_error,
 };
 pub use sqp::{Control, Iteration, Observer, SqpOptions, SqpReport, Status, sqp};

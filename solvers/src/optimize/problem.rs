@@ -157,7 +157,13 @@ impl ConstraintSpec {
 
     /// A scalar range `lower ≤ c ≤ upper`.
     pub fn between(name: &str, lower: f64, upper: f64) -> Self {
-        ConstraintSpec { name: name.to_string(), lower: vec![lower], upper: vec![upper], scaler: vec![1.0], adder: vec![0.0] }
+        ConstraintSpec {
+            name: name.to_string(),
+            lower: vec![lower],
+            upper: vec![upper],
+            scaler: vec![1.0],
+            adder: vec![0.0],
+        }
     }
 
     /// The same scaler on every element.
@@ -341,9 +347,12 @@ impl Problem {
             if n == 0 || v.shape.iter().product::<usize>() != n {
                 return invalid(format!("{}: shape {:?} does not match {} start values", v.name, v.shape, n));
             }
-            for (field, len) in
-                [("lower", v.lower.len()), ("upper", v.upper.len()), ("scaler", v.scaler.len()), ("adder", v.adder.len())]
-            {
+            for (field, len) in [
+                ("lower", v.lower.len()),
+                ("upper", v.upper.len()),
+                ("scaler", v.scaler.len()),
+                ("adder", v.adder.len()),
+            ] {
                 if len != n {
                     return invalid(format!("{}: {field} has {len} values for {n} elements", v.name));
                 }
@@ -719,7 +728,11 @@ impl Problem {
             )));
         }
         if let Some(i) = d.g.iter().position(|g| !g.is_finite()) {
-            return Err(EvalError::non_finite(format!("objective gradient entry {} = {}", self.variable_label(i), d.g[i])));
+            return Err(EvalError::non_finite(format!(
+                "objective gradient entry {} = {}",
+                self.variable_label(i),
+                d.g[i]
+            )));
         }
         if let Some(k) = d.jac.iter().position(|j| !j.is_finite()) {
             return Err(EvalError::non_finite(format!(
@@ -917,7 +930,10 @@ impl GraphFunctions {
         Ok(GraphFunctions { primal, jacobian, inputs, outputs })
     }
 
-    fn read_values(outputs: &[(VarId, usize)], get: impl Fn(usize) -> Result<Vec<f64>, EvalError>) -> Result<Values, EvalError> {
+    fn read_values(
+        outputs: &[(VarId, usize)],
+        get: impl Fn(usize) -> Result<Vec<f64>, EvalError>,
+    ) -> Result<Values, EvalError> {
         let f = get(0)?[0];
         let mut c = Vec::new();
         for k in 1..outputs.len() {

@@ -119,11 +119,7 @@ pub(crate) fn solve(qp: &QpData) -> QpOutcome {
         return QpOutcome::Failed("clarabel returned a non-finite solution".into());
     }
     let ne = qp.eq.len();
-    let raw = QpSolution {
-        x: sol.x.clone(),
-        y_eq: sol.z[..ne].to_vec(),
-        y_le: sol.z[ne..].to_vec(),
-    };
+    let raw = QpSolution { x: sol.x.clone(), y_eq: sol.z[..ne].to_vec(), y_le: sol.z[ne..].to_vec() };
     let slack_le = &sol.s[ne..];
     match polish(qp, &raw, slack_le) {
         Some(p) => QpOutcome::Solved(p),

@@ -36,9 +36,10 @@ pub struct SqpOptions {
     pub feasibility_tol: f64,
     /// Trial points per line search.
     pub max_line_search_steps: usize,
-    /// Initial weight `ρ` of the elastic penalty, relative to `1 + ‖g‖∞`.
+    /// Initial weight `ρ` of the elastic penalty, relative to `1 + ‖g₀‖∞` (the objective
+    /// gradient at the start).
     pub elastic_weight: f64,
-    /// Largest elastic weight before an infeasible linearization is declared infeasible.
+    /// Largest elastic weight, relative to `1 + ‖g₀‖∞`.
     pub max_elastic_weight: f64,
     /// Try a second-order correction when the full step is rejected.
     pub second_order_correction: bool,
@@ -58,7 +59,7 @@ impl Default for SqpOptions {
             feasibility_tol: 1e-9,
             max_line_search_steps: 20,
             elastic_weight: 100.0,
-            max_elastic_weight: 1e10,
+            max_elastic_weight: 1e6,
             second_order_correction: true,
             scale_initial_hessian: false,
             objective_change_tol: 1e-10,
@@ -237,6 +238,7 @@ struct Sqp<'a> {
     cl: Vec<f64>,
     cu: Vec<f64>,
     rho: f64,
+    rho_max: f64,
 }
 
 impl Sqp<'_> {
@@ -405,8 +407,12 @@ impl Sqp<'_> {
     /// inconsistent.
     fn subproblem(&mut self, x: &[f64], v: &ScaledValues, d: &ScaledGradients, b: &DampedBfgs) -> SubproblemOutcome {
         match self.solve_qp(x, v, d, b, None, None) {
-            Ok(Some(step)) => return SubproblemOutcome::Step(step),
-            Ok(None) => {}
+            // Multipliers above the elastic weight mean the linearization is close to
+            // inconsistent; the elastic QP gives the same step whenever they are below it.
+            Ok(Some(step)) if self.m == 0 || norm_inf(&step.lambda) <= self.rho => {
+                return SubproblemOutcome::Step(step);
+            }
+            Ok(_) => {}
             Err(msg) => {
                 // An ordinary QP clarabel cannot solve: the elastic one is always feasible and
                 // may still be solvable.
@@ -416,6 +422,14 @@ impl Sqp<'_> {
             }
         }
         let viol: f64 = self.violations(v).iter().sum();
+        let tol = self.options.optimality_tol * (1.0 + viol);
+        // The largest reduction of the linearized violation any step can give: the elastic QP
+        // without the objective at the largest weight.
+        let probe_d = ScaledGradients { g: vec![0.0; self.n], jac: d.jac.clone() };
+        let best = match self.solve_qp(x, v, &probe_d, b, Some(self.rho_max), None) {
+            Ok(Some(probe)) => viol - probe.lin_violation.iter().sum::<f64>(),
+            _ => 0.0,
+        };
         loop {
             let step = match self.solve_qp(x, v, d, b, Some(self.rho), None) {
                 Ok(Some(step)) => step,
@@ -423,13 +437,20 @@ impl Sqp<'_> {
                 Err(msg) => return SubproblemOutcome::Failed(format!("elastic QP subproblem failed: {msg}")),
             };
             let reduction = viol - step.lin_violation.iter().sum::<f64>();
-            if reduction > self.options.optimality_tol * (1.0 + viol) {
-                return SubproblemOutcome::Step(step);
+            // Steering rule: the step must achieve a fair share of the possible reduction,
+            // otherwise the weight grows.
+            if best > tol && reduction < 0.1 * best && self.rho < self.rho_max {
+                self.rho = (self.rho * 10.0).min(self.rho_max);
+                continue;
             }
-            if self.rho >= self.options.max_elastic_weight {
-                return SubproblemOutcome::Infeasible(step);
-            }
-            self.rho = (self.rho * 10.0).min(self.options.max_elastic_weight);
+            // A point where the linearized violation cannot be reduced and the elastic step
+            // vanishes is stationary for the violation: infeasible (unless already feasible).
+            let small = norm_inf(&step.p) <= self.options.optimality_tol * (1.0 + norm_inf(x));
+            return if best <= tol && small && viol > 0.0 {
+                SubproblemOutcome::Infeasible(step)
+            } else {
+                SubproblemOutcome::Step(step)
+            };
         }
     }
 
@@ -483,7 +504,13 @@ struct RowMap {
 enum LineSearch {
     /// A trial point decreased the merit function; `d` is `None` when the small-change test
     /// ended the run there without evaluating its gradients.
-    Accepted { x: Vec<f64>, v: ScaledValues, d: Option<ScaledGradients>, phi: f64, alpha: f64 },
+    Accepted {
+        x: Vec<f64>,
+        v: ScaledValues,
+        d: Option<ScaledGradients>,
+        phi: f64,
+        alpha: f64,
+    },
     Failed(Status, String),
 }
 
@@ -596,7 +623,9 @@ impl Sqp<'_> {
             alpha = next.clamp(0.1 * alpha, 0.5 * alpha);
         }
         match last_failure {
-            Some(e) => LineSearch::Failed(Status::ModelFailure, format!("the model failed at every trial point; last: {e}")),
+            Some(e) => {
+                LineSearch::Failed(Status::ModelFailure, format!("the model failed at every trial point; last: {e}"))
+            }
             None if cur.step.elastic && cur.feasibility > o.feasibility_tol => LineSearch::Failed(
                 Status::Infeasible,
                 "no trial point reduced the merit function in elastic mode".to_string(),
@@ -660,8 +689,10 @@ pub fn sqp(problem: &mut Problem, options: &SqpOptions, observer: &mut dyn Obser
         Ok(vd) => vd,
         Err(e) => return start_failure(problem, observer, &x, e, started),
     };
-    let rho0 = options.elastic_weight * (1.0 + norm_inf(&d.g));
-    let mut s = Sqp { problem, options, n, m, lo, hi, cl, cu, rho: rho0 };
+    let g_scale = 1.0 + norm_inf(&d.g);
+    let (rho, rho_max) =
+        (options.elastic_weight * g_scale, options.max_elastic_weight.max(options.elastic_weight) * g_scale);
+    let mut s = Sqp { problem, options, n, m, lo, hi, cl, cu, rho, rho_max };
     let mut b = DampedBfgs::identity(n, options.scale_initial_hessian);
     let mut mu = vec![0.0; m];
     let (mut step_norm, mut step_length, mut merit) = (0.0, 0.0, v.f);
@@ -682,7 +713,8 @@ pub fn sqp(problem: &mut Problem, options: &SqpOptions, observer: &mut dyn Obser
             SubproblemOutcome::Step(step) => (Some(step), None, String::new()),
             SubproblemOutcome::Infeasible(step) => {
                 let status = (feasibility > options.feasibility_tol).then_some(Status::Infeasible);
-                let message = "the constraints cannot be satisfied: the linearized violation cannot be reduced at the largest elastic weight";
+                let message =
+                    "the constraints cannot be satisfied: the point is stationary for the constraint violation";
                 (Some(step), status, message.to_string())
             }
             SubproblemOutcome::Failed(msg) => (None, Some(Status::LineSearchFailure), msg),
@@ -712,19 +744,15 @@ pub fn sqp(problem: &mut Problem, options: &SqpOptions, observer: &mut dyn Obser
             finish!(&x, &v, None::<&Step>, Status::LineSearchFailure, message, optimality, feasibility, k)
         };
 
-        // Penalties of the L1 merit function (SLSQP's rule), at least the elastic weight when
-        // the step came from the elastic QP.
+        // Penalties of the L1 merit function: SLSQP's rule, or the elastic weight for a step of
+        // the elastic QP (which then descends on exactly that merit function).
         for i in 0..m {
             let l = step.lambda[i].abs();
-            mu[i] = l.max(0.5 * (mu[i] + l));
-            if step.elastic {
-                mu[i] = mu[i].max(s.rho);
-            }
+            mu[i] = if step.elastic { s.rho } else { l.max(0.5 * (mu[i] + l)) };
         }
         let viol0 = s.violations(&v);
         let phi0 = s.merit(&v, &mu);
-        let slope =
-            dot(&d.g, &step.p) + (0..m).map(|i| mu[i] * (step.lin_violation[i] - viol0[i])).sum::<f64>();
+        let slope = dot(&d.g, &step.p) + (0..m).map(|i| mu[i] * (step.lin_violation[i] - viol0[i])).sum::<f64>();
         if !(slope < 0.0) {
             let message = format!(
                 "the QP step is not a descent direction of the merit function (slope {slope:.3e}, |p| {:.3e})",
@@ -764,7 +792,13 @@ pub fn sqp(problem: &mut Problem, options: &SqpOptions, observer: &mut dyn Obser
     }
 }
 
-fn start_failure(problem: &mut Problem, observer: &mut dyn Observer, x: &[f64], e: EvalError, started: Instant) -> SqpReport {
+fn start_failure(
+    problem: &mut Problem,
+    observer: &mut dyn Observer,
+    x: &[f64],
+    e: EvalError,
+    started: Instant,
+) -> SqpReport {
     let m = problem.m();
     let n = problem.n();
     let replayed = problem.live_evaluations_pending() == 0;
