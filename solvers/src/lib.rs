@@ -2,9 +2,16 @@
 //! implicit operations, SQP on clarabel QPs, and Levenberg–Marquardt least squares.
 //!
 //! - `optimize`: optimization problems from graph marks, SQP, run histories and hot starts.
+//! - `least_squares`: Levenberg–Marquardt with bounds, covariance and identifiability.
 #![warn(missing_docs)]
 
+mod least_squares;
 mod optimize;
+
+pub use least_squares::{
+    ClosureResiduals, FitStatistics, GraphResiduals, Identifiability, LmIteration, LmObserver, LmOptions, LmReport,
+    LmStop, MultiStartRun, Residuals, fit_statistics, levenberg_marquardt, multi_start, spread_starts,
+};
 
 pub use optimize::{
     ConstraintSpec, Control, EvaluationKind, EvaluationRecord, Functions, Gradients, GraphFunctions, History,

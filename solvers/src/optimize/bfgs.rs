@@ -78,7 +78,8 @@ impl DampedBfgs {
             let sr = s.iter().zip(&r).map(|(a, b)| a * b).sum();
             (r, sr)
         };
-        if !(sr > 0.0) || !sr.is_finite() {
+        // Also refuses a NaN curvature.
+        if sr.is_nan() || sr <= 0.0 || !sr.is_finite() {
             return false;
         }
         for i in 0..n {

@@ -245,9 +245,9 @@ impl Sqp<'_> {
     /// `g − Jᵀλ` (the bound multipliers cancel in BFGS differences).
     fn lagrangian_gradient(&self, d: &ScaledGradients, lambda: &[f64]) -> Vec<f64> {
         let mut r = d.g.clone();
-        for i in 0..self.m {
-            for j in 0..self.n {
-                r[j] -= d.jac[i * self.n + j] * lambda[i];
+        for (row, l) in d.jac.chunks_exact(self.n).zip(lambda) {
+            for (rj, a) in r.iter_mut().zip(row) {
+                *rj -= a * l;
             }
         }
         r
@@ -281,7 +281,7 @@ impl Sqp<'_> {
         let mut n_el = 0;
         let mut el_index = vec![(None, None); m];
         if elastic.is_some() {
-            for i in 0..m {
+            for (i, slot) in el_index.iter_mut().enumerate() {
                 let up = if self.cl[i].is_finite() {
                     n_el += 1;
                     Some(n + n_el - 1)
@@ -294,7 +294,7 @@ impl Sqp<'_> {
                 } else {
                     None
                 };
-                el_index[i] = (up, down);
+                *slot = (up, down);
             }
         }
         let nv = n + n_el;
@@ -457,8 +457,8 @@ impl Sqp<'_> {
     /// Scaled optimality at `x` with the step's multipliers.
     fn optimality(&self, x: &[f64], v: &ScaledValues, d: &ScaledGradients, step: &Step) -> f64 {
         let mut r = self.lagrangian_gradient(d, &step.lambda);
-        for j in 0..self.n {
-            r[j] -= step.nu[j];
+        for (rj, nu) in r.iter_mut().zip(&step.nu) {
+            *rj -= nu;
         }
         let mut worst = norm_inf(&r);
         for i in 0..self.m {
@@ -468,8 +468,7 @@ impl Sqp<'_> {
                 worst = worst.max(l.abs() * gap.abs());
             }
         }
-        for j in 0..self.n {
-            let l = step.nu[j];
+        for (j, &l) in step.nu.iter().enumerate() {
             if l != 0.0 {
                 let gap = if l > 0.0 { x[j] - self.lo[j] } else { self.hi[j] - x[j] };
                 worst = worst.max(l.abs() * gap.abs());
@@ -610,10 +609,10 @@ impl Sqp<'_> {
                 if let Ok(Some(corr)) = self.solve_qp(cur.x, cur.v, cur.d, cur.b, None, Some(&shift)) {
                     trials += 1;
                     let xc = self.trial_point(cur.x, &corr.p, 1.0);
-                    if let Ok(vc) = self.problem.values(&xc) {
-                        if let Ok(Some(done)) = self.try_point(cur, xc, vc, 1.0, 1.0) {
-                            return done;
-                        }
+                    if let Ok(vc) = self.problem.values(&xc)
+                        && let Ok(Some(done)) = self.try_point(cur, xc, vc, 1.0, 1.0)
+                    {
+                        return done;
                     }
                 }
             }
@@ -746,14 +745,15 @@ pub fn sqp(problem: &mut Problem, options: &SqpOptions, observer: &mut dyn Obser
 
         // Penalties of the L1 merit function: SLSQP's rule, or the elastic weight for a step of
         // the elastic QP (which then descends on exactly that merit function).
-        for i in 0..m {
-            let l = step.lambda[i].abs();
-            mu[i] = if step.elastic { s.rho } else { l.max(0.5 * (mu[i] + l)) };
+        for (mu, l) in mu.iter_mut().zip(&step.lambda) {
+            let l = l.abs();
+            *mu = if step.elastic { s.rho } else { l.max(0.5 * (*mu + l)) };
         }
         let viol0 = s.violations(&v);
         let phi0 = s.merit(&v, &mu);
         let slope = dot(&d.g, &step.p) + (0..m).map(|i| mu[i] * (step.lin_violation[i] - viol0[i])).sum::<f64>();
-        if !(slope < 0.0) {
+        // `slope >= 0` or NaN: not a descent direction.
+        if slope.is_nan() || slope >= 0.0 {
             let message = format!(
                 "the QP step is not a descent direction of the merit function (slope {slope:.3e}, |p| {:.3e})",
                 norm_inf(&step.p)
