@@ -9,7 +9,8 @@ mod bench;
 mod error;
 
 pub use bench::{
-    AllocationCounter, B0Graph, B0Options, B0Report, BenchOptions, BenchRecord, Benchmark, CountingAllocator,
-    NotAvailable, UnknownBenchmark, build_b0, run_b0, run_benchmark,
+    AllocationCounter, B0Graph, B0Options, B0Report, B4Record, BenchOptions, BenchRecord, Benchmark, CountingAllocator,
+    HS_PROBLEMS, HsProblem, NotAvailable, UnknownBenchmark, build_b0, hs_problem, run_b0, run_b4, run_b4_problem,
+    run_benchmark,
 };
 pub use error::ModelError;

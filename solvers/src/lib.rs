@@ -9,13 +9,14 @@ mod least_squares;
 mod optimize;
 
 pub use least_squares::{
-    ClosureResiduals, FitStatistics, GraphResiduals, Identifiability, LmIteration, LmObserver, LmOptions, LmReport,
-    LmStop, MultiStartRun, Residuals, fit_statistics, levenberg_marquardt, multi_start, spread_starts,
+    ClosureResiduals, EvaluationLog, FitStatistics, GraphResiduals, Identifiability, LmIteration, LmObserver,
+    LmOptions, LmReport, LmStop, MultiStartRun, RecordingResiduals, Residuals, fit_statistics, levenberg_marquardt,
+    lm_iteration_json, lm_summary_json, multi_start, spread_starts,
 };
 
 pub use optimize::{
     ConstraintSpec, Control, EvaluationKind, EvaluationRecord, Functions, Gradients, GraphFunctions, History,
     Iteration, Observer, OptimizeError, Outcome, Problem, ProblemSpec, ScaledGradients, ScaledValues, SqpOptions,
-    SqpReport, Status, Values, VariableSpec, constraints_json, error_kind_name, evaluation_from_json, evaluation_json,
-    iteration_json, rebuild_error, sqp, summary_json, variables_json, write_atomic,
+    SqpReport, Status, Values, VariableSpec, check_sizes, constraints_json, error_kind_name, evaluation_from_json,
+    evaluation_json, iteration_json, rebuild_error, sqp, summary_json, variables_json, write_atomic,
 };

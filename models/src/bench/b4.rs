@@ -7,9 +7,11 @@
 //! (plus `status`, `feasibility`, `optimality`), where `n_gev` counts evaluations of the
 //! objective gradient together with the constraint Jacobian.
 
+use crate::error::ModelError;
 use anguilla_graph::{Array, Bounds, Graph, GraphError, VarId};
 use anguilla_ops::{add, log, mul, powi, shift, sin, sub};
-use anguilla_solvers::{OptimizeError, Problem, SqpOptions, SqpReport, sqp};
+use anguilla_solvers::{Problem, SqpOptions, SqpReport, Status, sqp};
+use serde::Serialize;
 
 /// One Hock–Schittkowski problem: its graph (marks included) and its known optimal value.
 #[derive(Debug)]
@@ -23,34 +25,52 @@ pub struct HsProblem {
     pub fstar: f64,
 }
 
-/// The result of one B4 run.
-#[derive(Debug, Clone)]
-pub struct B4Result {
-    /// Problem name.
+/// The B4 JSON record of one problem (field names fixed by BENCHMARKS.md; `status`,
+/// `feasibility`, `optimality` and `message` are extra).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct B4Record {
+    /// Always `"B4"`.
+    pub bench: &'static str,
+    /// `hs001` … `hs076`.
     pub problem: &'static str,
-    /// Known optimal value.
+    /// The final objective.
+    pub f: f64,
+    /// The known optimal objective.
     pub fstar: f64,
-    /// The optimizer's report.
-    pub report: SqpReport,
+    /// Function evaluations.
+    pub n_fev: usize,
+    /// Gradient evaluations (objective gradient and constraint Jacobian together).
+    pub n_gev: usize,
+    /// SQP iterations.
+    pub iterations: usize,
+    /// Whether the run ended `converged`.
+    pub converged: bool,
+    /// The status word.
+    pub status: &'static str,
+    /// Final largest constraint violation.
+    pub feasibility: f64,
+    /// Final scaled optimality measure.
+    pub optimality: f64,
+    /// Detail on the status (empty when converged).
+    pub message: String,
 }
 
-impl B4Result {
-    /// The B4 JSON line (field names fixed by BENCHMARKS.md).
-    pub fn json(&self) -> serde_json::Value {
-        let r = &self.report;
-        serde_json::json!({
-            "bench": "B4",
-            "problem": self.problem,
-            "f": r.f,
-            "fstar": self.fstar,
-            "n_fev": r.n_fev,
-            "n_gev": r.n_gev,
-            "iterations": r.iterations,
-            "converged": r.status == anguilla_solvers::Status::Converged,
-            "status": r.status.as_str(),
-            "feasibility": r.feasibility,
-            "optimality": r.optimality,
-        })
+impl B4Record {
+    fn new(problem: &'static str, fstar: f64, r: &SqpReport) -> Self {
+        B4Record {
+            bench: "B4",
+            problem,
+            f: r.f,
+            fstar,
+            n_fev: r.n_fev,
+            n_gev: r.n_gev,
+            iterations: r.iterations,
+            converged: r.status == Status::Converged,
+            status: r.status.as_str(),
+            feasibility: r.feasibility,
+            optimality: r.optimality,
+            message: r.message.clone(),
+        }
     }
 }
 
@@ -142,14 +162,14 @@ impl Build {
 }
 
 /// The names of the B4 problems, in order.
-pub const PROBLEMS: [&str; 12] =
+pub const HS_PROBLEMS: [&str; 12] =
     ["hs001", "hs006", "hs007", "hs021", "hs028", "hs035", "hs039", "hs040", "hs046", "hs065", "hs071", "hs076"];
 
-/// Builds problem `name` (one of [`PROBLEMS`]).
+/// Builds the Hock–Schittkowski problem `name` (one of [`HS_PROBLEMS`]).
 ///
 /// # Errors
 /// [`GraphError::Invalid`] for an unknown name; graph errors never happen for the known ones.
-pub fn problem(name: &str) -> Result<HsProblem, GraphError> {
+pub fn hs_problem(name: &str) -> Result<HsProblem, GraphError> {
     match name {
         "hs001" => hs001(),
         "hs006" => hs006(),
@@ -163,7 +183,7 @@ pub fn problem(name: &str) -> Result<HsProblem, GraphError> {
         "hs065" => hs065(),
         "hs071" => hs071(),
         "hs076" => hs076(),
-        other => Err(GraphError::Invalid(format!("unknown B4 problem {other}; known: {}", PROBLEMS.join(" ")))),
+        other => Err(GraphError::Invalid(format!("unknown B4 problem {other}; known: {}", HS_PROBLEMS.join(" ")))),
     }
 }
 
@@ -395,21 +415,25 @@ fn hs076() -> Result<HsProblem, GraphError> {
     Ok(b.done("hs076", -4.681818181))
 }
 
-/// Runs one B4 problem with `options`.
+/// Runs one B4 problem with `options`, returning its record and the full report.
 ///
 /// # Errors
 /// An unknown name, or a problem that cannot be set up from its graph.
-pub fn run_problem(name: &str, options: &SqpOptions) -> Result<B4Result, OptimizeError> {
-    let hs = problem(name)?;
+pub fn run_b4_problem(name: &str, options: &SqpOptions) -> Result<(B4Record, SqpReport), ModelError> {
+    let hs = hs_problem(name)?;
     let mut p = Problem::from_graph(&hs.graph)?;
     let report = sqp(&mut p, options, &mut ());
-    Ok(B4Result { problem: hs.name, fstar: hs.fstar, report })
+    Ok((B4Record::new(hs.name, hs.fstar, &report), report))
 }
 
-/// Runs all twelve problems with default options, in [`PROBLEMS`] order.
+/// Runs all twelve problems with default options, in [`HS_PROBLEMS`] order, passing each record
+/// to `emit` as it is produced.
 ///
 /// # Errors
-/// As [`run_problem`].
-pub fn run() -> Result<Vec<B4Result>, OptimizeError> {
-    PROBLEMS.iter().map(|name| run_problem(name, &SqpOptions::default())).collect()
+/// As [`run_b4_problem`].
+pub fn run_b4(emit: &mut dyn FnMut(B4Record)) -> Result<(), ModelError> {
+    for name in HS_PROBLEMS {
+        emit(run_b4_problem(name, &SqpOptions::default())?.0);
+    }
+    Ok(())
 }

@@ -6,9 +6,11 @@
 //! its arm in [`run_benchmark`].
 
 mod b0;
+mod b4;
 mod counting;
 
 pub use b0::{B0Graph, B0Options, B0Report, build_b0, run_b0};
+pub use b4::{B4Record, HS_PROBLEMS, HsProblem, hs_problem, run_b4, run_b4_problem};
 pub use counting::CountingAllocator;
 
 use crate::error::ModelError;
@@ -107,6 +109,8 @@ pub struct NotAvailable {
 pub enum BenchRecord {
     /// B0's measurement.
     B0(B0Report),
+    /// B4's record of one problem.
+    B4(B4Record),
     /// A benchmark that does not exist yet.
     NotAvailable(NotAvailable),
 }
@@ -140,7 +144,15 @@ pub fn run_benchmark(
         Benchmark::B1 => "the gather, batched-product and determinant operations it is built from do not exist yet",
         Benchmark::B2 => "the hyperelastic FEM structure model and the Newton solver do not exist yet",
         Benchmark::B3 => "implicit operations with a Newton solver and sparse factorizations do not exist yet",
-        Benchmark::B4 => "the SQP optimizer does not exist yet",
+        Benchmark::B4 => {
+            if let Some(size) = &options.size {
+                return Err(ModelError::InvalidOption {
+                    option: "--size".into(),
+                    message: format!("B4 has one fixed size (the twelve problems), got '{size}'"),
+                });
+            }
+            return run_b4(&mut |r| emit(&BenchRecord::B4(r)));
+        }
         Benchmark::B5 => "the fluid model does not exist yet",
         Benchmark::B6 => "the eel co-design does not exist yet",
     };

@@ -145,6 +145,8 @@ pub struct LmReport {
     pub residuals: Vec<f64>,
     /// Residual sum of squares `‖r‖²`.
     pub rss: f64,
+    /// Largest cosine between the residual and a free Jacobian column at the end.
+    pub orthogonality: f64,
     /// Accepted steps.
     pub iterations: usize,
     /// Residual evaluations.
@@ -256,6 +258,7 @@ pub fn levenberg_marquardt(
         x,
         residuals: vec![f64::NAN; m],
         rss: f64::NAN,
+        orthogonality: f64::NAN,
         iterations: 0,
         n_fev,
         n_jev,
@@ -277,19 +280,7 @@ pub fn levenberg_marquardt(
     let mut k = 0;
     let (mut gain, mut step_norm) = (0.0, 0.0);
     let stop = 'outer: loop {
-        // Gradient Jᵀr and the free set: a parameter at a bound whose descent direction
-        // points out of the box is held.
-        let g: Vec<f64> = (0..n).map(|j| (0..m).map(|i| jac[i * n + j] * r[i]).sum()).collect();
-        let free: Vec<usize> =
-            (0..n).filter(|&j| !((x[j] <= lower[j] && g[j] > 0.0) || (x[j] >= upper[j] && g[j] < 0.0))).collect();
-        let r_norm = f.sqrt();
-        let orthogonality = free
-            .iter()
-            .map(|&j| {
-                let c = col_norm(&jac, j);
-                if c > 0.0 && r_norm > 0.0 { (g[j] / (c * r_norm)).abs() } else { 0.0 }
-            })
-            .fold(0.0, f64::max);
+        let (free, orthogonality) = free_set(&jac, &r, &x, lower, upper);
         let it = LmIteration {
             iteration: k,
             x: x.clone(),
@@ -371,6 +362,7 @@ pub fn levenberg_marquardt(
         }
     };
     let at_bound: Vec<bool> = (0..n).map(|j| x[j] <= lower[j] || x[j] >= upper[j]).collect();
+    let orthogonality = free_set(&jac, &r, &x, lower, upper).1;
     let statistics = fit_statistics(&jac, m, n, f, &at_bound, options.identifiability_threshold);
     let message = match stop {
         LmStop::IterationLimit => format!("{k} iterations without convergence"),
@@ -385,12 +377,31 @@ pub fn levenberg_marquardt(
         x,
         residuals: r,
         rss: f,
+        orthogonality,
         iterations: k,
         n_fev,
         n_jev,
         statistics: Some(statistics),
         elapsed: started.elapsed(),
     })
+}
+
+/// The free parameters (a parameter at a bound whose descent direction points out of the box
+/// is held) and the largest cosine between the residual and a free Jacobian column.
+fn free_set(jac: &[f64], r: &[f64], x: &[f64], lower: &[f64], upper: &[f64]) -> (Vec<usize>, f64) {
+    let (n, m) = (x.len(), r.len());
+    let g: Vec<f64> = (0..n).map(|j| (0..m).map(|i| jac[i * n + j] * r[i]).sum()).collect();
+    let free: Vec<usize> =
+        (0..n).filter(|&j| !((x[j] <= lower[j] && g[j] > 0.0) || (x[j] >= upper[j] && g[j] < 0.0))).collect();
+    let r_norm = sum_sq(r).sqrt();
+    let orthogonality = free
+        .iter()
+        .map(|&j| {
+            let c = (0..m).map(|i| jac[i * n + j] * jac[i * n + j]).sum::<f64>().sqrt();
+            if c > 0.0 && r_norm > 0.0 { (g[j] / (c * r_norm)).abs() } else { 0.0 }
+        })
+        .fold(0.0, f64::max);
+    (free, orthogonality)
 }
 
 fn evaluate_residuals(model: &mut dyn Residuals, x: &[f64], r: &mut [f64]) -> Result<(), EvalError> {

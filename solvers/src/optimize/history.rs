@@ -211,9 +211,10 @@ impl History {
         })
     }
 
-    /// Opens the history at `path` to resume a run: returns the writer and every recorded
-    /// evaluation, in order, for [`Problem::set_replay`]. A truncated last line (an
-    /// interrupted write) is ignored and cut off; a missing file starts an empty history.
+    /// Opens the history of an SQP run on `problem` at `path` to resume it: returns the writer
+    /// and every recorded evaluation, in order, for [`Problem::set_replay`]. A truncated last
+    /// line (an interrupted write) is ignored and cut off; a missing file starts an empty
+    /// history.
     ///
     /// # Errors
     /// [`OptimizeError::History`] for a malformed line other than the last, or evaluations
@@ -222,6 +223,20 @@ impl History {
         path: &Path,
         problem: &Problem,
         provenance: Value,
+    ) -> Result<(History, Vec<EvaluationRecord>), OptimizeError> {
+        let (n, m) = (problem.n(), problem.m());
+        Self::resume_with(path, provenance, &|r| check_sizes(r, n, m, n))
+    }
+
+    /// As [`resume`](Self::resume) for any run whose evaluations `check` accepts (it returns a
+    /// message for one that does not fit).
+    ///
+    /// # Errors
+    /// As [`resume`](Self::resume).
+    pub fn resume_with(
+        path: &Path,
+        provenance: Value,
+        check: &dyn Fn(&EvaluationRecord) -> Result<(), String>,
     ) -> Result<(History, Vec<EvaluationRecord>), OptimizeError> {
         if !path.exists() {
             return Ok((Self::create(path, provenance)?, Vec::new()));
@@ -252,7 +267,7 @@ impl History {
                 .ok_or_else(|| history_error(k + 1, "no `evaluations` array".into()))?;
             for e in evals {
                 let r = evaluation_from_json(e).map_err(|m| history_error(k + 1, m))?;
-                check_sizes(&r, problem).map_err(|m| history_error(k + 1, m))?;
+                check(&r).map_err(|m| history_error(k + 1, m))?;
                 records.push(r);
             }
             at += line.len();
@@ -274,13 +289,27 @@ impl History {
         Ok((history, records))
     }
 
-    /// Appends (or, when replayed, confirms) the line of `it`.
+    /// Appends (or, when replayed, confirms) the line of SQP iteration `it`.
     ///
     /// # Errors
     /// [`OptimizeError::Io`] when writing fails.
     pub fn record(&mut self, problem: &Problem, it: &Iteration) -> Result<(), OptimizeError> {
-        let k = it.iteration;
-        if k < self.existing && it.replayed {
+        let line = iteration_json(problem, it, &self.provenance);
+        self.record_line(it.iteration, it.replayed, &line)
+    }
+
+    /// The provenance every line carries.
+    pub fn provenance(&self) -> &Value {
+        &self.provenance
+    }
+
+    /// Appends the line of iteration `k`, or, when every evaluation of it was `replayed` and
+    /// the line is already on disk, confirms it. Iterations must come in order from 0.
+    ///
+    /// # Errors
+    /// [`OptimizeError::Io`] when writing fails.
+    pub fn record_line(&mut self, k: usize, replayed: bool, line: &Value) -> Result<(), OptimizeError> {
+        if k < self.existing && replayed {
             self.confirmed = k + 1;
             return Ok(());
         }
@@ -291,7 +320,7 @@ impl History {
             self.line_ends.truncate(k);
             self.existing = k;
         }
-        let mut line = iteration_json(problem, it, &self.provenance).to_string();
+        let mut line = line.to_string();
         line.push('\n');
         self.file.seek(SeekFrom::End(0)).map_err(|e| io_error(&self.path, e))?;
         self.file.write_all(line.as_bytes()).map_err(|e| io_error(&self.path, e))?;
@@ -332,13 +361,17 @@ impl Observer for History {
     }
 }
 
-fn check_sizes(r: &EvaluationRecord, problem: &Problem) -> Result<(), String> {
-    let (n, m) = (problem.n(), problem.m());
+/// Checks a recorded evaluation against the sizes of a run: `n` variables, `m` outputs besides
+/// the objective, and `n_g` gradient entries.
+///
+/// # Errors
+/// A message when a size differs.
+pub fn check_sizes(r: &EvaluationRecord, n: usize, m: usize, n_g: usize) -> Result<(), String> {
     let ok_values = |v: &Values| v.c.len() == m;
     let ok = r.x.len() == n
         && match &r.outcome {
             Outcome::Values(v) => ok_values(v),
-            Outcome::Gradients(d, v) => d.g.len() == n && d.jac.len() == n * m && v.as_ref().is_none_or(ok_values),
+            Outcome::Gradients(d, v) => d.g.len() == n_g && d.jac.len() == n * m && v.as_ref().is_none_or(ok_values),
             Outcome::Failed(_) => true,
         };
     if ok { Ok(()) } else { Err(format!("an evaluation does not fit this problem ({n} variables, {m} constraints)")) }

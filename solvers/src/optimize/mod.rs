@@ -15,8 +15,8 @@ mod sqp;
 
 pub use error::OptimizeError;
 pub use history::{
-    History, constraints_json, evaluation_from_json, evaluation_json, iteration_json, summary_json, variables_json,
-    write_atomic,
+    History, check_sizes, constraints_json, evaluation_from_json, evaluation_json, iteration_json, summary_json,
+    variables_json, write_atomic,
 };
 pub use problem::{
     ConstraintSpec, EvaluationKind, EvaluationRecord, Functions, Gradients, GraphFunctions, Outcome, Problem,
