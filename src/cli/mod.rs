@@ -7,6 +7,8 @@
 
 mod bench;
 mod expr;
+mod optimize;
+mod problem_file;
 
 use clap::{Parser, Subcommand};
 use std::fmt;
@@ -15,7 +17,6 @@ use std::io::Write;
 /// Exit code: the command failed (bad input, failed model).
 pub const EXIT_ERROR: u8 = 1;
 /// Exit code: `optimize` stopped without converging (its summary is still written).
-#[allow(dead_code, reason = "reserved by CLI.md for the optimize command")]
 pub const EXIT_NOT_CONVERGED: u8 = 3;
 
 /// Computational-graph framework for multidisciplinary design optimization, and the soft
@@ -38,6 +39,9 @@ pub enum Command {
     Expr(expr::ExprArgs),
     /// Run a fixed benchmark workload of BENCHMARKS.md (one JSON object per line).
     Bench(bench::BenchArgs),
+    /// Minimize a problem file's objective under its constraints (SQP), or fit its
+    /// least-squares section (Levenberg-Marquardt); history and summary in --out.
+    Optimize(optimize::OptimizeArgs),
 }
 
 /// Runs the chosen subcommand.
@@ -48,6 +52,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Command::Expr(args) => expr::run(args),
         Command::Bench(args) => bench::run(args),
+        Command::Optimize(args) => optimize::run(args),
     }
 }
 

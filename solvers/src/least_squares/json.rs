@@ -1,4 +1,4 @@
-//! JSON records of Levenberg–Marquardt runs: one history line per accepted step (with the
+//! JSON records of Levenberg–Marquardt runs: one history line per trial step (with the
 //! evaluations since the previous one, for hot starts) and the summary of a fit.
 
 use super::lm::{LmIteration, LmReport};
@@ -9,7 +9,7 @@ fn num(v: f64) -> Value {
     serde_json::Number::from_f64(v).map_or(Value::Null, Value::Number)
 }
 
-/// The history line of one accepted step. `x` is the parameters by name (as the caller names
+/// The history line of one trial step (accepted or not). `x` is the parameters by name (as the caller names
 /// them); `f` is the residual sum of squares, `optimality` the largest cosine between the
 /// residual and a free Jacobian column, `feasibility` 0 (bounds always hold).
 pub fn lm_iteration_json(x: Value, it: &LmIteration, evaluations: &[EvaluationRecord], provenance: &Value) -> Value {
@@ -22,6 +22,7 @@ pub fn lm_iteration_json(x: Value, it: &LmIteration, evaluations: &[EvaluationRe
         "step": num(it.step),
         "damping": num(it.damping),
         "gain_ratio": num(it.gain_ratio),
+        "accepted": it.accepted,
         "time_s": it.time.as_secs_f64(),
         "n_fev": it.n_fev,
         "n_gev": it.n_jev,
@@ -31,7 +32,8 @@ pub fn lm_iteration_json(x: Value, it: &LmIteration, evaluations: &[EvaluationRe
 }
 
 /// The summary of a fit: the fields of an optimization summary (`status`, `x`, `f` = RSS,
-/// `optimality`, `feasibility`, `n_fev`, `n_gev` = Jacobian evaluations, `iterations`) plus
+/// `optimality`, `feasibility`, `n_fev`, `n_gev` = Jacobian evaluations, `iterations` = trial
+/// steps) plus `accepted_steps` and
 /// `least_squares`: `rss`, `dof`, `residual_sd`, `stop`, `std_errors` and `covariance` by
 /// parameter label (null when not identifiable), `at_bound`, `sensitivities` (‖∂r/∂x_j‖), and
 /// `identifiability` (`singular_values`, `poorly_determined`: `[{combination, singular_value}]`).
@@ -88,6 +90,7 @@ pub fn lm_summary_json(x: Value, labels: &[String], report: &LmReport, provenanc
         "n_fev": report.n_fev,
         "n_gev": report.n_jev,
         "iterations": report.iterations,
+        "accepted_steps": report.accepted_steps,
         "message": report.message,
         "least_squares": Value::Object(ls),
         "elapsed_s": report.elapsed.as_secs_f64(),

@@ -24,7 +24,7 @@ use std::time::{Duration, Instant};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct LmOptions {
-    /// Accepted steps before stopping with `iteration_limit`.
+    /// Trial steps (accepted or not) before stopping with `iteration_limit`.
     pub max_iterations: usize,
     /// Relative reduction of the sum of squares (actual and predicted) that counts as converged.
     pub ftol: f64,
@@ -41,7 +41,7 @@ pub struct LmOptions {
 impl Default for LmOptions {
     fn default() -> Self {
         LmOptions {
-            max_iterations: 500,
+            max_iterations: 1000,
             ftol: 1e-15,
             xtol: 1e-13,
             gtol: 1e-13,
@@ -63,7 +63,7 @@ pub enum LmStop {
     Orthogonality,
     /// The residual vanished.
     ZeroResidual,
-    /// `max_iterations` accepted steps.
+    /// `max_iterations` trial steps.
     IterationLimit,
     /// The model failed at the start.
     ModelFailure,
@@ -87,22 +87,25 @@ impl LmStop {
     }
 }
 
-/// One accepted step (iteration 0 is the start), as observers see it.
+/// One trial step (iteration 0 is the start), as observers see it: the current point after
+/// the trial was accepted or rejected.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LmIteration {
-    /// Iteration number.
+    /// Trial number.
     pub iteration: usize,
-    /// Parameters.
+    /// Parameters (the trial point if it was accepted, the previous point otherwise).
     pub x: Vec<f64>,
     /// Residual sum of squares `‖r‖²`.
     pub rss: f64,
     /// Damping `μ` after the step.
     pub damping: f64,
-    /// Gain ratio of the accepted step (0 at the start).
+    /// Gain ratio of the trial (0 at the start).
     pub gain_ratio: f64,
+    /// Whether the trial was accepted (true at the start).
+    pub accepted: bool,
     /// Largest cosine between the residual and a free Jacobian column.
     pub orthogonality: f64,
-    /// `‖x_k − x_{k−1}‖∞`.
+    /// `‖trial − x‖∞` of the trial step.
     pub step: f64,
     /// Residual evaluations so far.
     pub n_fev: usize,
@@ -112,9 +115,9 @@ pub struct LmIteration {
     pub time: Duration,
 }
 
-/// Receives every accepted step of a Levenberg–Marquardt run.
+/// Receives every trial step of a Levenberg–Marquardt run.
 pub trait LmObserver {
-    /// Called after each accepted step (and once at the start).
+    /// Called after each trial step (and once at the start).
     fn iteration(&mut self, it: &LmIteration) -> Control;
 }
 
@@ -147,8 +150,10 @@ pub struct LmReport {
     pub rss: f64,
     /// Largest cosine between the residual and a free Jacobian column at the end.
     pub orthogonality: f64,
-    /// Accepted steps.
+    /// Trial steps (accepted or not; one history line each).
     pub iterations: usize,
+    /// Accepted steps.
+    pub accepted_steps: usize,
     /// Residual evaluations.
     pub n_fev: usize,
     /// Jacobian evaluations.
@@ -260,6 +265,7 @@ pub fn levenberg_marquardt(
         rss: f64::NAN,
         orthogonality: f64::NAN,
         iterations: 0,
+        accepted_steps: 0,
         n_fev,
         n_jev,
         statistics: None,
@@ -277,16 +283,21 @@ pub fn levenberg_marquardt(
     let mut f = sum_sq(&r);
     let mut mu = options.initial_damping;
     let mut nu = 2.0;
-    let mut k = 0;
-    let (mut gain, mut step_norm) = (0.0, 0.0);
-    let stop = 'outer: loop {
+    let (mut trials, mut accepted_steps) = (0, 0);
+    let (mut gain, mut step_norm, mut accepted) = (0.0, 0.0, true);
+    // Relative actual and predicted reductions of the last accepted step (MINPACK's ftol test).
+    let mut last_reduction = (f64::INFINITY, f64::INFINITY);
+    // The step solver of the current point; rebuilt after each accepted step.
+    let mut solver: Option<StepSolver> = None;
+    let stop = loop {
         let (free, orthogonality) = free_set(&jac, &r, &x, lower, upper);
         let it = LmIteration {
-            iteration: k,
+            iteration: trials,
             x: x.clone(),
             rss: f,
             damping: mu,
             gain_ratio: gain,
+            accepted,
             orthogonality,
             step: step_norm,
             n_fev,
@@ -300,74 +311,79 @@ pub fn levenberg_marquardt(
         if orthogonality <= options.gtol {
             break LmStop::Orthogonality;
         }
+        if accepted && trials > 0 && last_reduction.0 <= options.ftol && last_reduction.1 <= options.ftol && gain <= 2.0
+        {
+            break LmStop::ResidualReduction;
+        }
+        if !mu.is_finite() || mu > 1e300 {
+            break LmStop::NoProgress;
+        }
         if control == Control::Stop {
             break LmStop::Stopped;
         }
-        if k >= options.max_iterations {
+        if trials >= options.max_iterations {
             break LmStop::IterationLimit;
         }
-        let Some(solver) = StepSolver::new(&jac, &r, m, n, &d, free) else { break LmStop::NoProgress };
+        if accepted || solver.is_none() {
+            solver = StepSolver::new(&jac, &r, m, n, &d, free);
+        }
+        let Some(sol) = &solver else { break LmStop::NoProgress };
         let dx_norm = x.iter().zip(&d).map(|(x, d)| (x * d).powi(2)).sum::<f64>().sqrt();
-        loop {
-            let delta = solver.step(mu, &d, n);
-            let xt: Vec<f64> = (0..n).map(|j| (x[j] + delta[j]).clamp(lower[j], upper[j])).collect();
-            let s: Vec<f64> = xt.iter().zip(&x).map(|(a, b)| a - b).collect();
-            let ds_norm = s.iter().zip(&d).map(|(s, d)| (s * d).powi(2)).sum::<f64>().sqrt();
-            // Predicted reduction of ‖r‖² by the linear model along the projected step.
-            let js: Vec<f64> = (0..m).map(|i| (0..n).map(|j| jac[i * n + j] * s[j]).sum()).collect();
-            let linear: f64 = r.iter().zip(&js).map(|(r, js)| (r + js).powi(2)).sum();
-            let predicted = f - linear;
-            if ds_norm <= options.xtol * dx_norm {
-                break 'outer LmStop::StepSize;
-            }
-            let mut rt = vec![0.0; m];
-            n_fev += 1;
-            let ft = match evaluate_residuals(model, &xt, &mut rt) {
-                Ok(()) => sum_sq(&rt),
-                Err(_) => f64::INFINITY,
-            };
-            let rho = if predicted > 0.0 { (f - ft) / predicted } else { -1.0 };
-            if rho > 0.0 && ft < f {
-                let mut jt = vec![0.0; m * n];
-                n_jev += 1;
-                if evaluate_jacobian(model, &xt, &mut jt).is_ok() {
-                    let converged = (f - ft) <= options.ftol * f && predicted <= options.ftol * f && rho <= 2.0;
-                    mu *= (1.0f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3));
-                    nu = 2.0;
-                    step_norm = s.iter().fold(0.0, |a: f64, v| a.max(v.abs()));
-                    gain = rho;
-                    x = xt;
-                    r = rt;
-                    f = ft;
-                    jac = jt;
-                    for (j, dj) in d.iter_mut().enumerate() {
-                        *dj = dj.max(col_norm(&jac, j));
-                    }
-                    k += 1;
-                    if converged {
-                        break 'outer LmStop::ResidualReduction;
-                    }
-                    continue 'outer;
+        let delta = sol.step(mu, &d, n);
+        let xt: Vec<f64> = (0..n).map(|j| (x[j] + delta[j]).clamp(lower[j], upper[j])).collect();
+        let s: Vec<f64> = xt.iter().zip(&x).map(|(a, b)| a - b).collect();
+        let ds_norm = s.iter().zip(&d).map(|(s, d)| (s * d).powi(2)).sum::<f64>().sqrt();
+        if ds_norm <= options.xtol * dx_norm {
+            break LmStop::StepSize;
+        }
+        // Predicted reduction of ‖r‖² by the linear model along the projected step.
+        let js: Vec<f64> = (0..m).map(|i| (0..n).map(|j| jac[i * n + j] * s[j]).sum()).collect();
+        let predicted = f - r.iter().zip(&js).map(|(r, js)| (r + js).powi(2)).sum::<f64>();
+        if predicted <= options.ftol * f && !accepted {
+            // After a rejection, neither the model nor (so far) the function reduces the sum of
+            // squares by more than ftol: converged as far as the data allow.
+            break LmStop::ResidualReduction;
+        }
+        trials += 1;
+        step_norm = s.iter().fold(0.0, |a: f64, v| a.max(v.abs()));
+        let mut rt = vec![0.0; m];
+        n_fev += 1;
+        let ft = match evaluate_residuals(model, &xt, &mut rt) {
+            Ok(()) => sum_sq(&rt),
+            Err(_) => f64::INFINITY,
+        };
+        let rho = if predicted > 0.0 { (f - ft) / predicted } else { -1.0 };
+        gain = rho;
+        accepted = false;
+        if rho > 0.0 && ft < f {
+            let mut jt = vec![0.0; m * n];
+            n_jev += 1;
+            if evaluate_jacobian(model, &xt, &mut jt).is_ok() {
+                last_reduction = ((f - ft) / f, predicted / f);
+                mu *= (1.0f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3));
+                nu = 2.0;
+                x = xt;
+                r = rt;
+                f = ft;
+                jac = jt;
+                for (j, dj) in d.iter_mut().enumerate() {
+                    *dj = dj.max(col_norm(&jac, j));
                 }
-            }
-            if predicted <= options.ftol * f && (f - ft).abs() <= options.ftol * f {
-                // Neither model nor function can reduce the sum of squares any further.
-                break 'outer LmStop::ResidualReduction;
-            }
-            mu *= nu;
-            nu *= 2.0;
-            if !mu.is_finite() || mu > 1e300 {
-                break 'outer LmStop::NoProgress;
+                accepted = true;
+                accepted_steps += 1;
+                continue;
             }
         }
+        mu *= nu;
+        nu *= 2.0;
     };
     let at_bound: Vec<bool> = (0..n).map(|j| x[j] <= lower[j] || x[j] >= upper[j]).collect();
     let orthogonality = free_set(&jac, &r, &x, lower, upper).1;
     let statistics = fit_statistics(&jac, m, n, f, &at_bound, options.identifiability_threshold);
     let message = match stop {
-        LmStop::IterationLimit => format!("{k} iterations without convergence"),
+        LmStop::IterationLimit => format!("{trials} trial steps without convergence"),
         LmStop::NoProgress => "no step decreased the sum of squares".to_string(),
-        LmStop::Stopped => format!("stopped on request after {k} iterations"),
+        LmStop::Stopped => format!("stopped on request after {trials} trial steps"),
         _ => String::new(),
     };
     Ok(LmReport {
@@ -378,7 +394,8 @@ pub fn levenberg_marquardt(
         residuals: r,
         rss: f,
         orthogonality,
-        iterations: k,
+        iterations: trials,
+        accepted_steps,
         n_fev,
         n_jev,
         statistics: Some(statistics),

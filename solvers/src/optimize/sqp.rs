@@ -169,7 +169,8 @@ impl<F: FnMut(&Problem, &Iteration) -> Control> Observer for F {
 pub struct SqpReport {
     /// How the run ended.
     pub status: Status,
-    /// Detail on the status (which model failure, which QP failure); empty when converged.
+    /// Detail on the status (which model failure, which QP failure, which convergence test
+    /// when it was not the KKT test); empty when the KKT tests passed.
     pub message: String,
     /// The final design point (model units).
     pub x: Vec<f64>,
@@ -776,7 +777,12 @@ pub fn sqp(problem: &mut Problem, options: &SqpOptions, observer: &mut dyn Obser
             let feas = s.violations(&vt).iter().fold(0.0, |a: f64, b| a.max(*b));
             let it = s.iteration(k + 1, &xt, &vt, optimality, feas, step_norm, step_length, merit, false, started);
             observer.iteration(s.problem, &it);
-            finish!(&xt, &vt, Some(&step), Status::Converged, String::new(), optimality, feas, k + 1);
+            let change = (vt.f - v.f).abs() / (1.0 + vt.f.abs());
+            let message = format!(
+                "converged by the small-change test: a full step to a feasible point changed the scaled \
+                 objective by {change:.1e} (relative); the optimality is that of the iterate before it"
+            );
+            finish!(&xt, &vt, Some(&step), Status::Converged, message, optimality, feas, k + 1);
         };
 
         // BFGS update of the Lagrangian Hessian with the new multipliers.
