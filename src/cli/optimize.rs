@@ -158,7 +158,8 @@ struct CliObserver {
 }
 
 impl CliObserver {
-    fn row(&self, k: usize, f: f64, optimality: f64, feasibility: f64, step: f64, n_fev: usize, n_gev: usize) {
+    /// One row of the progress table: iteration, f, (optimality, feasibility, step), (n_fev, n_gev).
+    fn row(&self, k: usize, f: f64, [optimality, feasibility, step]: [f64; 3], [n_fev, n_gev]: [usize; 2]) {
         if !self.table {
             return;
         }
@@ -185,7 +186,7 @@ impl CliObserver {
 
 impl Observer for CliObserver {
     fn iteration(&mut self, problem: &Problem, it: &Iteration) -> Control {
-        self.row(it.iteration, it.f, it.optimality, it.feasibility, it.step, it.n_fev, it.n_gev);
+        self.row(it.iteration, it.f, [it.optimality, it.feasibility, it.step], [it.n_fev, it.n_gev]);
         if self.history.iteration(problem, it) == Control::Stop {
             return Control::Stop;
         }
@@ -292,7 +293,7 @@ fn least_squares(
     let mut observer = CliObserver { history, stop_after: args.stop_after_iterations, table };
     let mut failure = None;
     let mut lm_observer = |it: &LmIteration| {
-        observer.row(it.iteration, it.rss, it.orthogonality, 0.0, it.step, it.n_fev, it.n_jev);
+        observer.row(it.iteration, it.rss, [it.orthogonality, 0.0, it.step], [it.n_fev, it.n_jev]);
         let replayed = log.live_pending() == 0;
         let line = lm_iteration_json(x_json(&blocks, &it.x), it, &log.take(), observer.history.provenance());
         if let Err(e) = observer.history.record_line(it.iteration, replayed, &line) {
