@@ -393,3 +393,35 @@ fn resuming_a_finished_run_evaluates_nothing() {
     assert_eq!(again.status, Status::Converged);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn graph_problem_with_a_vector_variable_scaling_and_a_vector_constraint() {
+    // min Σ (x − c)²  s.t.  Σ x = 1 (scaled by 10),  x ≤ 0.4 elementwise (a vector constraint),
+    // x ∈ [0, 1] with scaler 2 and adder −0.5. With c = (0.9, 0.2, −0.1) the solution, the
+    // projection of c onto that set, is (0.4, 0.4, 0.2): two caps active.
+    let mut g = Graph::new();
+    let x = g.input_with("x", Array::vector(vec![0.5, 0.5, 0.5]));
+    let c = g.constant(Array::vector(vec![0.9, 0.2, -0.1]));
+    let d = anguilla_ops::sub(&mut g, x, c).unwrap();
+    let d2 = anguilla_ops::square(&mut g, d).unwrap();
+    let f = anguilla_ops::sum_all(&mut g, d2).unwrap();
+    let s = anguilla_ops::sum_all(&mut g, x).unwrap();
+    let cap = anguilla_ops::shift(&mut g, x, 0.0).unwrap();
+    g.set_name(s, "total");
+    g.set_name(cap, "cap");
+    g.mark_design_variable(x, Bounds::new().lower(0.0).upper(1.0).scaler(2.0).adder(-0.5)).unwrap();
+    g.mark_objective(f, 1.0, 0.0).unwrap();
+    g.mark_constraint(s, Bounds::new().equals(1.0).scaler(10.0)).unwrap();
+    g.mark_constraint(cap, Bounds::new().upper(0.4)).unwrap();
+    let mut p = Problem::from_graph(&g).unwrap();
+    assert_eq!((p.n(), p.m()), (3, 4));
+    let r = sqp(&mut p, &SqpOptions::default(), &mut ());
+    assert_eq!(r.status, Status::Converged, "{}", r.message);
+    for (a, b) in r.x.iter().zip([0.4, 0.4, 0.2]) {
+        assert!((a - b).abs() < 1e-8, "{:?}", r.x);
+    }
+    let json = anguilla_solvers::variables_json(&p, &r.x);
+    assert_eq!(json["x"].as_array().map(Vec::len), Some(3));
+    let cons = anguilla_solvers::constraints_json(&p, &r.constraints);
+    assert!(cons["total"].is_number() && cons["cap"].as_array().is_some_and(|a| a.len() == 3), "{cons}");
+}
