@@ -10,8 +10,8 @@
 //! the recorded ones.
 
 use super::error::OptimizeError;
-use super::problem::{EvaluationKind, EvaluationRecord, Gradients, Outcome, Problem, Values};
-use super::problem::{error_kind_name, rebuild_error};
+use super::problem::Problem;
+use super::spec::{EvaluationKind, EvaluationRecord, Gradients, Outcome, Values, error_kind_name, rebuild_error};
 use super::sqp::{Control, Iteration, Observer, SqpReport};
 use anguilla_graph::{FailureReason, SolveFailure};
 use serde_json::{Map, Value, json};
