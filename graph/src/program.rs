@@ -398,6 +398,24 @@ impl Program {
         self.run_from(from)
     }
 
+    /// Runs every step once and returns how long each took, slowest first (where the time of
+    /// a program goes).
+    ///
+    /// # Errors
+    /// As [`run`](Self::run).
+    pub fn profile(&mut self) -> Result<Vec<(String, std::time::Duration)>, EvalError> {
+        let mut times = Vec::with_capacity(self.steps.len());
+        for k in self.n_static()..self.steps.len() {
+            let start = std::time::Instant::now();
+            self.exec(k, false)?;
+            let d = start.elapsed();
+            let step = &self.steps[k];
+            times.push((format!("{} -> {:?}", step.context, step.outs.iter().map(|s| s.len).collect::<Vec<_>>()), d));
+        }
+        times.sort_by(|a, b| b.1.cmp(&a.1));
+        Ok(times)
+    }
+
     fn run_from(&mut self, from: usize) -> Result<(), EvalError> {
         if let Some(k) = self.input_set.iter().position(|s| !s) {
             return Err(EvalError::input(format!("input {} was never set", self.label(self.inputs[k]))));

@@ -5,7 +5,7 @@
 //! - `error`: [`ModelError`].
 #![warn(missing_docs)]
 
-mod bench;
+pub mod bench;
 mod error;
 
 pub use bench::{

@@ -6,9 +6,11 @@
 //! its arm in [`run_benchmark`].
 
 mod b0;
+mod b1;
 mod counting;
 
 pub use b0::{B0Graph, B0Options, B0Report, build_b0, run_b0};
+pub use b1::{B1Graph, B1Options, B1Report, build_b1, parse_b1_sizes, reference_energy, run_b1_size};
 pub use counting::CountingAllocator;
 
 use crate::error::ModelError;
@@ -107,6 +109,8 @@ pub struct NotAvailable {
 pub enum BenchRecord {
     /// B0's measurement.
     B0(B0Report),
+    /// One mesh size of B1.
+    B1(B1Report),
     /// A benchmark that does not exist yet.
     NotAvailable(NotAvailable),
 }
@@ -137,7 +141,16 @@ pub fn run_benchmark(
             emit(&BenchRecord::B0(run_b0(&b0, options.allocations)?));
             return Ok(());
         }
-        Benchmark::B1 => "the gather, batched-product and determinant operations it is built from do not exist yet",
+        Benchmark::B1 => {
+            let mut b1 = B1Options::default();
+            if let Some(size) = &options.size {
+                b1.sizes = parse_b1_sizes(size)?;
+            }
+            for size in b1.sizes {
+                emit(&BenchRecord::B1(run_b1_size(size, b1.repetitions)?));
+            }
+            return Ok(());
+        }
         Benchmark::B2 => "the hyperelastic FEM structure model and the Newton solver do not exist yet",
         Benchmark::B3 => "implicit operations with a Newton solver and sparse factorizations do not exist yet",
         Benchmark::B4 => "the SQP optimizer does not exist yet",

@@ -226,6 +226,75 @@ impl Op for Shift {
     }
 }
 
+/// Sum of an array and a smaller one repeated along the leading axes (a bias added to every
+/// row: `b`'s shape is a trailing part of `a`'s), without materialising the repetition.
+///
+/// # Rules
+/// - evaluate: `y[..., k] = a[..., k] + b[k]`
+/// - jvp: `y_dot = a_dot + tile(b_dot)`
+/// - vjp: `a_bar = y_bar`, `b_bar = sum_to(y_bar, shape(b))`
+#[derive(Debug, Clone, PartialEq)]
+pub struct TiledAdd;
+
+impl Op for TiledAdd {
+    fn name(&self) -> &'static str {
+        "tiled_add"
+    }
+    fn infer(&self, inputs: &[Shape]) -> Result<Vec<Shape>, ShapeError> {
+        let [a, b] = arity::<2>(self, inputs)?;
+        if !a.ends_with(b) || b.size() == 0 {
+            return Err(ShapeError::new(format!("{b} is not a trailing part of {a}")));
+        }
+        Ok(vec![a.clone()])
+    }
+    fn evaluate(&self, x: &[ArrayRef<'_>], y: &mut [ArrayMut<'_>], _: &mut EvalCtx<'_>) -> Result<(), EvalError> {
+        let b = x[1].data;
+        for (o, a) in y[0].data.chunks_exact_mut(b.len()).zip(x[0].data.chunks_exact(b.len())) {
+            for ((o, a), b) in o.iter_mut().zip(a).zip(b) {
+                *o = a + b;
+            }
+        }
+        Ok(())
+    }
+    fn jvp(&self, g: &mut Graph, at: &Site, x_dot: &[Tangent]) -> Result<Vec<Tangent>, GraphError> {
+        Ok(vec![match (x_dot[0], x_dot[1]) {
+            (None, None) => None,
+            (Some(a), None) => Some(a),
+            (a, Some(b)) => {
+                let a = match a {
+                    Some(a) => a,
+                    None => anguilla_graph::zeros(g, at.input_shape(0).clone()),
+                };
+                Some(g.apply1(TiledAdd, &[a, b])?)
+            }
+        }])
+    }
+    fn vjp(&self, g: &mut Graph, at: &Site, y_bar: &[Tangent], wanted: &[bool]) -> Result<Vec<Tangent>, GraphError> {
+        let Some(yb) = y_bar[0] else { return Ok(vec![None, None]) };
+        let b_bar = if wanted[1] { Some(crate::sum_to(g, yb, at.input_shape(1).clone())?) } else { None };
+        Ok(vec![wanted[0].then_some(yb), b_bar])
+    }
+    fn dependence(&self, _: usize, input: usize, inputs: &[Shape]) -> Dependence {
+        let n = inputs[0].size();
+        if input == 0 {
+            return Dependence::Diagonal;
+        }
+        let m = inputs[1].size();
+        Dependence::Pattern { row_starts: (0..=n).collect(), cols: (0..n).map(|k| k % m).collect() }
+    }
+    fn local_jacobian(
+        &self,
+        _: usize,
+        _: usize,
+        _: &[ArrayRef<'_>],
+        _: &[ArrayRef<'_>],
+        values: &mut [f64],
+    ) -> Option<Result<(), EvalError>> {
+        values.fill(1.0);
+        Some(Ok(()))
+    }
+}
+
 /// Adds `y = a + b`, broadcasting numpy-style; adding a constant scalar becomes a [`Shift`].
 ///
 /// # Errors
@@ -237,6 +306,13 @@ pub fn add(g: &mut Graph, a: VarId, b: VarId) -> Result<VarId, GraphError> {
     }
     if let Some(c) = scalar_constant(g, a).filter(|_| g.shape(a).rank() <= g.shape(b).rank()) {
         return shift(g, b, c);
+    }
+    let (sa, sb) = (g.shape(a).clone(), g.shape(b).clone());
+    if sa.ends_with(&sb) && sb.size() < sa.size() && sb.size() > 0 {
+        return g.apply1(TiledAdd, &[a, b]);
+    }
+    if sb.ends_with(&sa) && sa.size() < sb.size() && sa.size() > 0 {
+        return g.apply1(TiledAdd, &[b, a]);
     }
     let (a, b) = broadcast_pair(g, "add", a, b)?;
     anguilla_graph::add(g, a, b)
@@ -323,6 +399,9 @@ mod tests {
             d.data.iter_mut().for_each(|v| *v += 2.0);
             check_op(Div, &[arr(shape, 5), d], Tol::default()).unwrap();
             check_op(Shift { offset: 0.5 }, &[arr(shape, 7)], Tol::default()).unwrap();
+            let mut big = vec![2];
+            big.extend_from_slice(shape);
+            check_op(TiledAdd, &[arr(&big, 8), arr(shape, 9)], Tol::default()).unwrap();
         }
     }
 

@@ -125,6 +125,11 @@ impl Einsum {
         Shape::new(self.output.iter().map(|&l| self.size(l)).collect::<Vec<_>>())
     }
 
+    /// Whether this is `einsum(s, A, A)` with the same labels for both operands (a square).
+    fn squares_one_operand(&self, at: &Site) -> bool {
+        self.operands.len() == 2 && self.operands[0] == self.operands[1] && at.input(0) == at.input(1)
+    }
+
     /// Whether this einsum returns its single operand unchanged (`"ij->ij"`).
     fn is_identity(&self) -> bool {
         self.operands.len() == 1
@@ -231,6 +236,12 @@ impl Op for Einsum {
         Ok(())
     }
     fn jvp(&self, g: &mut Graph, at: &Site, x_dot: &[Tangent]) -> Result<Vec<Tangent>, GraphError> {
+        if self.squares_one_operand(at) && x_dot[0].is_some() && x_dot[0] == x_dot[1] {
+            let mut ins = at.inputs().to_vec();
+            ins[0] = x_dot[0].expect("checked");
+            let term = self.build(g, self.operands.clone(), self.output.clone(), &ins)?;
+            return Ok(vec![Some(anguilla_graph::scale(g, term, 2.0)?)]);
+        }
         let mut total: Tangent = None;
         for (k, t) in x_dot.iter().enumerate() {
             let Some(t) = *t else { continue };
@@ -243,6 +254,18 @@ impl Op for Einsum {
     }
     fn vjp(&self, g: &mut Graph, at: &Site, y_bar: &[Tangent], wanted: &[bool]) -> Result<Vec<Tangent>, GraphError> {
         let Some(c_bar) = y_bar[0] else { return Ok(vec![None; wanted.len()]) };
+        if self.squares_one_operand(at) && wanted[0] {
+            // einsum(s, A, A) with one label string for both: both cotangents are the same
+            // einsum, so build it once on 2·C_bar (the output is never larger than A).
+            let twice = anguilla_graph::scale(g, c_bar, 2.0)?;
+            let a_bar = self.build(
+                g,
+                vec![self.output.clone(), self.operands[1].clone()],
+                self.operands[0].clone(),
+                &[twice, at.input(1)],
+            )?;
+            return Ok(vec![Some(a_bar), None]);
+        }
         let mut out = Vec::with_capacity(wanted.len());
         for (k, &w) in wanted.iter().enumerate() {
             if !w {
@@ -362,6 +385,20 @@ pub fn einsum(g: &mut Graph, spec: &str, operands: &[VarId]) -> Result<VarId, Gr
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn squaring_one_operand_has_correct_derivatives() {
+        use anguilla_graph::{Array, CheckOptions, Graph, check_derivatives, derivative};
+        let mut g = Graph::new();
+        let x = g.input_with("x", Array::new([2, 3], vec![0.5, -1.0, 2.0, 0.3, 0.7, -0.2]));
+        let y = einsum(&mut g, "ij,ij->i", &[x, x]).unwrap();
+        let r = check_derivatives(&g, &[y], &[x], &[], &CheckOptions::default()).unwrap();
+        assert!(r.passed, "{r}");
+        let s = einsum(&mut g, "i,i->", &[y, y]).unwrap();
+        let d = derivative(&mut g, s, &[x]).unwrap();
+        let r = check_derivatives(&g, &d, &[x], &[], &CheckOptions::default()).unwrap();
+        assert!(r.passed, "{r}");
+    }
     use anguilla_graph::testing::{Tol, check_op, random_values};
     use anguilla_graph::{Array, Program};
     use proptest::prelude::*;

@@ -17,6 +17,9 @@ mod sparse;
 
 pub use einsum::{Einsum, einsum};
 pub use products::{dot, mat_vec, matmul, outer};
-pub use small::{Cofactor3, CofactorPair, Cross, Det3, Inv3, cofactor_pair, cofactor3, cross, det3, inv3};
+pub use small::{
+    Cofactor3, CofactorPair, Cross, Det3, Inv3, ScaledCofactor3, cofactor_pair, cofactor3, cross, det3, inv3,
+    scaled_cofactor3,
+};
 pub use solve::{LinearSolve, solve, solve_transposed};
 pub use sparse::{SparseMatVec, SparseMatrix, sparse_mat_vec};

@@ -94,9 +94,7 @@ impl Op for Det3 {
     }
     fn vjp(&self, g: &mut Graph, at: &Site, y_bar: &[Tangent], wanted: &[bool]) -> Result<Vec<Tangent>, GraphError> {
         let (Some(yb), true) = (y_bar[0], wanted[0]) else { return Ok(vec![None]) };
-        let c = cofactor3(g, at.input(0))?;
-        let p = batch_labels(g, "det3", at.output_shape(0).rank())?;
-        Ok(vec![Some(einsum(g, &format!("{p},{p}ij->{p}ij"), &[yb, c])?)])
+        Ok(vec![Some(scaled_cofactor3(g, at.input(0), yb)?)])
     }
     fn dependence(&self, _: usize, _: usize, inputs: &[Shape]) -> Dependence {
         block_pattern(inputs[0].size() / 9, 1, 9)
@@ -151,6 +149,77 @@ impl Op for Cofactor3 {
     }
     fn dependence(&self, _: usize, _: usize, inputs: &[Shape]) -> Dependence {
         block_pattern(inputs[0].size(), 9, 9)
+    }
+}
+
+/// Scaled cofactor matrices `Y = s · cof(F)` for `F` (…, 3, 3) and `s` (…): the reverse rule of
+/// `det3` in one pass (no cofactor array is stored).
+///
+/// # Rules
+/// - evaluate: `Y = s · cof(F)`
+/// - jvp: `Y_dot = s_dot · cof(F) + s · P(F, F_dot)`
+/// - vjp: `F_bar = P(s · Y_bar, F)`, `s_bar = Σ_ij cof(F)_ij · Y_bar_ij`
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScaledCofactor3;
+
+impl Op for ScaledCofactor3 {
+    fn name(&self) -> &'static str {
+        "scaled_cofactor3"
+    }
+    fn infer(&self, inputs: &[Shape]) -> Result<Vec<Shape>, ShapeError> {
+        let [f, s] = arity::<2>(self, inputs)?;
+        let lead = check_mats(f)?;
+        if &lead != s {
+            return Err(ShapeError::new(format!("scale has shape {s}, the matrices are {f} (expected scale {lead})")));
+        }
+        Ok(vec![f.clone()])
+    }
+    fn evaluate(&self, x: &[ArrayRef<'_>], y: &mut [ArrayMut<'_>], _: &mut EvalCtx<'_>) -> Result<(), EvalError> {
+        for ((o, m), &s) in y[0].data.chunks_exact_mut(9).zip(x[0].data.chunks_exact(9)).zip(x[1].data) {
+            cofactor(m, o);
+            for v in o.iter_mut() {
+                *v *= s;
+            }
+        }
+        Ok(())
+    }
+    fn jvp(&self, g: &mut Graph, at: &Site, x_dot: &[Tangent]) -> Result<Vec<Tangent>, GraphError> {
+        let (f, s) = (at.input(0), at.input(1));
+        let p = batch_labels(g, "scaled_cofactor3", at.input_shape(1).rank())?;
+        let from_f = match x_dot[0] {
+            Some(fd) => {
+                let pair = cofactor_pair(g, f, fd)?;
+                Some(einsum(g, &format!("{p},{p}ij->{p}ij"), &[s, pair])?)
+            }
+            None => None,
+        };
+        let from_s = match x_dot[1] {
+            Some(sd) => Some(scaled_cofactor3(g, f, sd)?),
+            None => None,
+        };
+        Ok(vec![add_tangents(g, from_f, from_s)?])
+    }
+    fn vjp(&self, g: &mut Graph, at: &Site, y_bar: &[Tangent], wanted: &[bool]) -> Result<Vec<Tangent>, GraphError> {
+        let Some(yb) = y_bar[0] else { return Ok(vec![None, None]) };
+        let (f, s) = (at.input(0), at.input(1));
+        let p = batch_labels(g, "scaled_cofactor3", at.input_shape(1).rank())?;
+        let f_bar = if wanted[0] {
+            let scaled = einsum(g, &format!("{p},{p}ij->{p}ij"), &[s, yb])?;
+            Some(cofactor_pair(g, scaled, f)?)
+        } else {
+            None
+        };
+        let s_bar = if wanted[1] {
+            let c = cofactor3(g, f)?;
+            Some(einsum(g, &format!("{p}ij,{p}ij->{p}"), &[c, yb])?)
+        } else {
+            None
+        };
+        Ok(vec![f_bar, s_bar])
+    }
+    fn dependence(&self, _: usize, input: usize, inputs: &[Shape]) -> Dependence {
+        let n = inputs[0].size();
+        if input == 0 { block_pattern(n, 9, 9) } else { block_pattern(n, 9, 1) }
     }
 }
 
@@ -331,6 +400,15 @@ pub fn cofactor3(g: &mut Graph, f: VarId) -> Result<VarId, GraphError> {
     g.apply1(Cofactor3, &[f])
 }
 
+/// Adds `Y = s · cof(F)` for `F` (…, 3, 3) and `s` (…) (see [`ScaledCofactor3`]).
+///
+/// # Errors
+/// [`GraphError::Shape`] when the shapes do not fit.
+#[track_caller]
+pub fn scaled_cofactor3(g: &mut Graph, f: VarId, s: VarId) -> Result<VarId, GraphError> {
+    g.apply1(ScaledCofactor3, &[f, s])
+}
+
 /// Adds `y = P(F, G)`, the polarization of the cofactor (see [`CofactorPair`]).
 ///
 /// # Errors
@@ -423,6 +501,8 @@ mod tests {
             let s = 10 * n as u64;
             check_op(Det3, &[mats(lead, s + 1)], Tol::default()).unwrap();
             check_op(Cofactor3, &[mats(lead, s + 2)], Tol::default()).unwrap();
+            let scales = Array::new(lead.to_vec(), random_values(lead.iter().product(), s + 9));
+            check_op(ScaledCofactor3, &[mats(lead, s + 3), scales], Tol::default()).unwrap();
             check_op(CofactorPair, &[mats(lead, s + 3), mats(lead, s + 4)], Tol::default()).unwrap();
             check_op(Inv3, &[mats(lead, s + 5)], Tol::default()).unwrap();
             let mut shape = lead.to_vec();
