@@ -412,7 +412,7 @@ impl Program {
             let step = &self.steps[k];
             times.push((format!("{} -> {:?}", step.context, step.outs.iter().map(|s| s.len).collect::<Vec<_>>()), d));
         }
-        times.sort_by(|a, b| b.1.cmp(&a.1));
+        times.sort_by_key(|t| std::cmp::Reverse(t.1));
         Ok(times)
     }
 
