@@ -117,3 +117,13 @@ fn checkpointed_reverse_sweep_equals_full_storage_with_far_less_memory() {
     assert!(worst <= 1e-12 * scale, "gradients differ by {worst} (scale {scale})");
     assert!(full_peak >= 10 * ckpt_peak, "peak memory {full_peak} vs {ckpt_peak}: less than 10x lower");
 }
+
+#[test]
+fn second_reverse_derivative_through_the_checkpointed_sweep_is_declined_by_name() {
+    let (mut g, c0, _, _, outs) = build(5, 2);
+    let total = anguilla::ops::sum_all(&mut g, outs[0]).unwrap();
+    let grad = anguilla::graph::derivative(&mut g, total, &[c0]).unwrap();
+    let again = anguilla::ops::sum_all(&mut g, grad[0]).unwrap();
+    let e = anguilla::graph::derivative(&mut g, again, &[c0]).unwrap_err().to_string();
+    assert!(e.contains("scan_reverse") && e.contains("declines second derivatives"), "{e}");
+}
