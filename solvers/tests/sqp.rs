@@ -425,3 +425,48 @@ fn graph_problem_with_a_vector_variable_scaling_and_a_vector_constraint() {
     let cons = anguilla_solvers::constraints_json(&p, &r.constraints);
     assert!(cons["total"].is_number() && cons["cap"].as_array().is_some_and(|a| a.len() == 3), "{cons}");
 }
+
+#[test]
+fn implicit_solve_failing_in_part_of_the_domain() {
+    // y solves y² = p (Newton, from y = 1): no real root for p < 0, where the solve fails with
+    // a typed error. f = (y − 1)² + 2p pushes p down: from p = 1 the first full step (B = I)
+    // lands at p = −1. The optimum is √p = 1/3, p = 1/9, f = 2/3.
+    use anguilla_graph::{ImplicitOptions, LinearKind, implicit};
+    use anguilla_solvers::{Newton, NewtonOptions, linear_solver};
+    use std::sync::Arc;
+    let mut g = Graph::new();
+    let p = g.input_with("p", Array::scalar(1.0));
+    let solver = Arc::new(Newton::new(NewtonOptions { max_iterations: 40, ..Default::default() }));
+    let options = ImplicitOptions::new("root", solver, linear_solver(LinearKind::DenseLu));
+    let y = implicit(
+        &mut g,
+        &[p],
+        &[Array::scalar(1.0)],
+        |s, y, q| {
+            let y2 = anguilla_ops::square(s, y[0])?;
+            anguilla_ops::sub(s, y2, q[0]).map(|r| vec![r])
+        },
+        options,
+    )
+    .unwrap()[0];
+    let d = anguilla_ops::shift(&mut g, y, -1.0).unwrap();
+    let d2 = anguilla_ops::square(&mut g, d).unwrap();
+    let two_p = anguilla_graph::scale(&mut g, p, 2.0).unwrap();
+    let f = anguilla_ops::add(&mut g, d2, two_p).unwrap();
+    g.mark_design_variable(p, Bounds::new().lower(-2.0).upper(2.0)).unwrap();
+    g.mark_objective(f, 1.0, 0.0).unwrap();
+    let mut p = Problem::from_graph(&g).unwrap();
+    let mut solve_failures = 0;
+    let mut obs = |_: &Problem, it: &Iteration| {
+        solve_failures += it
+            .evaluations
+            .iter()
+            .filter(|e| matches!(&e.outcome, anguilla_solvers::Outcome::Failed(err) if err.solve_failure().is_some()))
+            .count();
+        Control::Continue
+    };
+    let r = sqp(&mut p, &SqpOptions::default(), &mut obs);
+    assert!(solve_failures >= 1, "the first trial point has no root");
+    assert_eq!(r.status, Status::Converged, "{}", r.message);
+    assert!((r.x[0] - 1.0 / 9.0).abs() < 1e-6 && (r.f - 2.0 / 3.0).abs() < 1e-9, "{:?} {}", r.x, r.f);
+}

@@ -54,7 +54,33 @@ pub(crate) enum QpOutcome {
 /// solution (and the polish repairs the rest).
 const TOL: f64 = 1e-10;
 
+/// Solves `qp`: clarabel on the objective normalized to unit scale (clarabel can stall on
+/// badly scaled small QPs), retried with relaxed tolerances when it reports a failure, then
+/// the active-set polish.
 pub(crate) fn solve(qp: &QpData) -> QpOutcome {
+    let scale = qp.hessian.iter().chain(&qp.q).fold(1.0f64, |a, v| a.max(v.abs()));
+    let mut last = String::new();
+    for tol in [TOL, RELAXED_TOL] {
+        match clarabel(qp, scale, tol) {
+            Ok((raw, slack_le)) => {
+                return match polish(qp, &raw, &slack_le) {
+                    Some(p) => QpOutcome::Solved(p),
+                    None => QpOutcome::Solved(raw),
+                };
+            }
+            Err(QpOutcome::Failed(msg)) => last = msg,
+            Err(other) => return other,
+        }
+    }
+    QpOutcome::Failed(last)
+}
+
+/// Tolerances of the retry after a clarabel failure.
+const RELAXED_TOL: f64 = 1e-8;
+
+/// One clarabel solve of `qp` with its objective divided by `scale`; returns the solution (with
+/// multipliers of the unscaled QP) and the slacks of the `≤` rows.
+fn clarabel(qp: &QpData, scale: f64, tol: f64) -> Result<(QpSolution, Vec<f64>), QpOutcome> {
     let n = qp.n;
     // Upper triangle of H, column by column.
     let (mut colptr, mut rowval, mut nzval) = (vec![0], Vec::new(), Vec::new());
@@ -63,12 +89,13 @@ pub(crate) fn solve(qp: &QpData) -> QpOutcome {
             let v = qp.hessian[i * n + j];
             if v != 0.0 {
                 rowval.push(i);
-                nzval.push(v);
+                nzval.push(v / scale);
             }
         }
         colptr.push(rowval.len());
     }
     let p = CscMatrix::new(n, n, colptr, rowval, nzval);
+    let q: Vec<f64> = qp.q.iter().map(|v| v / scale).collect();
     let rows: Vec<&Row> = qp.eq.iter().chain(&qp.le).collect();
     let m = rows.len();
     let (mut colptr, mut rowval, mut nzval) = (vec![0], Vec::new(), Vec::new());
@@ -90,41 +117,37 @@ pub(crate) fn solve(qp: &QpData) -> QpOutcome {
     if !qp.le.is_empty() {
         cones.push(NonnegativeConeT(qp.le.len()));
     }
-    let settings = match DefaultSettingsBuilder::default()
+    let settings = DefaultSettingsBuilder::default()
         .verbose(false)
         .max_iter(200)
-        .tol_gap_abs(TOL)
-        .tol_gap_rel(TOL)
-        .tol_feas(TOL)
-        .tol_ktratio(1e-8)
+        .tol_gap_abs(tol)
+        .tol_gap_rel(tol)
+        .tol_feas(tol)
+        .tol_ktratio(tol * 100.0)
         .build()
-    {
-        Ok(s) => s,
-        Err(e) => return QpOutcome::Failed(format!("clarabel settings: {e}")),
-    };
-    let mut solver = match DefaultSolver::new(&p, &qp.q, &a, &b, &cones, settings) {
-        Ok(s) => s,
-        Err(e) => return QpOutcome::Failed(format!("clarabel set-up: {e}")),
-    };
+        .map_err(|e| QpOutcome::Failed(format!("clarabel settings: {e}")))?;
+    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
+        .map_err(|e| QpOutcome::Failed(format!("clarabel set-up: {e}")))?;
     solver.solve();
     let sol = &solver.solution;
-    // `AlmostSolved` (reduced accuracy) is accepted: the polish below usually restores full
+    // `AlmostSolved` (reduced accuracy) is accepted: the polish usually restores full
     // accuracy, and the SQP's own tests judge the step either way.
     match sol.status {
         SolverStatus::Solved | SolverStatus::AlmostSolved => {}
-        SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => return QpOutcome::Infeasible,
-        other => return QpOutcome::Failed(format!("clarabel status {other:?}")),
+        SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => return Err(QpOutcome::Infeasible),
+        other => return Err(QpOutcome::Failed(format!("clarabel status {other:?}"))),
     }
     if sol.x.iter().chain(&sol.z).any(|v| !v.is_finite()) {
-        return QpOutcome::Failed("clarabel returned a non-finite solution".into());
+        return Err(QpOutcome::Failed("clarabel returned a non-finite solution".into()));
     }
     let ne = qp.eq.len();
-    let raw = QpSolution { x: sol.x.clone(), y_eq: sol.z[..ne].to_vec(), y_le: sol.z[ne..].to_vec() };
-    let slack_le = &sol.s[ne..];
-    match polish(qp, &raw, slack_le) {
-        Some(p) => QpOutcome::Solved(p),
-        None => QpOutcome::Solved(raw),
-    }
+    let raw = QpSolution {
+        x: sol.x.clone(),
+        y_eq: sol.z[..ne].iter().map(|y| y * scale).collect(),
+        y_le: sol.z[ne..].iter().map(|y| y * scale).collect(),
+    };
+    // Complementarity `y·s` holds in either scaling, so comparing them stays meaningful.
+    Ok((raw, sol.s[ne..].iter().map(|s| s * scale).collect()))
 }
 
 /// Solves the equality-constrained QP on the active set clarabel identified (rows whose dual
@@ -228,6 +251,22 @@ mod tests {
         };
         let QpOutcome::Solved(s) = solve(&qp) else { panic!("not solved") };
         assert!((s.x[0] - 1.0).abs() < 1e-12 && s.x[1].abs() < 1e-12, "{:?}", s.x);
+    }
+
+    #[test]
+    fn badly_scaled_objective_is_solved() {
+        // A one-variable QP an SQP met after a near-singular point: clarabel stalls on it
+        // (InsufficientProgress) unless the objective is normalized first.
+        let qp = QpData {
+            n: 1,
+            hessian: vec![16776173.765587293],
+            q: vec![-8.313845381949912],
+            eq: vec![],
+            le: vec![Row { a: vec![1.0], b: 1.9921876890412604 }, Row { a: vec![-1.0], b: 2.0078123109587396 }],
+        };
+        let QpOutcome::Solved(s) = solve(&qp) else { panic!("not solved") };
+        let exact = 8.313845381949912 / 16776173.765587293;
+        assert!((s.x[0] - exact).abs() < 1e-15, "{} vs {exact}", s.x[0]);
     }
 
     #[test]
