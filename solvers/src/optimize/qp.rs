@@ -256,7 +256,8 @@ mod tests {
     #[test]
     fn badly_scaled_objective_is_solved() {
         // A one-variable QP an SQP met after a near-singular point: clarabel stalls on it
-        // (InsufficientProgress) unless the objective is normalized first.
+        // (InsufficientProgress) at tight tolerances unless the objective is normalized; the
+        // relaxed retry alone also rescues it.
         let qp = QpData {
             n: 1,
             hessian: vec![16776173.765587293],
