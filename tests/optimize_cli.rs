@@ -348,3 +348,37 @@ fn bad_files_leave_only_error_txt_and_name_line_and_column() {
     }
     std::fs::remove_dir_all(&files).unwrap();
 }
+
+#[test]
+fn resume_with_a_history_of_another_problem() {
+    let dir = out_dir("resume-other");
+    let files = out_dir("resume-other-files");
+    // A history of HS071 (4 variables) …
+    let out = run(&data("hs071.toml"), &dir, &["--stop-after-iterations", "2"]);
+    assert_eq!(out.status.code(), Some(3));
+    let recorded = std::fs::read_to_string(dir.join("history.jsonl")).unwrap();
+    // … cannot be resumed by a 2-variable problem: exit 1, the history kept.
+    let out = run(&data("hs001.toml"), &dir, &["--resume"]);
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("history.jsonl:1:") && stderr.contains("does not fit"), "{stderr}");
+    assert_eq!(names(&dir), ["error.txt", "history.jsonl"]);
+    assert_eq!(std::fs::read_to_string(dir.join("history.jsonl")).unwrap(), recorded);
+    // A problem of the same sizes that asks for other points leaves the recorded path at once:
+    // the history is rewritten from the first line and the run ends as a fresh one would.
+    let text = std::fs::read_to_string(data("hs071.toml")).unwrap().replace("x2 = { start = 5.0", "x2 = { start = 4.0");
+    let changed = write(&files, "hs071_changed.toml", &text);
+    let fresh_dir = out_dir("resume-other-fresh");
+    assert!(run(&changed, &fresh_dir, &[]).status.success());
+    let out = run(&changed, &dir, &["--resume"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let (s, fresh) = (summary(&dir), summary(&fresh_dir));
+    for key in ["status", "x", "f", "n_fev", "n_gev", "iterations"] {
+        assert_eq!(s[key], fresh[key], "{key}");
+    }
+    assert_eq!(s["n_fev_replayed"], 0);
+    assert_eq!(history(&dir).len(), history(&fresh_dir).len());
+    for d in [dir, files, fresh_dir] {
+        std::fs::remove_dir_all(d).unwrap();
+    }
+}
