@@ -426,11 +426,10 @@ fn graph_problem_with_a_vector_variable_scaling_and_a_vector_constraint() {
     assert!(cons["total"].is_number() && cons["cap"].as_array().is_some_and(|a| a.len() == 3), "{cons}");
 }
 
-#[test]
-fn implicit_solve_failing_in_part_of_the_domain() {
-    // y solves y² = p (Newton, from y = 1): no real root for p < 0, where the solve fails with
-    // a typed error. f = (y − 1)² + 2p pushes p down: from p = 1 the first full step (B = I)
-    // lands at p = −1. The optimum is √p = 1/3, p = 1/9, f = 2/3.
+/// y solves y² = p (Newton, from y = 1): no real root for p < 0, where the solve fails with a
+/// typed error. f = (y − 1)² + 2p pushes p down: from p = 1 the first full step (B = I) lands
+/// at p = −1. The optimum is √p = 1/3, p = 1/9, f = 2/3.
+fn implicit_root_graph() -> Graph {
     use anguilla_graph::{ImplicitOptions, LinearKind, implicit};
     use anguilla_solvers::{Newton, NewtonOptions, linear_solver};
     use std::sync::Arc;
@@ -455,6 +454,12 @@ fn implicit_solve_failing_in_part_of_the_domain() {
     let f = anguilla_ops::add(&mut g, d2, two_p).unwrap();
     g.mark_design_variable(p, Bounds::new().lower(-2.0).upper(2.0)).unwrap();
     g.mark_objective(f, 1.0, 0.0).unwrap();
+    g
+}
+
+#[test]
+fn implicit_solve_failing_in_part_of_the_domain() {
+    let g = implicit_root_graph();
     let mut p = Problem::from_graph(&g).unwrap();
     let mut solve_failures = 0;
     let mut obs = |_: &Problem, it: &Iteration| {
@@ -469,4 +474,29 @@ fn implicit_solve_failing_in_part_of_the_domain() {
     assert!(solve_failures >= 1, "the first trial point has no root");
     assert_eq!(r.status, Status::Converged, "{}", r.message);
     assert!((r.x[0] - 1.0 / 9.0).abs() < 1e-6 && (r.f - 2.0 / 3.0).abs() < 1e-9, "{:?} {}", r.x, r.f);
+}
+
+#[test]
+fn resumed_implicit_run_without_warm_starts_ends_bitwise_where_the_uninterrupted_one_does() {
+    let g = implicit_root_graph();
+    let options = SqpOptions::default();
+    let mut p = Problem::from_graph_without_warm_starts(&g).unwrap();
+    let reference = sqp(&mut p, &options, &mut ());
+    let dir = std::env::temp_dir().join(format!("anguilla-sqp-implicit-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("history.jsonl");
+    let mut p = Problem::from_graph_without_warm_starts(&g).unwrap();
+    let mut rec = Recorder { history: History::create(&path, provenance()).unwrap(), stop_after: Some(4) };
+    sqp(&mut p, &options, &mut rec);
+    rec.history.finish().unwrap();
+    let mut p = Problem::from_graph_without_warm_starts(&g).unwrap();
+    let (history, records) = History::resume(&path, &p, provenance()).unwrap();
+    p.set_replay(records);
+    let mut rec = Recorder { history, stop_after: None };
+    let resumed = sqp(&mut p, &options, &mut rec);
+    rec.history.finish().unwrap();
+    assert!(!p.replay_diverged());
+    assert_eq!(resumed.x, reference.x);
+    assert_eq!((resumed.n_fev, resumed.n_gev), (reference.n_fev, reference.n_gev));
+    std::fs::remove_dir_all(&dir).unwrap();
 }

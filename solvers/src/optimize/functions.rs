@@ -53,6 +53,7 @@ pub struct GraphFunctions {
     jacobian: JacobianProgram,
     inputs: Vec<(VarId, Range<usize>)>,
     outputs: Vec<(VarId, usize)>,
+    reset_state: bool,
 }
 
 impl std::fmt::Debug for GraphFunctions {
@@ -88,7 +89,12 @@ impl GraphFunctions {
             })
             .collect();
         let outputs = outputs.iter().map(|&v| (v, g.shape(v).size())).collect();
-        Ok(GraphFunctions { primal, jacobian, inputs, outputs })
+        Ok(GraphFunctions { primal, jacobian, inputs, outputs, reset_state: false })
+    }
+
+    /// Whether to reset the programs' run state (warm starts) before every evaluation.
+    pub fn reset_state_each_evaluation(&mut self, reset: bool) {
+        self.reset_state = reset;
     }
 
     fn read_values(
@@ -111,6 +117,9 @@ impl Functions for GraphFunctions {
                 self.primal.set(*v, &x[r.clone()])?;
             }
         }
+        if self.reset_state {
+            self.primal.reset_state();
+        }
         self.primal.run()?;
         let (primal, outputs) = (&self.primal, &self.outputs);
         Self::read_values(outputs, |k| primal.get(outputs[k].0).map(<[f64]>::to_vec))
@@ -119,6 +128,9 @@ impl Functions for GraphFunctions {
     fn gradients(&mut self, x: &[f64]) -> Result<(Gradients, Option<Values>), EvalError> {
         for (v, r) in &self.inputs {
             self.jacobian.set(*v, &x[r.clone()])?;
+        }
+        if self.reset_state {
+            self.jacobian.program_mut().reset_state();
         }
         let jac = self.jacobian.evaluate()?;
         let n = jac.cols;

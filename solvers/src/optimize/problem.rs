@@ -197,8 +197,13 @@ impl Problem {
 
     /// A problem from a graph's marks: its design variables (bounds, scaler, adder; starting
     /// from their input defaults), its objective and its constraints. Values run through one
-    /// compiled [`Program`](anguilla_graph::Program); the objective gradient and constraint Jacobian through one
-    /// [`JacobianProgram`](anguilla_graph::JacobianProgram) in whichever direction needs fewer runs.
+    /// compiled [`Program`](anguilla_graph::Program); the objective gradient and constraint
+    /// Jacobian through one [`JacobianProgram`](anguilla_graph::JacobianProgram) in whichever
+    /// direction needs fewer runs.
+    ///
+    /// Implicit operations keep their warm starts between evaluations. A resumed run starts
+    /// them afresh, so it then matches an uninterrupted run to the solvers' tolerances; for
+    /// bitwise agreement use [`from_graph_without_warm_starts`](Self::from_graph_without_warm_starts).
     ///
     /// # Errors
     /// [`OptimizeError::InvalidProblem`] when no objective or design variable is marked, a
@@ -206,6 +211,20 @@ impl Problem {
     /// is neither a design variable nor has a default; [`OptimizeError::Graph`] when compiling
     /// or differentiating fails.
     pub fn from_graph(g: &Graph) -> Result<Problem, OptimizeError> {
+        Self::from_graph_with(g, false)
+    }
+
+    /// As [`from_graph`](Self::from_graph), with the programs' run state (warm starts of
+    /// implicit operations) reset before every evaluation, so each evaluation depends on its
+    /// point alone: resumed runs then end bitwise where uninterrupted ones do.
+    ///
+    /// # Errors
+    /// As [`from_graph`](Self::from_graph).
+    pub fn from_graph_without_warm_starts(g: &Graph) -> Result<Problem, OptimizeError> {
+        Self::from_graph_with(g, true)
+    }
+
+    fn from_graph_with(g: &Graph, reset_state: bool) -> Result<Problem, OptimizeError> {
         let objective =
             g.objective().ok_or_else(|| OptimizeError::InvalidProblem("the graph has no marked objective".into()))?;
         let mut variables = Vec::new();
@@ -245,7 +264,8 @@ impl Problem {
         let dvs: Vec<VarId> = g.design_variables().iter().map(|d| d.var).collect();
         let mut outputs = vec![objective.var];
         outputs.extend(g.constraints().iter().map(|c| c.var));
-        let functions = GraphFunctions::new(g, &dvs, &outputs)?;
+        let mut functions = GraphFunctions::new(g, &dvs, &outputs)?;
+        functions.reset_state_each_evaluation(reset_state);
         Self::new(spec, Box::new(functions))
     }
 
