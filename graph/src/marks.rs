@@ -146,8 +146,11 @@ impl Graph {
             adder: expand(&name, "adder", b.adder, n)?,
         };
         check_bounds(&name, &dv.lower, &dv.upper, &dv.scaler)?;
-        self.marks.design_variables.retain(|d| d.var != var);
-        self.marks.design_variables.push(dv);
+        // Re-marking keeps the variable's place, so the flattening order stays stable.
+        match self.marks.design_variables.iter_mut().find(|d| d.var == var) {
+            Some(d) => *d = dv,
+            None => self.marks.design_variables.push(dv),
+        }
         Ok(())
     }
 
@@ -194,8 +197,10 @@ impl Graph {
         if c.lower.iter().zip(&c.upper).any(|(l, u)| l.is_infinite() && u.is_infinite()) {
             return Err(GraphError::Invalid(format!("{name}: a constraint needs a finite lower or upper bound")));
         }
-        self.marks.constraints.retain(|d| d.var != var);
-        self.marks.constraints.push(c);
+        match self.marks.constraints.iter_mut().find(|d| d.var == var) {
+            Some(d) => *d = c,
+            None => self.marks.constraints.push(c),
+        }
         Ok(())
     }
 
