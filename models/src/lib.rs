@@ -5,12 +5,12 @@
 //! - `error`: [`ModelError`].
 #![warn(missing_docs)]
 
-mod bench;
+pub mod bench;
 mod error;
 
 pub use bench::{
-    AllocationCounter, B0Graph, B0Options, B0Report, B3Graph, B3Options, B3Report, BenchOptions, BenchRecord,
-    Benchmark, CountingAllocator, NotAvailable, UnknownBenchmark, b3_implicit_options, build_b0, build_b3,
-    negative_laplacian, run_b0, run_b3, run_benchmark,
+    AllocationCounter, B0Graph, B0Options, B0Report, B3Graph, B3Options, B3Report, B4Record, BenchOptions, BenchRecord,
+    Benchmark, CountingAllocator, HS_PROBLEMS, HsProblem, NotAvailable, UnknownBenchmark, b3_implicit_options,
+    build_b0, build_b3, hs_problem, negative_laplacian, run_b0, run_b3, run_b4, run_b4_problem, run_benchmark,
 };
 pub use error::ModelError;

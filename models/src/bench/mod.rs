@@ -6,11 +6,15 @@
 //! its arm in [`run_benchmark`].
 
 mod b0;
+mod b1;
 mod b3;
+mod b4;
 mod counting;
 
 pub use b0::{B0Graph, B0Options, B0Report, build_b0, run_b0};
+pub use b1::{B1Graph, B1Options, B1Report, build_b1, parse_b1_sizes, reference_energy, run_b1_size};
 pub use b3::{B3Graph, B3Options, B3Report, b3_implicit_options, build_b3, negative_laplacian, run_b3};
+pub use b4::{B4Record, HS_PROBLEMS, HsProblem, hs_problem, run_b4, run_b4_problem};
 pub use counting::CountingAllocator;
 
 use crate::error::ModelError;
@@ -110,8 +114,12 @@ pub struct NotAvailable {
 pub enum BenchRecord {
     /// B0's measurement.
     B0(B0Report),
+    /// One mesh size of B1.
+    B1(B1Report),
     /// B3's measurement.
     B3(B3Report),
+    /// B4's record of one problem.
+    B4(B4Record),
     /// A benchmark that does not exist yet.
     NotAvailable(NotAvailable),
 }
@@ -142,7 +150,16 @@ pub fn run_benchmark(
             emit(&BenchRecord::B0(run_b0(&b0, options.allocations)?));
             return Ok(());
         }
-        Benchmark::B1 => "the gather, batched-product and determinant operations it is built from do not exist yet",
+        Benchmark::B1 => {
+            let mut b1 = B1Options::default();
+            if let Some(size) = &options.size {
+                b1.sizes = parse_b1_sizes(size)?;
+            }
+            for size in b1.sizes {
+                emit(&BenchRecord::B1(run_b1_size(size, b1.repetitions)?));
+            }
+            return Ok(());
+        }
         Benchmark::B2 => "the hyperelastic FEM structure model and the Newton solver do not exist yet",
         Benchmark::B3 => {
             let mut b3 = B3Options::default();
@@ -155,7 +172,15 @@ pub fn run_benchmark(
             emit(&BenchRecord::B3(run_b3(&b3)?));
             return Ok(());
         }
-        Benchmark::B4 => "the SQP optimizer does not exist yet",
+        Benchmark::B4 => {
+            if let Some(size) = &options.size {
+                return Err(ModelError::InvalidOption {
+                    option: "--size".into(),
+                    message: format!("B4 has one fixed size (the twelve problems), got '{size}'"),
+                });
+            }
+            return run_b4(&mut |r| emit(&BenchRecord::B4(r)));
+        }
         Benchmark::B5 => "the fluid model does not exist yet",
         Benchmark::B6 => "the eel co-design does not exist yet",
     };
