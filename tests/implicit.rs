@@ -916,17 +916,10 @@ fn adjoint_and_tangent_solves_reuse_the_factorization_of_the_solve() {
     assert_eq!(prog.counter("factorizations_in_solve"), prog.counter("newton_iterations") + 3);
 }
 
-/// Known bug, kept as a failing test: a warm-started solve measures `rtol` against the residual
-/// at its warm start instead of the problem's own scale. The cold solve stops at
-/// `|R| ≤ rtol·|R(0)|` (here ≈ 1.6e-10 against a target of 6e-8); the warm solve from that
-/// state, at the same λ or a nearby one, then aims at `max(atol, rtol·1.6e-10) = atol = 1e-10`,
-/// below the rounding floor of this residual (≈ 1.5e-10 with entries of size 1/h² = 10⁴), and
-/// fails with `LineSearchFailed` (at λ + 1e-7 too). Re-running a converged program at the same inputs must not
-/// fail. The fix: give the solver the reference norm for `rtol` (for example a
-/// `SolveContext` field holding `|R(guess)|` at the current parameters, one residual
-/// evaluation per warm solve) so warm and cold solves share one target.
+/// A warm-started solve aims at the residual a cold solve would (tolerances relative to
+/// `|R(guess)|` at the current parameters): re-running a converged program at the same or
+/// nearby inputs must not chase the rounding floor (`atol` here is below it) and fail.
 #[test]
-#[ignore = "known bug: warm-started solves take rtol relative to the warm residual (run with --ignored)"]
 fn a_warm_rerun_at_the_same_or_a_nearby_point_converges() {
     let b = bratu(100, 6.0, Stencil::SparseMatrix, llt("bratu"));
     let mut g = b.g;

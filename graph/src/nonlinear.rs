@@ -112,12 +112,22 @@ pub struct SolveContext<'a> {
     pub tight: bool,
     /// Receives one [`IterationLog`] per iteration when set.
     pub log: Option<&'a mut dyn FnMut(&IterationLog)>,
+    /// `‖R‖₂` at the cold starting point (the initial guess) for the current parameters, when
+    /// the solve starts elsewhere (a warm start): relative tolerances refer to it, so a warm
+    /// and a cold solve aim at the same residual and a warm start at a converged state stops
+    /// at once instead of chasing the rounding floor.
+    pub reference_norm: Option<f64>,
 }
 
 impl SolveContext<'_> {
     /// A context without logging.
     pub fn quiet(tight: bool) -> Self {
-        SolveContext { tight, log: None }
+        SolveContext { tight, log: None, reference_norm: None }
+    }
+
+    /// The norm relative tolerances refer to: the reference norm when given, else `start`.
+    pub fn relative_to(&self, start: f64) -> f64 {
+        self.reference_norm.unwrap_or(start)
     }
 }
 

@@ -79,7 +79,7 @@ fn arctan_from_far_diverges_undamped_and_converges_with_line_search() {
     let mut y = [10.0];
     let report = {
         let mut sink = collect_log(&mut log);
-        let mut ctx = SolveContext { tight: false, log: Some(&mut sink) };
+        let mut ctx = SolveContext { tight: false, log: Some(&mut sink), reference_norm: None };
         Newton::default().solve(&mut arctan_system(), &mut y, &mut ctx).unwrap()
     };
     assert!((y[0] - 1f64.tan()).abs() < 1e-10, "y = {}", y[0]);
@@ -104,7 +104,7 @@ fn failed_trial_evaluation_shortens_the_step() {
     let mut y = [10.0];
     {
         let mut sink = collect_log(&mut log);
-        let mut ctx = SolveContext { tight: false, log: Some(&mut sink) };
+        let mut ctx = SolveContext { tight: false, log: Some(&mut sink), reference_norm: None };
         Newton::default().solve(&mut system, &mut y, &mut ctx).unwrap();
     }
     assert!((y[0] - 1f64.exp()).abs() < 1e-10);

@@ -81,40 +81,44 @@ impl Op for ImplicitSolve {
         let def = &self.def;
         let tight = ctx.settings.tight_solves;
         let st = state(ctx, &def.label)?;
-        let params: Vec<&[f64]> = x.iter().map(|a| a.data).collect();
-        st.set_params(&params, tight)?;
-        let mut yv = match (&st.warm, def.options.warm_start) {
-            (Some(w), true) => w.clone(),
-            _ => def.guess.clone(),
-        };
+        set_params_from(st, x, tight)?;
+        let warm = def.options.warm_start && st.has_warm;
+        // A warm start aims at the residual a cold start would: tolerances relative to R(guess).
+        let reference_norm = if warm { st.reference_norm() } else { None };
+        let mut yv = std::mem::take(&mut st.y);
+        yv.clear();
+        yv.extend_from_slice(if warm { &st.warm } else { &def.guess });
         let mut printer = |line: &IterationLog| eprintln!("{line}");
-        let mut solve_ctx = SolveContext { tight, log: if def.options.log { Some(&mut printer) } else { None } };
+        let log: Option<&mut dyn FnMut(&IterationLog)> = if def.options.log { Some(&mut printer) } else { None };
+        let mut solve_ctx = SolveContext { tight, log, reference_norm };
         st.solves += 1;
         let solver = def.options.solver.clone();
         let result = solver.solve(&mut System { st: &mut *st }, &mut yv, &mut solve_ctx);
-        match result {
+        let outcome = match result {
             Ok(report) => {
                 st.iterations += report.iterations as u64;
-                if st.adjoint_attached && !st.factored_here(&yv) {
+                let factored = if st.adjoint_attached && !st.factored_here(&yv) {
                     // The adjoint reuses this factorization at the converged state.
                     st.solve_factorizations += 1;
-                    st.factor(&yv).map_err(|e| EvalError::domain(format!("factorizing at the solution: {e}")))?;
-                }
-                match &mut st.warm {
-                    Some(w) => w.copy_from_slice(&yv),
-                    None => st.warm = Some(yv.clone()),
-                }
-                scatter(&yv, y);
-                Ok(())
+                    st.factor(&yv).map_err(|e| EvalError::domain(format!("factorizing at the solution: {e}")))
+                } else {
+                    Ok(())
+                };
+                factored.map(|()| {
+                    st.keep_warm(&yv);
+                    scatter(&yv, y);
+                })
             }
             Err(mut failure) => {
-                st.warm = None;
+                st.has_warm = false;
                 if failure.operation.is_empty() {
                     failure.operation = def.label.clone();
                 }
                 Err(EvalError::solve(failure))
             }
-        }
+        };
+        st.y = yv;
+        outcome
     }
     fn jvp(&self, g: &mut Graph, at: &Site, x_dot: &[Tangent]) -> Result<Vec<Tangent>, GraphError> {
         let (p, y) = (at.inputs(), at.outputs());
@@ -203,35 +207,54 @@ fn check_linear_inputs(def: &ImplicitDef, inputs: &[Shape], rhs: &[Shape], name:
     Ok(())
 }
 
+/// Sets the parameters in `st` unless they are already current (bitwise).
+fn set_params_from(st: &mut ImplicitState, x: &[ArrayRef<'_>], tight: bool) -> Result<(), EvalError> {
+    st.set_tight(tight);
+    let m = st.def.params.len();
+    let mut views = [&[][..]; 8];
+    if m <= views.len() {
+        for (v, a) in views.iter_mut().zip(&x[..m]) {
+            *v = a.data;
+        }
+        if !st.params_equal(&views[..m]) {
+            st.set_params(&views[..m], tight)?;
+        }
+    } else {
+        let params: Vec<&[f64]> = x[..m].iter().map(|a| a.data).collect();
+        if !st.params_equal(&params) {
+            st.set_params(&params, tight)?;
+        }
+    }
+    Ok(())
+}
+
+/// Makes sure the kept factorization is at the inputs' `(y, p)` and loads the right-hand side
+/// into `st.rhs`.
 fn prepare<'c>(
     def: &ImplicitDef,
     x: &[ArrayRef<'_>],
     ctx: &'c mut EvalCtx<'_>,
-) -> Result<(&'c mut ImplicitState, Vec<f64>), EvalError> {
+) -> Result<&'c mut ImplicitState, EvalError> {
     let m = def.params.len();
     let k = def.states.len();
     let tight = ctx.settings.tight_solves;
     let st = state(ctx, &def.label)?;
-    let params: Vec<&[f64]> = x[..m].iter().map(|a| a.data).collect();
-    let mut y = Vec::with_capacity(st.n());
+    set_params_from(st, &x[..m], tight)?;
+    let mut y = std::mem::take(&mut st.y);
     concat_into(&mut y, &x[m..m + k]);
-    let same_params = {
-        let mut all = Vec::new();
-        for p in &params {
-            all.extend_from_slice(p);
-        }
-        all.len() == st.params.len() && all.iter().zip(&st.params).all(|(a, b)| a.to_bits() == b.to_bits())
-    };
-    if !same_params {
-        st.set_params(&params, tight)?;
-    }
-    if !st.factored_here(&y) {
+    let refactor = !st.factored_here(&y);
+    let result = if refactor {
         st.adjoint_factorizations += 1;
-        st.factor(&y).map_err(|e| EvalError::domain(format!("{}: factorizing the Jacobian: {e}", def.label)))?;
-    }
-    let mut rhs = Vec::with_capacity(st.n());
+        st.factor(&y).map_err(|e| EvalError::domain(format!("{}: factorizing the Jacobian: {e}", def.label)))
+    } else {
+        Ok(())
+    };
+    st.y = y;
+    result?;
+    let mut rhs = std::mem::take(&mut st.rhs);
     concat_into(&mut rhs, &x[m + k..]);
-    Ok((st, rhs))
+    st.rhs = rhs;
+    Ok(st)
 }
 
 /// `w = (∂R/∂y)ᵀ ψ` built in the graph at `(y, p)`, one per state (zeros where absent).
@@ -374,11 +397,12 @@ impl Op for AdjointSolve {
         Ok(self.def.residual_shapes.clone())
     }
     fn evaluate(&self, x: &[ArrayRef<'_>], y: &mut [ArrayMut<'_>], ctx: &mut EvalCtx<'_>) -> Result<(), EvalError> {
-        let (st, mut rhs) = prepare(&self.def, x, ctx)?;
-        st.solve_transpose(&mut rhs)
-            .map_err(|e| EvalError::domain(format!("{}: adjoint solve: {e}", self.def.label)))?;
+        let st = prepare(&self.def, x, ctx)?;
+        let mut rhs = std::mem::take(&mut st.rhs);
+        let solved = st.solve_transpose(&mut rhs);
         scatter(&rhs, y);
-        Ok(())
+        st.rhs = rhs;
+        solved.map_err(|e| EvalError::domain(format!("{}: adjoint solve: {e}", self.def.label)))
     }
     fn jvp(&self, g: &mut Graph, at: &Site, x_dot: &[Tangent]) -> Result<Vec<Tangent>, GraphError> {
         linear_jvp(g, &self.def, at, x_dot, transpose_product, true)
@@ -406,10 +430,12 @@ impl Op for TangentSolve {
         Ok(self.def.state_shapes.clone())
     }
     fn evaluate(&self, x: &[ArrayRef<'_>], y: &mut [ArrayMut<'_>], ctx: &mut EvalCtx<'_>) -> Result<(), EvalError> {
-        let (st, mut rhs) = prepare(&self.def, x, ctx)?;
-        st.solve_forward(&mut rhs).map_err(|e| EvalError::domain(format!("{}: tangent solve: {e}", self.def.label)))?;
+        let st = prepare(&self.def, x, ctx)?;
+        let mut rhs = std::mem::take(&mut st.rhs);
+        let solved = st.solve_forward(&mut rhs);
         scatter(&rhs, y);
-        Ok(())
+        st.rhs = rhs;
+        solved.map_err(|e| EvalError::domain(format!("{}: tangent solve: {e}", self.def.label)))
     }
     fn jvp(&self, g: &mut Graph, at: &Site, x_dot: &[Tangent]) -> Result<Vec<Tangent>, GraphError> {
         linear_jvp(g, &self.def, at, x_dot, product, false)

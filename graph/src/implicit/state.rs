@@ -27,10 +27,23 @@ pub(crate) struct ImplicitState {
     factorization: Option<Box<dyn Factorization>>,
     blocks: Vec<Option<Block>>,
     values: Vec<f64>,
-    /// The state and parameters at which `factorization` was computed.
-    factored_at: Option<(Vec<f64>, Vec<f64>)>,
+    /// The state and parameters at which `factorization` was computed (valid when
+    /// `factored_valid`; kept as buffers so runs do not allocate).
+    factored_y: Vec<f64>,
+    factored_params: Vec<f64>,
+    factored_valid: bool,
     pub(crate) params: Vec<f64>,
-    pub(crate) warm: Option<Vec<f64>>,
+    /// The last converged state, when `has_warm`.
+    pub(crate) warm: Vec<f64>,
+    pub(crate) has_warm: bool,
+    /// `‖R(guess)‖₂` at `reference_params`, the reference of relative tolerances for warm
+    /// starts.
+    reference: Option<f64>,
+    reference_params: Vec<f64>,
+    /// Work buffers: the iterate, a residual, and the right-hand side of linear solves.
+    pub(crate) y: Vec<f64>,
+    r: Vec<f64>,
+    pub(crate) rhs: Vec<f64>,
     pub(crate) adjoint_attached: bool,
     pub(crate) solves: u64,
     pub(crate) iterations: u64,
@@ -51,9 +64,17 @@ impl ImplicitState {
             factorization: None,
             blocks: (0..n_blocks).map(|_| None).collect(),
             values: vec![0.0; nnz],
-            factored_at: None,
+            factored_y: Vec::new(),
+            factored_params: Vec::new(),
+            factored_valid: false,
             params: Vec::new(),
-            warm: None,
+            warm: Vec::new(),
+            has_warm: false,
+            reference: None,
+            reference_params: Vec::new(),
+            y: Vec::new(),
+            r: Vec::new(),
+            rhs: Vec::new(),
             adjoint_attached: false,
             solves: 0,
             iterations: 0,
@@ -74,14 +95,60 @@ impl ImplicitState {
             }
             self.jacobian.set_param(k, p)?;
         }
+        self.set_tight(tight);
+        Ok(())
+    }
+
+    /// Converge nested solves tightly (derivative checks) or not.
+    pub(crate) fn set_tight(&mut self, tight: bool) {
         self.residual.settings_mut().tight_solves = tight;
         self.jacobian.set_tight(tight);
-        Ok(())
     }
 
     /// Whether the kept factorization was computed at `y` and the current parameters.
     pub(crate) fn factored_here(&self, y: &[f64]) -> bool {
-        matches!(&self.factored_at, Some((fy, fp)) if bitwise_eq(fy, y) && bitwise_eq(fp, &self.params))
+        self.factored_valid && bitwise_eq(&self.factored_y, y) && bitwise_eq(&self.factored_params, &self.params)
+    }
+
+    /// Whether `params` (the operation's inputs, concatenated in order) equal the parameters
+    /// last set, bitwise.
+    pub(crate) fn params_equal(&self, params: &[&[f64]]) -> bool {
+        let mut at = 0;
+        for p in params {
+            if at + p.len() > self.params.len() || !bitwise_eq(&self.params[at..at + p.len()], p) {
+                return false;
+            }
+            at += p.len();
+        }
+        at == self.params.len()
+    }
+
+    /// `‖R(guess)‖₂` at the current parameters (cached per parameter values), or `None` when
+    /// the residual cannot be evaluated at the guess.
+    pub(crate) fn reference_norm(&mut self) -> Option<f64> {
+        if self.reference.is_some() && bitwise_eq(&self.reference_params, &self.params) {
+            return self.reference;
+        }
+        let mut y = std::mem::take(&mut self.y);
+        y.clear();
+        y.extend_from_slice(&self.def.guess);
+        let mut r = std::mem::take(&mut self.r);
+        r.resize(y.len(), 0.0);
+        let ok = System { st: self }.residual(&y, &mut r).is_ok();
+        let norm = r.iter().map(|v| v * v).sum::<f64>().sqrt();
+        self.y = y;
+        self.r = r;
+        self.reference = (ok && norm.is_finite()).then_some(norm);
+        self.reference_params.clear();
+        self.reference_params.extend_from_slice(&self.params);
+        self.reference
+    }
+
+    /// Remembers `y` as the warm start.
+    pub(crate) fn keep_warm(&mut self, y: &[f64]) {
+        self.warm.clear();
+        self.warm.extend_from_slice(y);
+        self.has_warm = true;
     }
 
     fn assemble(&mut self, y: &[f64]) -> Result<(), EvalError> {
@@ -94,9 +161,13 @@ impl ImplicitState {
         if self.factorization.is_none() {
             self.factorization = Some(self.def.options.linear.analyze(&self.jacobian.pattern)?);
         }
-        self.factored_at = None;
+        self.factored_valid = false;
         self.factorization.as_mut().expect("analysed above").factor(&self.values)?;
-        self.factored_at = Some((y.to_vec(), self.params.clone()));
+        self.factored_y.clear();
+        self.factored_y.extend_from_slice(y);
+        self.factored_params.clear();
+        self.factored_params.extend_from_slice(&self.params);
+        self.factored_valid = true;
         Ok(())
     }
 
@@ -139,8 +210,9 @@ fn bitwise_eq(a: &[f64], b: &[f64]) -> bool {
 
 impl OpState for ImplicitState {
     fn reset(&mut self) {
-        self.warm = None;
-        self.factored_at = None;
+        self.has_warm = false;
+        self.factored_valid = false;
+        self.reference = None;
         self.residual.reset_state();
         self.jacobian.reset_state();
     }
@@ -199,6 +271,9 @@ impl NonlinearSystem for System<'_> {
     }
 
     fn factor_jacobian(&mut self, y: &[f64]) -> Result<(), JacobianError> {
+        if self.st.factored_here(y) {
+            return Ok(());
+        }
         self.st.solve_factorizations += 1;
         self.st.factor(y)
     }

@@ -240,7 +240,7 @@ fn run(
         }
     };
     monitor.record(ctx, 0, norm, 0.0, "");
-    let target = Target::new(o.atol, o.rtol, ctx.tight, norm);
+    let target = Target::new(o.atol, o.rtol, ctx.tight, ctx.relative_to(norm));
     let block_goal = target.goal / (blocks.len() as f64).sqrt();
     let rule = StepRule {
         armijo: true,
@@ -268,7 +268,8 @@ fn run(
         if iterations == o.max_iterations {
             let detail = format!(
                 "sweep limit reached; the target is |R| <= {:.3e} (|R0| = {:.3e})",
-                target.goal, monitor.history[0]
+                target.goal,
+                ctx.relative_to(monitor.history[0])
             );
             return Err(monitor.fail(FailureReason::NotConverged, iterations, Some(&r), detail));
         }

@@ -130,7 +130,7 @@ impl NonlinearSolver for Newton {
             }
         };
         monitor.record(ctx, 0, norm, 0.0, "");
-        let target = Target::new(o.atol, o.rtol, ctx.tight, norm);
+        let target = Target::new(o.atol, o.rtol, ctx.tight, ctx.relative_to(norm));
         let rule = StepRule {
             armijo: o.line_search == LineSearch::Armijo,
             sufficient_decrease: o.sufficient_decrease,
@@ -153,7 +153,7 @@ impl NonlinearSolver for Newton {
                     target.goal,
                     o.atol,
                     if ctx.tight { super::common::TIGHT_RTOL } else { o.rtol },
-                    monitor.history[0]
+                    ctx.relative_to(monitor.history[0])
                 );
                 return Err(monitor.fail(FailureReason::NotConverged, iterations, Some(&r), detail));
             }
