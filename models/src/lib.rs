@@ -1,8 +1,19 @@
-//! The models of Anguilla, built on its graph: fixed benchmark workloads (`bench`), and later
-//! geometry, structure, fluid, the eel co-design and measured-data assimilation.
+//! The models of Anguilla, built on its graph: fixed benchmark workloads, geometry, and later
+//! structure, fluid, the eel co-design and measured-data assimilation.
 //!
-//! - `geometry`: B-spline volumes, FFD, sectional parametrization, the nested solve, the eel
-//!   body and actuator-module meshes.
+//! - `bench`: the fixed workloads of BENCHMARKS.md, shared by `anguilla bench` and `benches/`.
+//! - `error`: [`ModelError`].
+//! - [`geometry`]: B-spline volumes, FFD, sectional parametrization, the nested solve, the eel
+//!   body and actuator-module meshes (a public module: its API is large enough to keep
+//!   namespaced, `anguilla_models::geometry::…`).
 #![warn(missing_docs)]
 
+mod bench;
+mod error;
 pub mod geometry;
+
+pub use bench::{
+    AllocationCounter, B0Graph, B0Options, B0Report, BenchOptions, BenchRecord, Benchmark, CountingAllocator,
+    NotAvailable, UnknownBenchmark, build_b0, run_b0, run_benchmark,
+};
+pub use error::ModelError;
