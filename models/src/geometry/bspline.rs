@@ -332,10 +332,87 @@ impl BSplineVolume {
         (x, dx)
     }
 
+    /// The enclosed volume `∫ det(∂x/∂(u,v,w)) du dv dw` (m³), by Gauss–Legendre quadrature
+    /// exact for the polynomial integrand on every knot span (negative for a left-handed map).
+    pub fn volume_m3(&self) -> f64 {
+        let degree = self.degree();
+        let rules: Vec<(Vec<f64>, Vec<f64>)> = (0..3)
+            .map(|d| {
+                // det J has degree (p_d − 1) + 2 p_d in direction d: n points integrate 2n − 1.
+                let order = (3 * degree[d]).div_ceil(2).max(1);
+                gauss_legendre(order)
+            })
+            .collect();
+        let spans: Vec<Vec<(f64, f64)>> = self
+            .knots
+            .iter()
+            .map(|kv| kv.knots().windows(2).filter(|w| w[1] > w[0]).map(|w| (w[0], w[1])).collect())
+            .collect();
+        let mut total = 0.0;
+        for &(a0, a1) in &spans[0] {
+            for (xa, wa) in rules[0].0.iter().zip(&rules[0].1) {
+                let u = 0.5 * (a0 + a1) + 0.5 * (a1 - a0) * xa;
+                let fu = 0.5 * (a1 - a0) * wa;
+                for &(b0, b1) in &spans[1] {
+                    for (xb, wb) in rules[1].0.iter().zip(&rules[1].1) {
+                        let v = 0.5 * (b0 + b1) + 0.5 * (b1 - b0) * xb;
+                        let fv = 0.5 * (b1 - b0) * wb;
+                        for &(c0, c1) in &spans[2] {
+                            for (xc, wc) in rules[2].0.iter().zip(&rules[2].1) {
+                                let w = 0.5 * (c0 + c1) + 0.5 * (c1 - c0) * xc;
+                                let fw = 0.5 * (c1 - c0) * wc;
+                                let (_, j) = self.evaluate_with_derivatives([u, v, w]);
+                                total += fu * fv * fw * det3(j);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        total
+    }
+
     /// The bounding box of the control points (which contains the volume): `(min, max)` in m.
     pub fn control_bounds(&self) -> ([f64; 3], [f64; 3]) {
         bounds(&self.ctrl)
     }
+}
+
+/// The determinant of the 3×3 matrix with rows `j[0]`, `j[1]`, `j[2]`.
+pub(crate) fn det3(j: [[f64; 3]; 3]) -> f64 {
+    j[0][0] * (j[1][1] * j[2][2] - j[1][2] * j[2][1]) - j[0][1] * (j[1][0] * j[2][2] - j[1][2] * j[2][0])
+        + j[0][2] * (j[1][0] * j[2][1] - j[1][1] * j[2][0])
+}
+
+/// Gauss–Legendre nodes and weights on [−1, 1] (Newton on the Legendre polynomial).
+pub(crate) fn gauss_legendre(n: usize) -> (Vec<f64>, Vec<f64>) {
+    let mut x = vec![0.0; n];
+    let mut w = vec![0.0; n];
+    for i in 0..n {
+        let mut z = (std::f64::consts::PI * (i as f64 + 0.75) / (n as f64 + 0.5)).cos();
+        let mut dp = 1.0;
+        for _ in 0..100 {
+            let (mut p0, mut p1) = (1.0, z);
+            for k in 2..=n {
+                let p2 = ((2 * k - 1) as f64 * z * p1 - (k - 1) as f64 * p0) / k as f64;
+                p0 = p1;
+                p1 = p2;
+            }
+            if n == 1 {
+                p1 = z;
+                p0 = 1.0;
+            }
+            dp = n as f64 * (z * p1 - p0) / (z * z - 1.0);
+            let dz = p1 / dp;
+            z -= dz;
+            if dz.abs() < 1e-16 {
+                break;
+            }
+        }
+        x[i] = -z;
+        w[i] = 2.0 / ((1.0 - z * z) * dp * dp);
+    }
+    (x, w)
 }
 
 /// The componentwise bounding box `(min, max)` of points.
@@ -512,6 +589,38 @@ mod tests {
         let mut pts = vec![[0.0; 3]; 8];
         pts[3][1] = f64::NAN;
         assert!(BSplineVolume::new([k.clone(), k.clone(), k], pts).is_err());
+    }
+
+    #[test]
+    fn gauss_rules_and_volume_of_a_box_and_a_sheared_cylinder_piece() {
+        for n in 1..=6 {
+            let (x, w) = gauss_legendre(n);
+            for q in 0..2 * n {
+                let exact = if q % 2 == 1 { 0.0 } else { 2.0 / (q + 1) as f64 };
+                let s: f64 = x.iter().zip(&w).map(|(x, w)| w * x.powi(q as i32)).sum();
+                assert!((s - exact).abs() < 1e-14, "n {n} q {q}: {s} vs {exact}");
+            }
+        }
+        let knots = [
+            KnotVector::open_uniform(1, 2).unwrap(),
+            KnotVector::open_uniform(2, 4).unwrap(),
+            KnotVector::open_uniform(3, 5).unwrap(),
+        ];
+        let vol = lattice(&knots, |t| [2.0 * t[0], 3.0 * t[1] + 0.5 * t[0], 0.5 * t[2]]);
+        assert!((vol.volume_m3() - 3.0).abs() < 1e-13);
+        // x = (1 + u) cos-free quadratic taper: area (1+u)² · 1 → ∫₀¹ (1+u)² du = 7/3.
+        let knots = [
+            KnotVector::open_uniform(2, 3).unwrap(),
+            KnotVector::open_uniform(1, 2).unwrap(),
+            KnotVector::open_uniform(1, 2).unwrap(),
+        ];
+        let taper = lattice(&knots, |t| [t[0], (1.0 + t[0]) * t[1], t[2]]);
+        let taper2 = taper
+            .with_control_points(taper.control_points().iter().map(|p| [p[0], p[1], p[2] * (1.0 + p[0])]).collect())
+            .unwrap();
+        // Control points are (u, (1+u) v, (1+u) w) at Greville points of a degree-2 u basis:
+        // the map (1+u) w is quadratic in u and reproduced exactly.
+        assert!((taper2.volume_m3() - 7.0 / 3.0).abs() < 1e-13, "{}", taper2.volume_m3());
     }
 
     #[test]

@@ -6,16 +6,29 @@
 //! - `basis`: constant sparse [`BasisMatrix`] for fixed parametric points (`X = B·P`).
 //! - `fit`: regularized least-squares fitting ([`fit_volume`]).
 //! - `project`: projection of physical points to parametric coordinates ([`project_points`]).
+//! - `ffd`: free-form deformation blocks ([`Ffd`]) with a constant embedding.
+//! - `sections`: the sectional parametrization and the paper's width variables.
+//! - `eel`: the baseline eel body built from the published stations ([`eel_body`]).
 //! - `error`: [`GeometryError`].
 
 mod basis;
 mod bspline;
+mod eel;
 mod error;
+mod ffd;
 mod fit;
 mod project;
+mod sections;
+#[cfg(test)]
+mod tests;
 
 pub use basis::{BasisMatrix, basis_matrix, basis_matrix_derivative};
 pub use bspline::{BSplineVolume, KnotVector};
+pub use eel::{
+    BASELINE_STATIONS, BodyStation, CORNER_ANGLE_RAD, EelBody, EelBodyOptions, Pchip, eel_body, unit_section,
+};
 pub use error::GeometryError;
+pub use ffd::{Ffd, FfdAxis};
 pub use fit::{FitOptions, FitReport, fit_volume, parametric_grid, solve_normal_equations};
 pub use project::{ProjectOptions, Projection, project_points};
+pub use sections::{LinearMap, SectionalParametrization};
