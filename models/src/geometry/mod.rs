@@ -9,6 +9,9 @@
 //! - `ffd`: free-form deformation blocks ([`Ffd`]) with a constant embedding.
 //! - `sections`: the sectional parametrization and the paper's width variables.
 //! - `eel`: the baseline eel body built from the published stations ([`eel_body`]).
+//! - `module`: the actuator module's dimensions with their sources ([`ModuleDimensions`]).
+//! - `mesh_fem`: the module's hexahedral FEM mesh with tags ([`HexMesh`], [`module_mesh`]).
+//! - `mesh_panel`: the structured surface panel mesh ([`PanelMesh`]).
 //! - `error`: [`GeometryError`].
 
 mod basis;
@@ -17,6 +20,9 @@ mod eel;
 mod error;
 mod ffd;
 mod fit;
+mod mesh_fem;
+mod mesh_panel;
+mod module;
 mod project;
 mod sections;
 #[cfg(test)]
@@ -30,5 +36,10 @@ pub use eel::{
 pub use error::GeometryError;
 pub use ffd::{Ffd, FfdAxis};
 pub use fit::{FitOptions, FitReport, fit_volume, parametric_grid, solve_normal_equations};
+pub use mesh_fem::{
+    CellTag, DEFAULT_MESH_BUDGET_BYTES, FacetTag, HexMesh, MeshEstimate, TaggedFacet, estimate_module_mesh, module_mesh,
+};
+pub use mesh_panel::{PanelMesh, PanelMeshOptions};
+pub use module::{MEASURED_CHAMBER_VOLUME_M3, ModuleDimensions};
 pub use project::{ProjectOptions, Projection, project_points};
 pub use sections::{LinearMap, SectionalParametrization};

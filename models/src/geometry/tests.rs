@@ -41,3 +41,26 @@ fn section_fit_error_map() {
     worst.sort_by(|a, b| b.0.total_cmp(&a.0));
     eprintln!("{:?}", &worst[..10]);
 }
+
+#[test]
+fn module_mesh_levels() {
+    let d = ModuleDimensions::default();
+    for level in 0..=2 {
+        let t = std::time::Instant::now();
+        let m = module_mesh(&d, level, DEFAULT_MESH_BUDGET_BYTES).unwrap();
+        let vl = m.enclosed_volume_m3_at(&m.nodes, FacetTag::LeftChamber);
+        let vr = m.enclosed_volume_m3_at(&m.nodes, FacetTag::RightChamber);
+        let vs = m.volume_m3_at(&m.nodes);
+        eprintln!(
+            "level {level}: {} nodes {} cells {} facets {} clamp nodes, jac {:?}, chambers {vl:.6e} {vr:.6e} (analytic {:.6e}), solid {vs:.6e} (analytic {:.6e}) in {:?}",
+            m.n_nodes(),
+            m.n_cells(),
+            m.facets.len(),
+            m.clamp_nodes.len(),
+            m.min_corner_jacobian(),
+            d.chamber_volume_m3(),
+            d.solid_volume_m3(),
+            t.elapsed()
+        );
+    }
+}
