@@ -6,11 +6,14 @@
 //! - [`geometry`]: B-spline volumes, FFD, sectional parametrization, the nested solve, the eel
 //!   body and actuator-module meshes (a public module: its API is large enough to keep
 //!   namespaced, `anguilla_models::geometry::…`).
+//! - [`io`]: VTK .vtu write/read, Gmsh .msh 4.1 import, SVG plots, atomic writes (public, like
+//!   `geometry`).
 #![warn(missing_docs)]
 
 mod bench;
 mod error;
 pub mod geometry;
+pub mod io;
 
 pub use bench::{
     AllocationCounter, B0Graph, B0Options, B0Report, BenchOptions, BenchRecord, Benchmark, CountingAllocator,

@@ -193,8 +193,10 @@ fn width_knots(degree: usize, n_ctrl: usize, zeta_septum: f64) -> Result<(KnotVe
     }
     let wa = 0.5 * (1.0 - t_s);
     let band = t_s + (1.0 - t_s) * 2.0 / m as f64;
-    let mut interior: Vec<f64> = (1..=m).map(|i| wa * i as f64 / m as f64).collect();
-    interior.extend((0..m).map(|i| (1.0 - wa) + wa * i as f64 / m as f64));
+    // Exactly symmetric about ½: the right half is 1 − the left half.
+    let left: Vec<f64> = (1..=m).map(|i| wa * i as f64 / m as f64).collect();
+    let mut interior = left.clone();
+    interior.extend(left.iter().rev().map(|&t| 1.0 - t));
     Ok((KnotVector::open_with_interior(degree, &interior)?, band))
 }
 
@@ -245,6 +247,19 @@ pub fn eel_body(options: &EelBodyOptions) -> Result<EelBody, GeometryError> {
         }
     }
     let (section, section_fit) = fit_volume([k0(), kv.clone(), kw.clone()], &params_vw, &section_points, &options.fit)?;
+    // The data are doubly symmetric; the solver's rounding is not. Average the mirror images so
+    // the body is symmetric to the last bit (η odd in v and even in w, ζ the other way round).
+    let s = section.control_points();
+    let mut sym = s.to_vec();
+    for j in 0..nv {
+        for k in 0..nw {
+            let (jm, km) = (nv - 1 - j, nw - 1 - k);
+            let at = |j: usize, k: usize| s[j * nw + k];
+            let (a, b, c, d) = (at(j, k), at(jm, k), at(j, km), at(jm, km));
+            sym[j * nw + k] = [0.0, 0.25 * ((a[1] - b[1]) + (c[1] - d[1])), 0.25 * ((a[2] + b[2]) - (c[2] + d[2]))];
+        }
+    }
+    let section = section.with_control_points(sym)?;
 
     let mut ctrl = Vec::with_capacity(nu * nv * nw);
     for prof in profile.control_points() {

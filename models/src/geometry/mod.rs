@@ -12,16 +12,20 @@
 //! - `module`: the actuator module's dimensions with their sources ([`ModuleDimensions`]).
 //! - `mesh_fem`: the module's hexahedral FEM mesh with tags ([`HexMesh`], [`module_mesh`]).
 //! - `mesh_panel`: the structured surface panel mesh ([`PanelMesh`]).
+//! - `design`: the assembled design chain ([`EelGeometry`]): FFD, sections, probes, bounds.
+//! - `model`: the graph model ([`geometry_model`]) with the nested optimality solve.
 //! - `error`: [`GeometryError`].
 
 mod basis;
 mod bspline;
+mod design;
 mod eel;
 mod error;
 mod ffd;
 mod fit;
 mod mesh_fem;
 mod mesh_panel;
+mod model;
 mod module;
 mod project;
 mod sections;
@@ -30,6 +34,7 @@ mod tests;
 
 pub use basis::{BasisMatrix, basis_matrix, basis_matrix_derivative};
 pub use bspline::{BSplineVolume, KnotVector};
+pub use design::{Design, DesignBounds, EelGeometry, MODULE_ORIGIN_M, Measures, ModuleMesh, Probes};
 pub use eel::{
     BASELINE_STATIONS, BodyStation, CORNER_ANGLE_RAD, EelBody, EelBodyOptions, Pchip, eel_body, unit_section,
 };
@@ -40,6 +45,9 @@ pub use mesh_fem::{
     CellTag, DEFAULT_MESH_BUDGET_BYTES, FacetTag, HexMesh, MeshEstimate, TaggedFacet, estimate_module_mesh, module_mesh,
 };
 pub use mesh_panel::{PanelMesh, PanelMeshOptions};
+pub use model::{
+    GeometryVars, NestedOptions, basis_sparse, difference_matrix, geometry_model, mesh_nodes, nested_solve,
+};
 pub use module::{MEASURED_CHAMBER_VOLUME_M3, ModuleDimensions};
 pub use project::{ProjectOptions, Projection, project_points};
 pub use sections::{LinearMap, SectionalParametrization};
