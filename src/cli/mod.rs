@@ -7,6 +7,7 @@
 
 mod bench;
 mod expr;
+mod geometry;
 
 use clap::{Parser, Subcommand};
 use std::fmt;
@@ -38,6 +39,9 @@ pub enum Command {
     Expr(expr::ExprArgs),
     /// Run a fixed benchmark workload of BENCHMARKS.md (one JSON object per line).
     Bench(bench::BenchArgs),
+    /// Evaluate the eel geometry for a design: geometry.json, module.vtu, body_panels.vtu and
+    /// cross_sections.svg in --out.
+    Geometry(geometry::GeometryArgs),
 }
 
 /// Runs the chosen subcommand.
@@ -48,6 +52,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Command::Expr(args) => expr::run(args),
         Command::Bench(args) => bench::run(args),
+        Command::Geometry(args) => geometry::run(args),
     }
 }
 

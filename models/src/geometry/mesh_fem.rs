@@ -362,28 +362,22 @@ fn quarter(d: &ModuleDimensions, k: usize) -> Section {
     s
 }
 
-/// Builds the module mesh at refinement level `level`, refusing levels whose estimated memory
-/// exceeds `budget_bytes`.
-///
-/// # Errors
-/// [`GeometryError::MeshTooLarge`] (checked before allocating); [`GeometryError::InvalidMesh`]
-/// if a hexahedron comes out inverted (dimensions that do not fit the section).
-pub fn module_mesh(dims: &ModuleDimensions, level: u32, budget_bytes: f64) -> Result<HexMesh, GeometryError> {
-    let est = estimate_module_mesh(dims, level);
-    if est.bytes > budget_bytes {
-        return Err(GeometryError::MeshTooLarge {
-            level,
-            n_nodes: est.n_nodes,
-            needed_mib: est.bytes / 1048576.0,
-            budget_mib: budget_bytes / 1048576.0,
-        });
-    }
+/// The structured layout of a level: the section, the x planes and the classification of
+/// every structured cell (element `e` along x, quad `q`: index `e·n_quads + q`).
+struct Layout {
+    sec: Section,
+    xs: Vec<f64>,
+    kinds: Vec<XKind>,
+    void: Vec<bool>,
+    tag: Vec<CellTag>,
+}
+
+fn layout(dims: &ModuleDimensions, level: u32) -> Layout {
     let k = 1usize << level;
     let mut sec = quarter(dims, k);
     sec.mirror(0);
     sec.mirror(1);
     sec.orient();
-    let n2 = sec.nodes.len();
     let nq = sec.quads.len();
 
     // x planes and element kinds.
@@ -396,7 +390,6 @@ pub fn module_mesh(dims: &ModuleDimensions, level: u32, budget_bytes: f64) -> Re
         }
     }
     let n_el_x = kinds.len();
-    let clamp_plane = xs.iter().position(|&x| (x - dims.clamp_x_m).abs() < 1e-12);
 
     // Classify every structured cell (element e along x, quad q).
     let (c0, c1) = dims.chamber_x_m();
@@ -418,6 +411,97 @@ pub fn module_mesh(dims: &ModuleDimensions, level: u32, budget_bytes: f64) -> Re
             };
         }
     }
+
+    Layout { sec, xs, kinds, void, tag }
+}
+
+/// Node and element counts of the module mesh at a level, and its largest element edge.
+#[derive(Copy, Clone, Debug, PartialEq, serde::Serialize)]
+pub struct LevelCounts {
+    /// The refinement level.
+    pub refine: u32,
+    /// Nodes.
+    pub n_fem_nodes: usize,
+    /// Hexahedra.
+    pub n_fem_elements: usize,
+    /// Displacement unknowns (3 per node).
+    pub n_fem_dofs: usize,
+    /// The longest element edge (m).
+    pub max_edge_m: f64,
+}
+
+/// The counts of [`module_mesh`] at `level` without building the mesh.
+///
+/// # Errors
+/// [`GeometryError::MeshTooLarge`] when the level exceeds the budget.
+pub fn module_mesh_counts(
+    dims: &ModuleDimensions,
+    level: u32,
+    budget_bytes: f64,
+) -> Result<LevelCounts, GeometryError> {
+    let est = estimate_module_mesh(dims, level);
+    if est.bytes > budget_bytes {
+        return Err(GeometryError::MeshTooLarge {
+            level,
+            n_nodes: est.n_nodes,
+            needed_mib: est.bytes / 1048576.0,
+            budget_mib: budget_bytes / 1048576.0,
+        });
+    }
+    let Layout { sec, xs, kinds, void, .. } = layout(dims, level);
+    let (n2, nq, n_el_x) = (sec.nodes.len(), sec.quads.len(), kinds.len());
+    let mut n_nodes = 0;
+    let mut used = vec![false; n2];
+    for plane in 0..=n_el_x {
+        used.fill(false);
+        for e in [plane.checked_sub(1), Some(plane).filter(|&e| e < n_el_x)].into_iter().flatten() {
+            for q in 0..nq {
+                if !void[e * nq + q] {
+                    for &n in &sec.quads[q] {
+                        used[n] = true;
+                    }
+                }
+            }
+        }
+        n_nodes += used.iter().filter(|&&u| u).count();
+    }
+    let n_cells = void.iter().filter(|&&v| !v).count();
+    let mut max_edge: f64 = xs.windows(2).map(|w| w[1] - w[0]).fold(0.0, f64::max);
+    for q in &sec.quads {
+        for k in 0..4 {
+            let (a, b) = (sec.nodes[q[k]], sec.nodes[q[(k + 1) % 4]]);
+            max_edge = max_edge.max(((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt());
+        }
+    }
+    Ok(LevelCounts {
+        refine: level,
+        n_fem_nodes: n_nodes,
+        n_fem_elements: n_cells,
+        n_fem_dofs: 3 * n_nodes,
+        max_edge_m: max_edge,
+    })
+}
+
+/// Builds the module mesh at refinement level `level`, refusing levels whose estimated memory
+/// exceeds `budget_bytes`.
+///
+/// # Errors
+/// [`GeometryError::MeshTooLarge`] (checked before allocating); [`GeometryError::InvalidMesh`]
+/// if a hexahedron comes out inverted (dimensions that do not fit the section).
+pub fn module_mesh(dims: &ModuleDimensions, level: u32, budget_bytes: f64) -> Result<HexMesh, GeometryError> {
+    let est = estimate_module_mesh(dims, level);
+    if est.bytes > budget_bytes {
+        return Err(GeometryError::MeshTooLarge {
+            level,
+            n_nodes: est.n_nodes,
+            needed_mib: est.bytes / 1048576.0,
+            budget_mib: budget_bytes / 1048576.0,
+        });
+    }
+    let Layout { sec, xs, kinds, void, tag } = layout(dims, level);
+    let (n2, nq, n_el_x) = (sec.nodes.len(), sec.quads.len(), kinds.len());
+    let clamp_plane = xs.iter().position(|&x| (x - dims.clamp_x_m).abs() < 1e-12);
+    let cell_id = |e: usize, q: usize| e * nq + q;
 
     // Structured node ids before compaction.
     let node_id = |plane: usize, n: usize| plane * n2 + n;
@@ -640,5 +724,119 @@ impl HexMesh {
                 0.5 * (tet(a, b, c) + tet(a, c, d) + tet(a, b, d) + tet(b, c, d))
             })
             .sum::<f64>()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    }
+
+    fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+        [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+    }
+
+    #[test]
+    fn facet_flux_volume_is_exact_for_a_warped_hexahedron() {
+        // One trilinear cell with non-planar faces: its volume from the six outward faces
+        // (the facet formula with the sign flipped) equals the Gauss volume.
+        let nodes = vec![
+            [0.0, 0.0, 0.0],
+            [1.0, 0.1, 0.0],
+            [1.2, 1.1, 0.2],
+            [0.1, 0.9, -0.1],
+            [0.0, 0.1, 1.0],
+            [0.9, 0.0, 1.3],
+            [1.1, 1.0, 1.1],
+            [-0.1, 1.2, 0.9],
+        ];
+        let faces = [[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7]];
+        let mesh = HexMesh {
+            nodes: nodes.clone(),
+            cells: vec![[0, 1, 2, 3, 4, 5, 6, 7]],
+            cell_tags: vec![CellTag::Soft],
+            facets: faces.iter().map(|&f| TaggedFacet { nodes: f, cell: 0, tag: FacetTag::LeftChamber }).collect(),
+            clamp_nodes: vec![],
+            refine: 0,
+        };
+        let v = mesh.volume_m3_at(&nodes);
+        // Outward faces of the cell are "into the chamber" facets of a cavity with volume −V.
+        let flux = mesh.enclosed_volume_m3_at(&nodes, FacetTag::LeftChamber);
+        assert!((flux + v).abs() < 1e-14, "{flux} vs {v}");
+        assert!(mesh.min_corner_jacobian().0 > 0.0);
+    }
+
+    #[test]
+    fn facets_are_closed_oriented_and_tagged() {
+        let d = ModuleDimensions::default();
+        let m = module_mesh(&d, 1, DEFAULT_MESH_BUDGET_BYTES).unwrap();
+        for tag in [FacetTag::LeftChamber, FacetTag::RightChamber] {
+            // Closed: the area vectors sum to zero; every facet lies on the chamber's side.
+            let mut sum = [0.0; 3];
+            let mut area = 0.0;
+            for f in m.facets.iter().filter(|f| f.tag == tag) {
+                let x = f.nodes.map(|n| m.nodes[n]);
+                let n = cross(sub(x[2], x[0]), sub(x[3], x[1]));
+                for k in 0..3 {
+                    sum[k] += 0.5 * n[k];
+                }
+                area += 0.5 * (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+                let zc: f64 = x.iter().map(|p| p[2]).sum::<f64>() / 4.0;
+                assert_eq!(zc < 0.0, tag == FacetTag::LeftChamber);
+                // Each facet is a face of its solid cell.
+                let cell = m.cells[f.cell];
+                assert!(f.nodes.iter().all(|n| cell.contains(n)));
+                assert_ne!(m.cell_tags[f.cell], CellTag::EndWall);
+            }
+            assert!(sum.iter().all(|s| s.abs() < 1e-12 * area), "{sum:?} (area {area})");
+            let v = m.enclosed_volume_m3_at(&m.nodes, tag);
+            assert!(v > 0.0 && (v - d.chamber_volume_m3()).abs() < 0.01 * d.chamber_volume_m3(), "{v}");
+        }
+        // Clamp facets: on x = 40 mm, |z| ≤ 10 mm, normal +x, nodes listed.
+        let clamp: Vec<_> = m.facets.iter().filter(|f| f.tag == FacetTag::Clamp).collect();
+        assert!(!clamp.is_empty());
+        for f in &clamp {
+            let x = f.nodes.map(|n| m.nodes[n]);
+            assert!(x.iter().all(|p| (p[0] - 0.04).abs() < 1e-15 && p[2].abs() <= 0.01 + 1e-12));
+            assert!(cross(sub(x[2], x[0]), sub(x[3], x[1]))[0] > 0.0);
+        }
+        assert!(m.clamp_nodes.iter().all(|&n| (m.nodes[n][0] - 0.04).abs() < 1e-15));
+        // Cell tags follow their definitions.
+        for (c, t) in m.cells.iter().zip(&m.cell_tags) {
+            let centre: [f64; 3] = std::array::from_fn(|k| c.iter().map(|&n| m.nodes[n][k]).sum::<f64>() / 8.0);
+            let septum = centre[2].abs() < d.septum_half_thickness_m;
+            let end = centre[0] < d.stiff_end_wall_m || centre[0] > d.length_m - d.stiff_end_wall_m;
+            assert_eq!(*t == CellTag::Septum, septum);
+            assert_eq!(*t == CellTag::EndWall, end && !septum);
+        }
+        assert!(m.min_corner_jacobian().0 > 0.5);
+    }
+
+    #[test]
+    fn counts_match_the_built_meshes_and_levels_halve_the_elements() {
+        let d = ModuleDimensions::default();
+        let mut last_edge = f64::INFINITY;
+        for level in 0..=2 {
+            let m = module_mesh(&d, level, DEFAULT_MESH_BUDGET_BYTES).unwrap();
+            let c = module_mesh_counts(&d, level, DEFAULT_MESH_BUDGET_BYTES).unwrap();
+            assert_eq!((c.n_fem_nodes, c.n_fem_elements, c.n_fem_dofs), (m.n_nodes(), m.n_cells(), m.n_dofs()));
+            let est = estimate_module_mesh(&d, level);
+            assert!(est.n_nodes >= m.n_nodes() as f64 && est.n_cells >= m.n_cells() as f64);
+            assert!(c.max_edge_m < 0.6 * last_edge);
+            last_edge = c.max_edge_m;
+            if level > 0 {
+                let prev = module_mesh_counts(&d, level - 1, DEFAULT_MESH_BUDGET_BYTES).unwrap();
+                assert_eq!(c.n_fem_elements, 8 * prev.n_fem_elements);
+            }
+        }
+        let c1 = module_mesh_counts(&d, 1, DEFAULT_MESH_BUDGET_BYTES).unwrap();
+        let c2 = module_mesh_counts(&d, 2, DEFAULT_MESH_BUDGET_BYTES).unwrap();
+        // The structure discipline's sizes: ~2e4 unknowns at the default, ~2e5 one level up.
+        assert!((15_000..40_000).contains(&c1.n_fem_dofs), "{c1:?}");
+        assert!((150_000..300_000).contains(&c2.n_fem_dofs), "{c2:?}");
+        assert!(module_mesh_counts(&d, 9, DEFAULT_MESH_BUDGET_BYTES).is_err());
     }
 }

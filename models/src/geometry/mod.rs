@@ -14,6 +14,7 @@
 //! - `mesh_panel`: the structured surface panel mesh ([`PanelMesh`]).
 //! - `design`: the assembled design chain ([`EelGeometry`]): FFD, sections, probes, bounds.
 //! - `model`: the graph model ([`geometry_model`]) with the nested optimality solve.
+//! - `run`: one evaluation as `anguilla geometry` reports it ([`run_geometry`]).
 //! - `error`: [`GeometryError`].
 
 mod basis;
@@ -28,6 +29,7 @@ mod mesh_panel;
 mod model;
 mod module;
 mod project;
+mod run;
 mod sections;
 #[cfg(test)]
 mod tests;
@@ -42,7 +44,8 @@ pub use error::GeometryError;
 pub use ffd::{Ffd, FfdAxis};
 pub use fit::{FitOptions, FitReport, fit_volume, parametric_grid, solve_normal_equations};
 pub use mesh_fem::{
-    CellTag, DEFAULT_MESH_BUDGET_BYTES, FacetTag, HexMesh, MeshEstimate, TaggedFacet, estimate_module_mesh, module_mesh,
+    CellTag, DEFAULT_MESH_BUDGET_BYTES, FacetTag, HexMesh, LevelCounts, MeshEstimate, TaggedFacet,
+    estimate_module_mesh, module_mesh, module_mesh_counts,
 };
 pub use mesh_panel::{PanelMesh, PanelMeshOptions};
 pub use model::{
@@ -50,4 +53,5 @@ pub use model::{
 };
 pub use module::{MEASURED_CHAMBER_VOLUME_M3, ModuleDimensions};
 pub use project::{ProjectOptions, Projection, project_points};
+pub use run::{GeometryRun, GeometrySummary, run_geometry};
 pub use sections::{LinearMap, SectionalParametrization};
