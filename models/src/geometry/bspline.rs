@@ -567,8 +567,8 @@ mod tests {
             let row = curved.basis_row(t0, deriv);
             let mut s = [0.0; 3];
             for (k, wgt) in row {
-                for d in 0..3 {
-                    s[d] += wgt * curved.control_points()[k][d];
+                for (sd, pd) in s.iter_mut().zip(curved.control_points()[k]) {
+                    *sd += wgt * pd;
                 }
             }
             for d in 0..3 {

@@ -216,6 +216,18 @@ impl EelGeometry {
         PanelMesh::new(options)
     }
 
+    /// Parametric coordinates of points given in the body frame (m), for meshes brought from
+    /// elsewhere (a Gmsh import): grid search plus bounded Gauss–Newton, then `X = B·P` holds
+    /// them. Returns the parameters and the largest distance to the body (m).
+    ///
+    /// # Errors
+    /// [`GeometryError::InvalidInput`] for non-finite points.
+    pub fn embed_points(&self, points: &[[f64; 3]]) -> Result<(Vec<[f64; 3]>, f64), GeometryError> {
+        let proj = project_points(&self.body.volume, points, &ProjectOptions::default())?;
+        let max = proj.iter().map(|p| p.distance_m).fold(0.0, f64::max);
+        Ok((proj.iter().map(|p| p.params).collect(), max))
+    }
+
     /// The middle module's FEM mesh at `level`, projected into the body.
     ///
     /// # Errors
@@ -231,18 +243,12 @@ impl EelGeometry {
         let origin_m = MODULE_ORIGIN_M;
         let points: Vec<[f64; 3]> =
             mesh.nodes.iter().map(|p| [p[0] + origin_m[0], p[1] + origin_m[1], p[2] + origin_m[2]]).collect();
-        let proj = project_points(&self.body.volume, &points, &ProjectOptions::default())?;
-        let max = proj.iter().map(|p| p.distance_m).fold(0.0, f64::max);
+        let (params, max) = self.embed_points(&points)?;
         if max > 1e-4 {
             return Err(GeometryError::InvalidMesh(format!(
                 "a module node lies {max:.3e} m from the body: the module does not fit the body's section"
             )));
         }
-        Ok(ModuleMesh {
-            mesh,
-            params: proj.iter().map(|p| p.params).collect(),
-            origin_m,
-            max_projection_distance_m: max,
-        })
+        Ok(ModuleMesh { mesh, params, origin_m, max_projection_distance_m: max })
     }
 }

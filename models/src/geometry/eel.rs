@@ -112,7 +112,10 @@ impl Pchip {
     /// [`GeometryError::InvalidInput`] when there are fewer than two points, the lengths differ
     /// or `xs` is not increasing.
     pub fn new(xs: &[f64], ys: &[f64]) -> Result<Self, GeometryError> {
-        if xs.len() < 2 || xs.len() != ys.len() || xs.windows(2).any(|w| !(w[1] > w[0])) {
+        if xs.len() < 2
+            || xs.len() != ys.len()
+            || xs.windows(2).any(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater))
+        {
             return Err(GeometryError::InvalidInput(
                 "monotone interpolation needs at least two points with increasing x".into(),
             ));

@@ -49,7 +49,7 @@ impl Ffd {
         let mut knots = Vec::with_capacity(3);
         let mut coords = Vec::with_capacity(3);
         for (d, axis) in axes.iter().enumerate() {
-            if !(hi[d] > lo[d]) {
+            if hi[d].partial_cmp(&lo[d]) != Some(std::cmp::Ordering::Greater) {
                 return Err(GeometryError::InvalidInput(format!(
                     "ffd: the points have no extent along axis {d} ({} to {})",
                     lo[d], hi[d]

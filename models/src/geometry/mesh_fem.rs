@@ -610,7 +610,7 @@ pub fn module_mesh(dims: &ModuleDimensions, level: u32, budget_bytes: f64) -> Re
     clamp_nodes.dedup();
     let mesh = HexMesh { nodes, cells, cell_tags, facets, clamp_nodes, refine: level };
     let (worst, cell) = mesh.min_corner_jacobian();
-    if !(worst > 0.0) {
+    if worst.is_nan() || worst <= 0.0 {
         return Err(GeometryError::InvalidMesh(format!(
             "cell {cell} is inverted or degenerate (scaled corner Jacobian {worst:.3e})"
         )));

@@ -100,7 +100,7 @@ fn triple_norms(g: &mut Graph, d: VarId, k: usize) -> Result<VarId, GraphError> 
     let sum3 = SparseMatrix::from_triplets(k, 3 * k, &t)?;
     let sq = mul(g, d, d)?;
     let s = sparse_mat_vec(g, &sum3, sq)?;
-    Ok(sqrt(g, s)?)
+    sqrt(g, s)
 }
 
 /// The nested solve as an implicit operation: stretches `p` (shape (n_p,)) and multipliers λ

@@ -7,6 +7,7 @@
 //! - plenum: `z_s < |z| < z_p`, `|y| < h_p`, over the chamber length x ∈ [10, 70] mm;
 //! - ribs: `|z| > z_p`, `|y| < y_r`, inside the inner skin surface (the outer ellipse offset
 //!   inwards by the skin thickness along its normals), in nine slots 2.9 mm wide in x.
+//!
 //! The plenum and the ribs meet on the planes |z| = z_p (for |y| < h_p), so each chamber is
 //! one connected cavity.
 

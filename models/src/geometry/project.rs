@@ -156,9 +156,9 @@ fn newton(volume: &BSplineVolume, p: [f64; 3], start: [f64; 3], options: &Projec
             for c in 0..3 {
                 a[c][c] += mu * scale + 1e-14 * scale;
                 if !free[c] {
-                    for k in 0..3 {
-                        a[c][k] = 0.0;
-                        a[k][c] = 0.0;
+                    a[c] = [0.0; 3];
+                    for row in a.iter_mut() {
+                        row[c] = 0.0;
                     }
                     a[c][c] = 1.0;
                     rhs[c] = 0.0;
@@ -208,8 +208,9 @@ fn solve3(mut a: [[f64; 3]; 3], mut b: [f64; 3]) -> Option<[f64; 3]> {
         b.swap(c, piv);
         for r in c + 1..3 {
             let f = a[r][c] / a[c][c];
-            for k in c..3 {
-                a[r][k] -= f * a[c][k];
+            let pivot_row = a[c];
+            for (ark, ack) in a[r][c..].iter_mut().zip(&pivot_row[c..]) {
+                *ark -= f * ack;
             }
             b[r] -= f * b[c];
         }

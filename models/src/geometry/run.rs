@@ -120,7 +120,7 @@ pub fn run_geometry(
     let fem_x0 = fem_basis.apply(&base_ctrl);
     let mesh = &module.mesh;
     let (jac, cell) = mesh.min_corner_jacobian_at(&fem_x);
-    if !(jac > 0.0) {
+    if jac.is_nan() || jac <= 0.0 {
         return Err(GeometryError::InvalidMesh(format!(
             "the design inverts FEM cell {cell} (scaled corner Jacobian {jac:.3e})"
         )));

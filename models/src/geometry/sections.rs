@@ -106,7 +106,7 @@ impl SectionalParametrization {
             let pts = self.section_points(s);
             let lo = pts.iter().map(|&n| self.baseline[n][axis]).fold(f64::INFINITY, f64::min);
             let hi = pts.iter().map(|&n| self.baseline[n][axis]).fold(f64::NEG_INFINITY, f64::max);
-            if !(hi > lo) {
+            if hi.partial_cmp(&lo) != Some(std::cmp::Ordering::Greater) {
                 return Err(GeometryError::InvalidInput(format!("section {s} has no extent along axis {axis}")));
             }
             let (mid, len) = (0.5 * (lo + hi), hi - lo);

@@ -305,3 +305,38 @@ fn out_of_bounds_designs_and_huge_meshes_are_errors() {
     let e = module_mesh(&ModuleDimensions::default(), 400, DEFAULT_MESH_BUDGET_BYTES).unwrap_err();
     assert!(matches!(e, GeometryError::MeshTooLarge { .. }), "{e}");
 }
+
+#[test]
+fn an_imported_gmsh_tet_mesh_embeds_in_the_body_with_its_tags() {
+    // A small tetrahedral block in mm inside the middle module, as a CAD mesh would come.
+    let mut text = String::from("$MeshFormat\n4.1 0 8\n$EndMeshFormat\n$Entities\n0 0 0 1\n");
+    text.push_str("1 0 0 0 1 1 1 1 7 0\n$EndEntities\n$Nodes\n1 8 1 8\n3 1 0 8\n");
+    let corners: Vec<[f64; 3]> = (0..8)
+        .map(|k| {
+            [70.0 + 10.0 * (k & 1) as f64, -20.0 + 40.0 * ((k >> 1) & 1) as f64, -8.0 + 16.0 * ((k >> 2) & 1) as f64]
+        })
+        .collect();
+    for k in 1..=8 {
+        text.push_str(&format!("{k}\n"));
+    }
+    for c in &corners {
+        text.push_str(&format!("{} {} {}\n", c[0], c[1], c[2]));
+    }
+    // Six tetrahedra of the cube (Kuhn split along the 1–8 diagonal).
+    let tets = [[1, 2, 4, 8], [1, 2, 6, 8], [1, 3, 4, 8], [1, 3, 7, 8], [1, 5, 6, 8], [1, 5, 7, 8]];
+    text.push_str("$EndNodes\n$Elements\n1 6 1 6\n3 1 4 6\n");
+    for (k, t) in tets.iter().enumerate() {
+        text.push_str(&format!("{} {} {} {} {}\n", k + 1, t[0], t[1], t[2], t[3]));
+    }
+    text.push_str("$EndElements\n");
+    let mesh = crate::io::parse_msh(&text, "block.msh").unwrap().scaled(1e-3);
+    assert_eq!(mesh.in_physical_group(7).count(), 6);
+    let geo = geo();
+    let body: Vec<[f64; 3]> = mesh.nodes.iter().map(|p| [p[0] + MODULE_ORIGIN_M[0], p[1], p[2]]).collect();
+    let (params, dist) = geo.embed_points(&body).unwrap();
+    assert!(dist < 1e-12, "{dist}");
+    let back = basis_matrix(&geo.body.volume, &params).unwrap().apply(geo.body.volume.control_points());
+    for (a, b) in back.iter().zip(&body) {
+        assert!((0..3).all(|k| (a[k] - b[k]).abs() < 1e-12));
+    }
+}

@@ -136,14 +136,9 @@ impl LinePlot {
         );
         let _ = writeln!(
             s,
-            "<text x=\"20\" y=\"{}\" font-size=\"14\" text-anchor=\"middle\" transform=\"rotate(-90 20 {})\">{}</text>",
-            mt + ph / 2.0,
+            "<text x=\"0\" y=\"0\" font-size=\"14\" text-anchor=\"middle\" transform=\"translate(22 {}) rotate(-90)\">{}</text>",
             mt + ph / 2.0,
             esc(&self.y_label)
-        );
-        let _ = writeln!(
-            s,
-            "<clipPath id=\"plot\"><rect x=\"{ml}\" y=\"{mt}\" width=\"{pw}\" height=\"{ph}\"/></clipPath>"
         );
         for (k, ser) in self.series.iter().enumerate() {
             let path: Vec<String> = ser.points.iter().map(|p| format!("{:.2},{:.2}", px(p[0]), py(p[1]))).collect();
@@ -151,7 +146,7 @@ impl LinePlot {
             let dash = if ser.dashed { " stroke-dasharray=\"6 4\"" } else { "" };
             let _ = writeln!(
                 s,
-                "<{tag} clip-path=\"url(#plot)\" points=\"{}\" fill=\"none\" stroke=\"{}\" stroke-width=\"{}\"{dash}/>",
+                "<{tag} points=\"{}\" fill=\"none\" stroke=\"{}\" stroke-width=\"{}\"{dash}/>",
                 path.join(" "),
                 esc(&ser.color),
                 ser.width
