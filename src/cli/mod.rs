@@ -8,6 +8,8 @@
 mod bench;
 mod expr;
 mod geometry;
+mod optimize;
+mod problem_file;
 
 use clap::{Parser, Subcommand};
 use std::fmt;
@@ -16,7 +18,6 @@ use std::io::Write;
 /// Exit code: the command failed (bad input, failed model).
 pub const EXIT_ERROR: u8 = 1;
 /// Exit code: `optimize` stopped without converging (its summary is still written).
-#[allow(dead_code, reason = "reserved by CLI.md for the optimize command")]
 pub const EXIT_NOT_CONVERGED: u8 = 3;
 
 /// Computational-graph framework for multidisciplinary design optimization, and the soft
@@ -42,6 +43,9 @@ pub enum Command {
     /// Evaluate the eel geometry for a design: geometry.json, module.vtu, body_panels.vtu and
     /// cross_sections.svg in --out.
     Geometry(geometry::GeometryArgs),
+    /// Minimize a problem file's objective under its constraints (SQP), or fit its
+    /// least-squares section (Levenberg-Marquardt); history and summary in --out.
+    Optimize(optimize::OptimizeArgs),
 }
 
 /// Runs the chosen subcommand.
@@ -53,6 +57,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Command::Expr(args) => expr::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Geometry(args) => geometry::run(args),
+        Command::Optimize(args) => optimize::run(args),
     }
 }
 

@@ -6,9 +6,13 @@
 //! its arm in [`run_benchmark`].
 
 mod b0;
+mod b1;
+mod b4;
 mod counting;
 
 pub use b0::{B0Graph, B0Options, B0Report, build_b0, run_b0};
+pub use b1::{B1Graph, B1Options, B1Report, build_b1, parse_b1_sizes, reference_energy, run_b1_size};
+pub use b4::{B4Record, HS_PROBLEMS, HsProblem, hs_problem, run_b4, run_b4_problem};
 pub use counting::CountingAllocator;
 
 use crate::error::ModelError;
@@ -107,6 +111,10 @@ pub struct NotAvailable {
 pub enum BenchRecord {
     /// B0's measurement.
     B0(B0Report),
+    /// One mesh size of B1.
+    B1(B1Report),
+    /// B4's record of one problem.
+    B4(B4Record),
     /// A benchmark that does not exist yet.
     NotAvailable(NotAvailable),
 }
@@ -137,10 +145,27 @@ pub fn run_benchmark(
             emit(&BenchRecord::B0(run_b0(&b0, options.allocations)?));
             return Ok(());
         }
-        Benchmark::B1 => "the gather, batched-product and determinant operations it is built from do not exist yet",
+        Benchmark::B1 => {
+            let mut b1 = B1Options::default();
+            if let Some(size) = &options.size {
+                b1.sizes = parse_b1_sizes(size)?;
+            }
+            for size in b1.sizes {
+                emit(&BenchRecord::B1(run_b1_size(size, b1.repetitions)?));
+            }
+            return Ok(());
+        }
         Benchmark::B2 => "the hyperelastic FEM structure model and the Newton solver do not exist yet",
         Benchmark::B3 => "implicit operations with a Newton solver and sparse factorizations do not exist yet",
-        Benchmark::B4 => "the SQP optimizer does not exist yet",
+        Benchmark::B4 => {
+            if let Some(size) = &options.size {
+                return Err(ModelError::InvalidOption {
+                    option: "--size".into(),
+                    message: format!("B4 has one fixed size (the twelve problems), got '{size}'"),
+                });
+            }
+            return run_b4(&mut |r| emit(&BenchRecord::B4(r)));
+        }
         Benchmark::B5 => "the fluid model does not exist yet",
         Benchmark::B6 => "the eel co-design does not exist yet",
     };
