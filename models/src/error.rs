@@ -15,6 +15,12 @@ pub enum ModelError {
     /// Setting up an optimization or estimation problem failed.
     #[error(transparent)]
     Optimize(#[from] OptimizeError),
+    /// Geometry (B-splines, FFD, the nested solve, meshes) failed.
+    #[error(transparent)]
+    Geometry(#[from] crate::geometry::GeometryError),
+    /// Reading or writing a file (VTK, Gmsh, SVG) failed.
+    #[error(transparent)]
+    Io(#[from] crate::io::IoError),
     /// An option has a value the model or workload cannot use.
     #[error("{option}: {message}")]
     InvalidOption {

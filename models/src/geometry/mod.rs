@@ -49,7 +49,8 @@ pub use mesh_fem::{
 };
 pub use mesh_panel::{PanelMesh, PanelMeshOptions};
 pub use model::{
-    GeometryVars, NestedOptions, basis_sparse, difference_matrix, geometry_model, mesh_nodes, nested_solve,
+    GeometryVars, NestedOptions, basis_sparse, difference_matrix, geometry_model, mesh_nodes, module_nodes,
+    nested_solve,
 };
 pub use module::{MEASURED_CHAMBER_VOLUME_M3, ModuleDimensions};
 pub use project::{ProjectOptions, Projection, project_points};

@@ -10,7 +10,7 @@
 //! reverse transform inside the residual sub-graph, solved by Newton.
 
 use super::basis::BasisMatrix;
-use super::design::EelGeometry;
+use super::design::{EelGeometry, ModuleMesh};
 use super::error::GeometryError;
 use super::sections::LinearMap;
 use anguilla_graph::{Array, Graph, GraphError, ImplicitOptions, LinearKind, VarId, implicit, vjp};
@@ -71,6 +71,32 @@ pub fn basis_sparse(b: &BasisMatrix) -> Result<SparseMatrix, GeometryError> {
 pub fn mesh_nodes(g: &mut Graph, basis: &BasisMatrix, body_points: VarId) -> Result<VarId, GeometryError> {
     let b = basis_sparse(basis)?;
     Ok(sparse_mat_vec(g, &b, body_points)?)
+}
+
+/// The middle module's nodes in the module frame (shape (n, 3)) for body control points
+/// `body_points`: `X = B·P` moved back by the module origin and by the design's shift of the
+/// module mid-plane along x (reference study §2.6), so the clamp plane x = 40 mm stays put.
+///
+/// # Errors
+/// Graph errors.
+#[track_caller]
+pub fn module_nodes(
+    g: &mut Graph,
+    geo: &EelGeometry,
+    module: &ModuleMesh,
+    body_points: VarId,
+) -> Result<VarId, GeometryError> {
+    let basis = super::basis::basis_matrix(&geo.body.volume, &module.params)?;
+    let x = mesh_nodes(g, &basis, body_points)?;
+    let mid = super::basis::basis_matrix(&geo.body.volume, &[geo.probes.module_mid])?;
+    let mid_ref = mid.apply(&geo.body_points(geo.ffd.volume().control_points()))[0][0];
+    let x_mid = mesh_nodes(g, &mid, body_points)?;
+    let mask = g.constant(Array::new([1, 3], vec![1.0, 0.0, 0.0]));
+    let shift = mul(g, x_mid, mask)?;
+    let o = module.origin_m;
+    let offset = g.constant(Array::new([1, 3], vec![o[0] - mid_ref, o[1], o[2]]));
+    let moved = sub(g, x, shift)?;
+    Ok(sub(g, moved, offset)?)
 }
 
 /// The matrix mapping flattened FFD control points to the flattened differences

@@ -340,3 +340,29 @@ fn an_imported_gmsh_tet_mesh_embeds_in_the_body_with_its_tags() {
         assert!((0..3).all(|k| (a[k] - b[k]).abs() < 1e-12));
     }
 }
+
+#[test]
+fn module_nodes_in_the_module_frame_reproduce_the_mesh_and_keep_the_clamp_plane() {
+    let geo = geo();
+    let module = geo.module_mesh(&ModuleDimensions::default(), 0, DEFAULT_MESH_BUDGET_BYTES).unwrap();
+    let mut b = build();
+    let nodes = module_nodes(&mut b.g, geo, &module, b.vars.body_points).unwrap();
+    let mut prog = Program::compile(&b.g, &[nodes]).unwrap();
+    for (h, d) in [(geo.baseline.height_m, [0.0; 4]), (0.09, [0.004, -0.003, 0.002, -0.006])] {
+        prog.set(b.h, &[h]).unwrap();
+        prog.set(b.d, &d).unwrap();
+        prog.run().unwrap();
+        let x: Vec<&[f64]> = prog.get(nodes).unwrap().chunks(3).collect();
+        for (n, p) in module.mesh.nodes.iter().enumerate() {
+            if d == [0.0; 4] && h == geo.baseline.height_m {
+                // Interior nodes exactly; outer-surface nodes within the projection distance
+                // (they were clamped onto the fitted surface).
+                let dist = (0..3).map(|k| (x[n][k] - p[k]).powi(2)).sum::<f64>().sqrt();
+                assert!(dist <= module.max_projection_distance_m + 1e-12, "node {n}: {:?} vs {p:?}", x[n]);
+            }
+        }
+        for &n in &module.mesh.clamp_nodes {
+            assert!((x[n][0] - 0.04).abs() < 1e-9, "clamp node {n} at x = {}", x[n][0]);
+        }
+    }
+}
