@@ -191,6 +191,25 @@ pub fn nested_solve(
 ///
 /// # Errors
 /// Shape errors (the inputs must have shapes [] and (4,)) and graph errors.
+///
+/// # Examples
+/// ```
+/// use anguilla_graph::{Graph, Program, Shape};
+/// use anguilla_models::geometry::{EelGeometry, NestedOptions, geometry_model};
+///
+/// let geo = EelGeometry::baseline()?;
+/// let mut g = Graph::new();
+/// let h = g.input("height_m", Shape::scalar());
+/// let d = g.input("width_deltas_m", [4]);
+/// let vars = geometry_model(&mut g, &geo, h, d, &NestedOptions::default())?;
+/// let mut prog = Program::compile(&g, &[vars.measures])?;
+/// prog.set(h, &[0.08])?;
+/// prog.set(d, &[0.002, 0.0, -0.003, -0.004])?;
+/// prog.run()?;
+/// let [length, height, _width] = prog.get(vars.measures)?.try_into()?;
+/// assert!((height - 0.08).abs() < 1e-10 && (length - geo.baseline.length_m).abs() < 1e-10);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[track_caller]
 pub fn geometry_model(
     g: &mut Graph,
