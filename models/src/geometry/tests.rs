@@ -366,3 +366,30 @@ fn module_nodes_in_the_module_frame_reproduce_the_mesh_and_keep_the_clamp_plane(
         }
     }
 }
+
+#[test]
+fn designs_at_the_corners_of_the_bounds_keep_every_fem_cell_valid() {
+    let geo = geo();
+    let module = geo.module_mesh(&ModuleDimensions::default(), 0, DEFAULT_MESH_BUDGET_BYTES).unwrap();
+    let mut b = build();
+    let nodes = module_nodes(&mut b.g, geo, &module, b.vars.body_points).unwrap();
+    let mut prog = Program::compile(&b.g, &[nodes]).unwrap();
+    let bounds = geo.bounds();
+    let (h0, h1) = bounds.height_m;
+    let (d0, d1) = bounds.width_delta_m;
+    for h in [h0, h1] {
+        for d in [[d0; 4], [d1; 4], [d1, d0, d1, d0], [d0, d1, d0, d1]] {
+            prog.set(b.h, &[h]).unwrap();
+            prog.set(b.d, &d).unwrap();
+            prog.run().unwrap();
+            let x: Vec<[f64; 3]> = prog.get(nodes).unwrap().chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
+            let (jac, cell) = module.mesh.min_corner_jacobian_at(&x);
+            // Positive everywhere (no inverted cell); the worst corner design (0.6·H₀, all δ at
+            // +w₀/2: a flat, wide section) squeezes the top skin cells to ~0.18.
+            assert!(jac > 0.1, "H {h}, δ {d:?}: cell {cell} has scaled Jacobian {jac}");
+            for tag in [FacetTag::LeftChamber, FacetTag::RightChamber] {
+                assert!(module.mesh.enclosed_volume_m3_at(&x, tag) > 0.0);
+            }
+        }
+    }
+}
