@@ -21,7 +21,7 @@
 use super::error::GeometryError;
 
 /// Sizes of the panel mesh.
-#[derive(Copy, Clone, Debug, PartialEq, Eq)]
+#[derive(Copy, Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct PanelMeshOptions {
     /// Interior chordwise stations on each side (N; the paper's 15).
     pub n_side_chordwise: usize,

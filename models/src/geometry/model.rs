@@ -19,7 +19,7 @@ use anguilla_solvers::{Newton, NewtonOptions, linear_solver};
 use std::sync::Arc;
 
 /// Options of the nested solve.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct NestedOptions {
     /// Newton options (tolerances are on the KKT residual, in m).
     pub newton: NewtonOptions,

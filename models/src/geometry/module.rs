@@ -14,7 +14,7 @@
 use std::f64::consts::FRAC_PI_2;
 
 /// Every dimension of the actuator module (m), with its source.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ModuleDimensions {
     /// Module length along the body: 80 mm (`module_v1.msh`, reference study §1).
     pub length_m: f64,
