@@ -1,12 +1,19 @@
-//! The models of Anguilla, built on its graph: fixed benchmark workloads (`bench`), and later
-//! geometry, structure, fluid, the eel co-design and measured-data assimilation.
+//! The models of Anguilla, built on its graph: fixed benchmark workloads, geometry, and later
+//! structure, fluid, the eel co-design and measured-data assimilation.
 //!
 //! - `bench`: the fixed workloads of BENCHMARKS.md, shared by `anguilla bench` and `benches/`.
 //! - `error`: [`ModelError`].
+//! - [`geometry`]: B-spline volumes, FFD, sectional parametrization, the nested solve, the eel
+//!   body and actuator-module meshes (a public module: its API is large enough to keep
+//!   namespaced, `anguilla_models::geometry::…`).
+//! - [`io`]: VTK .vtu write/read, Gmsh .msh 4.1 import, SVG plots, atomic writes (public, like
+//!   `geometry`).
 #![warn(missing_docs)]
 
 pub mod bench;
 mod error;
+pub mod geometry;
+pub mod io;
 
 pub use bench::{
     AllocationCounter, B0Graph, B0Options, B0Report, B3Graph, B3Options, B3Report, B4Record, BenchOptions, BenchRecord,

@@ -7,6 +7,7 @@
 
 mod bench;
 mod expr;
+mod geometry;
 mod optimize;
 mod problem_file;
 
@@ -39,6 +40,9 @@ pub enum Command {
     Expr(expr::ExprArgs),
     /// Run a fixed benchmark workload of BENCHMARKS.md (one JSON object per line).
     Bench(bench::BenchArgs),
+    /// Evaluate the eel geometry for a design: geometry.json, module.vtu, body_panels.vtu and
+    /// cross_sections.svg in --out.
+    Geometry(geometry::GeometryArgs),
     /// Minimize a problem file's objective under its constraints (SQP), or fit its
     /// least-squares section (Levenberg-Marquardt); history and summary in --out.
     Optimize(optimize::OptimizeArgs),
@@ -52,6 +56,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Command::Expr(args) => expr::run(args),
         Command::Bench(args) => bench::run(args),
+        Command::Geometry(args) => geometry::run(args),
         Command::Optimize(args) => optimize::run(args),
     }
 }
