@@ -1,0 +1,195 @@
+//! Homogeneous deformations for coupon tests — uniaxial, equibiaxial and pure shear — through
+//! the same material code as the finite elements.
+//!
+//! The loading axis is 1. Incompressible runs use the exact kinematics
+//! (`diag(λ, λ^{−1/2}, λ^{−1/2})`, `diag(λ, λ, λ^{−2})`, `diag(λ, 1, λ^{−1})`) with the
+//! hydrostatic pressure fixed by the traction-free lateral face; compressible runs solve the
+//! lateral stretch so that face is traction free. The result is the nominal (first
+//! Piola–Kirchhoff) stress `P₁₁` in Pa. With Mullins softening the history variable follows
+//! the sequence of stretches (the row order is the loading history).
+
+use super::Material;
+use crate::structure::StructureError;
+use nalgebra::Matrix3;
+use std::fmt;
+use std::str::FromStr;
+
+/// A homogeneous coupon deformation.
+#[derive(Copy, Clone, Debug, PartialEq, Eq)]
+pub enum CouponMode {
+    /// Stretch along 1, faces 2 and 3 traction free.
+    Uniaxial,
+    /// Equal stretch along 1 and 2, face 3 traction free.
+    Equibiaxial,
+    /// Stretch along 1, direction 2 held at stretch 1, face 3 traction free.
+    PureShear,
+}
+
+impl CouponMode {
+    /// The `CLI.md` name (`uniaxial`, `equibiaxial`, `pure-shear`).
+    pub fn name(self) -> &'static str {
+        match self {
+            CouponMode::Uniaxial => "uniaxial",
+            CouponMode::Equibiaxial => "equibiaxial",
+            CouponMode::PureShear => "pure-shear",
+        }
+    }
+}
+
+impl fmt::Display for CouponMode {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for CouponMode {
+    type Err = StructureError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s.replace('_', "-").to_ascii_lowercase().as_str() {
+            "uniaxial" => Ok(CouponMode::Uniaxial),
+            "equibiaxial" => Ok(CouponMode::Equibiaxial),
+            "pure-shear" => Ok(CouponMode::PureShear),
+            _ => Err(StructureError::Mesh(format!("unknown coupon mode '{s}' (uniaxial, equibiaxial, pure-shear)"))),
+        }
+    }
+}
+
+/// One point of a coupon curve.
+#[derive(Copy, Clone, Debug, PartialEq)]
+pub struct CouponPoint {
+    /// Stretch along the loading axis (dimensionless).
+    pub stretch: f64,
+    /// Nominal stress `P₁₁` (Pa).
+    pub nominal_stress_pa: f64,
+    /// The stretch of the traction-free direction (dimensionless).
+    pub lateral_stretch: f64,
+}
+
+/// Which diagonal entries of `F` the lateral unknown sets, and which stress component is free.
+fn lateral(mode: CouponMode) -> (&'static [usize], usize) {
+    match mode {
+        CouponMode::Uniaxial => (&[1, 2], 1),
+        CouponMode::Equibiaxial | CouponMode::PureShear => (&[2], 2),
+    }
+}
+
+fn kinematics(mode: CouponMode, stretch: f64, lateral_stretch: f64) -> Matrix3<f64> {
+    let (l, a) = (stretch, lateral_stretch);
+    match mode {
+        CouponMode::Uniaxial => Matrix3::from_diagonal(&nalgebra::Vector3::new(l, a, a)),
+        CouponMode::Equibiaxial => Matrix3::from_diagonal(&nalgebra::Vector3::new(l, l, a)),
+        CouponMode::PureShear => Matrix3::from_diagonal(&nalgebra::Vector3::new(l, 1.0, a)),
+    }
+}
+
+fn incompressible_lateral(mode: CouponMode, stretch: f64) -> f64 {
+    match mode {
+        CouponMode::Uniaxial => stretch.powf(-0.5),
+        CouponMode::Equibiaxial => stretch.powi(-2),
+        CouponMode::PureShear => 1.0 / stretch,
+    }
+}
+
+/// The nominal stress curve of `material` with parameters `p` at the given stretches (the
+/// loading history, in order).
+///
+/// # Errors
+/// [`StructureError::InvalidParameter`] for invalid parameters,
+/// [`StructureError::Domain`] for a non-positive stretch or a stretch outside the law's domain,
+/// [`StructureError::NotConverged`] if the lateral stretch cannot be found.
+pub fn coupon_curve(
+    material: &Material,
+    p: &[f64],
+    mode: CouponMode,
+    stretches: &[f64],
+    incompressible: bool,
+) -> Result<Vec<CouponPoint>, StructureError> {
+    material.validate(p)?;
+    let mut w_max = 0.0_f64;
+    let mut lateral_guess = 1.0;
+    let mut out = Vec::with_capacity(stretches.len());
+    let (set, free) = lateral(mode);
+    for &stretch in stretches {
+        if !(stretch > 0.0 && stretch.is_finite()) {
+            return Err(StructureError::Domain(format!("{mode}: stretch {stretch} is not positive")));
+        }
+        let (a, f) = if incompressible {
+            let a = incompressible_lateral(mode, stretch);
+            (a, kinematics(mode, stretch, a))
+        } else {
+            let a = solve_lateral(material, p, mode, stretch, lateral_guess, w_max, set, free)?;
+            lateral_guess = a;
+            (a, kinematics(mode, stretch, a))
+        };
+        let (_, pk, _) = material.evaluate(p, &f, w_max, false)?;
+        let nominal = if incompressible {
+            // P = ∂ψ/∂F − q F⁻ᵀ with q from the traction-free face.
+            let q = pk[(free, free)] * f[(free, free)];
+            pk[(0, 0)] - q / f[(0, 0)]
+        } else {
+            pk[(0, 0)]
+        };
+        let w0 = Material { mullins: false, ..*material }.energy(p, &f)?;
+        w_max = w_max.max(w0);
+        out.push(CouponPoint { stretch, nominal_stress_pa: nominal, lateral_stretch: a });
+    }
+    Ok(out)
+}
+
+/// Newton on the lateral stretch `a` for `P_free(a) = 0`, with step halving that keeps
+/// `a > 0` and inside the law's domain.
+#[allow(clippy::too_many_arguments)]
+fn solve_lateral(
+    material: &Material,
+    p: &[f64],
+    mode: CouponMode,
+    stretch: f64,
+    guess: f64,
+    w_max: f64,
+    set: &[usize],
+    free: usize,
+) -> Result<f64, StructureError> {
+    let mu = material.shear_modulus_pa(p);
+    let residual = |a: f64| -> Result<(f64, f64), StructureError> {
+        let f = kinematics(mode, stretch, a);
+        let (_, pk, t) = material.evaluate(p, &f, w_max, true)?;
+        let t = t.expect("requested");
+        let row = 4 * free;
+        let slope: f64 = set.iter().map(|&d| t[(row, 4 * d)]).sum();
+        Ok((pk[(free, free)], slope))
+    };
+    let mut a = if guess > 0.0 { guess } else { 1.0 };
+    let (mut r, mut slope) = residual(a)?;
+    for _ in 0..100 {
+        // Stress resolution is set by the stiffest (volumetric) modulus, |slope|·a.
+        if r.abs() <= 1e-13 * mu.max(slope.abs() * a) {
+            return Ok(a);
+        }
+        let step = -r / slope;
+        if step.abs() <= 4.0 * f64::EPSILON * a {
+            return Ok(a);
+        }
+        let mut t = 1.0;
+        loop {
+            let trial = a + t * step;
+            if trial > 0.0
+                && let Ok((rt, st)) = residual(trial)
+                && rt.abs() < r.abs()
+            {
+                a = trial;
+                r = rt;
+                slope = st;
+                break;
+            }
+            t *= 0.5;
+            if t < 1e-12 {
+                return Err(StructureError::NotConverged(format!(
+                    "{mode} at stretch {stretch}: the lateral stretch search stalled at a = {a} with P = {r:.3e} Pa"
+                )));
+            }
+        }
+    }
+    Err(StructureError::NotConverged(format!(
+        "{mode} at stretch {stretch}: lateral stretch not converged (P = {r:.3e} Pa)"
+    )))
+}
