@@ -3,9 +3,11 @@
 //!
 //! - `material`: the laws of `CLI.md` (neo-Hookean as the paper's, Gent, Yeoh, Mooney–Rivlin,
 //!   Ogden, Ogden–Roxburgh softening) and homogeneous coupon deformations.
+mod element;
 mod error;
 mod material;
 
+pub use element::{CellShape, ElementKind};
 pub use error::StructureError;
 pub use material::homogeneous::{CouponMode, CouponPoint, coupon_curve};
 pub use material::{Law, MAX_PARAMS, Material, Tangent9};
