@@ -108,7 +108,8 @@ impl Op for ImplicitSolve {
                 Ok(())
             }
             Err(mut failure) => {
-                st.warm = None;
+                // The warm start stays at the last converged state (not the failed iterate), so
+                // a caller can continue from there, e.g. with a smaller load increment.
                 if failure.operation.is_empty() {
                     failure.operation = def.label.clone();
                 }

@@ -51,7 +51,7 @@ fn contract(d: &Tangent9, x: &Matrix3<f64>) -> Matrix3<f64> {
 }
 
 /// Per-point data of a prepared cell.
-#[derive(Clone)]
+#[derive(Copy, Clone)]
 struct Point {
     omega: f64,
     g: [Vector3<f64>; MAX_NODES],
@@ -97,7 +97,7 @@ pub(crate) struct Prepared {
     nq: usize,
     mean_dilatation: bool,
     n_params: usize,
-    pts: Vec<Point>,
+    pts: [Point; MAX_QP],
     volume: f64,
     theta: f64,
     /// `P_θ = Σ ω ψ̂_θ`.
@@ -111,7 +111,7 @@ impl Prepared {
             nq: 0,
             mean_dilatation: false,
             n_params: 0,
-            pts: vec![Point::default(); MAX_QP],
+            pts: [Point::default(); MAX_QP],
             volume: 0.0,
             theta: 1.0,
             p_theta: 0.0,
