@@ -1,9 +1,21 @@
 //! The models of Anguilla, built on its graph: fixed benchmark workloads (`bench`), and later
 //! geometry, structure, fluid, the eel co-design and measured-data assimilation.
 //!
+//! - `bench`: the fixed workloads of BENCHMARKS.md, shared by `anguilla bench` and `benches/`.
+//! - `error`: [`ModelError`].
 //! - `structure`: hyperelastic finite elements of the actuator module, materials, coupons.
 #![warn(missing_docs)]
 
+mod bench;
+mod error;
 mod structure;
 
-pub use structure::{CouponMode, CouponPoint, Law, MAX_PARAMS, Material, StructureError, Tangent9, coupon_curve};
+pub use bench::{
+    AllocationCounter, B0Graph, B0Options, B0Report, BenchOptions, BenchRecord, Benchmark, CountingAllocator,
+    NotAvailable, UnknownBenchmark, build_b0, run_b0, run_benchmark,
+};
+pub use error::ModelError;
+pub use structure::{
+    Assembly, CellShape, CouponMode, CouponPoint, ElementKind, FemMesh, Law, MAX_PARAMS, Material, PressureLoad,
+    StructureError, StructureProblem, Tangent9, box_mesh, coupon_curve,
+};

@@ -3,11 +3,16 @@
 //!
 //! - `material`: the laws of `CLI.md` (neo-Hookean as the paper's, Gent, Yeoh, Mooney–Rivlin,
 //!   Ogden, Ogden–Roxburgh softening) and homogeneous coupon deformations.
+mod assemble;
 mod element;
 mod error;
+mod loads;
 mod material;
+mod mesh;
 
+pub use assemble::Assembly;
 pub use element::{CellShape, ElementKind};
 pub use error::StructureError;
 pub use material::homogeneous::{CouponMode, CouponPoint, coupon_curve};
 pub use material::{Law, MAX_PARAMS, Material, Tangent9};
+pub use mesh::{FemMesh, PressureLoad, StructureProblem, box_mesh};
