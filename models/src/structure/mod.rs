@@ -9,10 +9,12 @@ mod error;
 mod loads;
 mod material;
 mod mesh;
+mod op;
 
 pub use assemble::Assembly;
 pub use element::{CellShape, ElementKind};
 pub use error::StructureError;
 pub use material::homogeneous::{CouponMode, CouponPoint, coupon_curve};
 pub use material::{Law, MAX_PARAMS, Material, Tangent9};
+pub use op::{FemResidual, FemResidualJvp, FemResidualVjp, fem_residual};
 pub use mesh::{FemMesh, PressureLoad, StructureProblem, box_mesh};
