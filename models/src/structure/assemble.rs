@@ -63,13 +63,19 @@ impl Assembly {
         for &c in &problem.clamped_nodes {
             clamped[c as usize] = true;
         }
+        let mut fixed = vec![false; 3 * n_nodes];
+        for &d in &problem.fixed_dofs {
+            fixed[d as usize] = true;
+        }
         let mut free_of = vec![NONE; 3 * n_nodes];
         let mut free_dofs = Vec::new();
         for node in 0..n_nodes {
             if !clamped[node] {
                 for i in 0..3 {
-                    free_of[3 * node + i] = free_dofs.len() as u32;
-                    free_dofs.push((3 * node + i) as u32);
+                    if !fixed[3 * node + i] {
+                        free_of[3 * node + i] = free_dofs.len() as u32;
+                        free_dofs.push((3 * node + i) as u32);
+                    }
                 }
             }
         }

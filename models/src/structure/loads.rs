@@ -107,3 +107,49 @@ pub(crate) fn flux(
     }
     value * scale
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::structure::element::shape::facet_rule;
+
+    #[test]
+    fn facet_stiffness_and_flux_gradients_match_finite_differences() {
+        for m in [3usize, 4] {
+            let rule = facet_rule(m);
+            let x0: Vec<[f64; 3]> = (0..m).map(|a| {
+                let t = a as f64;
+                [0.01 * t.cos() + 0.001 * t, 0.012 * t.sin(), 0.002 * (1.3 * t).sin()]
+            }).collect();
+            let w: Vec<[f64; 3]> = (0..m).map(|a| [1e-3 * (a as f64).sin(), 2e-3, -1e-3 * a as f64]).collect();
+            let mut k = [0.0; 144];
+            add_stiffness(&rule, &x0, 1.0, &mut k);
+            let mut gw = [0.0; 12];
+            let mut gx = [0.0; 12];
+            flux(&rule, &x0, &w, 1.0, Some(&mut gw), Some(&mut gx));
+            let h = 1e-8;
+            for c in 0..3 * m {
+                let at = |s: f64| {
+                    let mut x = x0.clone();
+                    x[c / 3][c % 3] += s;
+                    let mut f = [0.0; 12];
+                    add_force(&rule, &x, 1.0, &mut f);
+                    (f, flux(&rule, &x, &w, 1.0, None, None))
+                };
+                let ((fp, vp), (fm, vm)) = (at(h), at(-h));
+                for r in 0..3 * m {
+                    let d = (fp[r] - fm[r]) / (2.0 * h);
+                    assert!((d - k[r * 12 + c]).abs() < 1e-8, "m={m}: K[{r},{c}] {} vs {d}", k[r * 12 + c]);
+                }
+                let d = (vp - vm) / (2.0 * h);
+                assert!((d - gx[c]).abs() < 1e-9, "m={m}: dflux/dx[{c}] {} vs {d}", gx[c]);
+                let mut w2 = w.clone();
+                w2[c / 3][c % 3] += h;
+                let mut w3 = w.clone();
+                w3[c / 3][c % 3] -= h;
+                let d = (flux(&rule, &x0, &w2, 1.0, None, None) - flux(&rule, &x0, &w3, 1.0, None, None)) / (2.0 * h);
+                assert!((d - gw[c]).abs() < 1e-9, "m={m}: dflux/dw[{c}] {} vs {d}", gw[c]);
+            }
+        }
+    }
+}

@@ -136,6 +136,9 @@ pub struct StructureProblem {
     pub loads: Vec<PressureLoad>,
     /// Nodes with all three displacement components fixed at zero.
     pub clamped_nodes: Vec<u32>,
+    /// Further single displacement components fixed at zero, as full dof indices
+    /// `3·node + component` (rollers, symmetry planes).
+    pub fixed_dofs: Vec<u32>,
 }
 
 impl StructureProblem {
@@ -170,6 +173,9 @@ impl StructureProblem {
             if load.sign != 1.0 && load.sign != -1.0 {
                 return Err(StructureError::Mesh(format!("load {}: sign must be +1 or -1", load.name)));
             }
+        }
+        if let Some(bad) = self.fixed_dofs.iter().find(|&&d| d >= 3 * n) {
+            return Err(StructureError::Mesh(format!("fixed dof {bad} of {}", 3 * n)));
         }
         if let Some(bad) = self.clamped_nodes.iter().find(|&&c| c >= n) {
             return Err(StructureError::Mesh(format!("clamped node {bad} of {n}")));

@@ -9,12 +9,21 @@ mod error;
 mod loads;
 mod material;
 mod mesh;
+mod newton;
 mod op;
+mod outputs;
+mod stepping;
 
 pub use assemble::Assembly;
 pub use element::{CellShape, ElementKind};
 pub use error::StructureError;
+pub use newton::{FemNewton, FemNewtonOptions};
 pub use material::homogeneous::{CouponMode, CouponPoint, coupon_curve};
 pub use material::{Law, MAX_PARAMS, Material, Tangent9};
+pub use stepping::{SolveOptions, StepOptions, StepReport, StructureGraph, step_to, structure_solve};
+pub use outputs::{OutputKind, StructureOutput, StructureOutputJvp, StructureOutputVjp, max_principal_stretch, reaction_forces, strain_energy, structure_output};
 pub use op::{FemResidual, FemResidualJvp, FemResidualVjp, fem_residual};
+
+#[cfg(test)]
+mod tests;
 pub use mesh::{FemMesh, PressureLoad, StructureProblem, box_mesh};

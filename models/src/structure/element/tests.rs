@@ -140,3 +140,4 @@ fn inverted_cells_are_domain_errors() {
     let err = prepare(&mut prep, &rule, 8, false, &m, &p, &x, &u, Need::Residual).unwrap_err();
     assert!(err.to_string().contains("inverted element"), "{err}");
 }
+

@@ -520,4 +520,4 @@ impl Material {
 }
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;

@@ -1,0 +1,290 @@
+//! Solving the structure: the implicit operation `u(X, P, θ)` (Newton with Armijo line search
+//! through the graph's implicit machinery), the linear solver choice (Cholesky for symmetric
+//! tangents with an LU fallback when a pivot is not positive), and adaptive load stepping
+//! (try the whole increment, halve it on failure, double it again after each success).
+
+use super::StructureError;
+use super::assemble::Assembly;
+use super::op::fem_residual;
+use anguilla_graph::{
+    Array, EvalError, Factorization, Graph, GraphError, ImplicitOptions, LinearError, LinearKind, LinearSolver,
+    Program, SparsityPattern, VarId, implicit,
+};
+use super::newton::{FemNewton, FemNewtonOptions};
+use anguilla_solvers::linear_solver;
+use std::collections::HashMap;
+use std::sync::Arc;
+
+/// How the structure is solved.
+#[derive(Clone, Debug)]
+pub struct SolveOptions {
+    /// Newton settings (tolerances on `‖R‖₂` in N).
+    pub newton: FemNewtonOptions,
+    /// The linear solver; `None` picks sparse Cholesky (with LU fallback) when the tangent is
+    /// symmetric — no follower load, or follower loads on closed surfaces — and sparse LU
+    /// otherwise.
+    pub linear: Option<LinearKind>,
+    /// Print Newton's per-iteration log to stderr.
+    pub log: bool,
+    /// Start each solve from the last converged state.
+    pub warm_start: bool,
+}
+
+impl Default for SolveOptions {
+    fn default() -> Self {
+        SolveOptions {
+            newton: FemNewtonOptions::default(),
+            linear: None,
+            log: false,
+            warm_start: true,
+        }
+    }
+}
+
+impl Assembly {
+    /// Whether `∂R/∂u` is symmetric: true without follower loads, and when every follower
+    /// load acts on a closed surface (each edge shared by two of its facets in opposite
+    /// directions; then the load is the gradient of `P·V` and its stiffness is symmetric).
+    pub fn symmetric_tangent(&self) -> bool {
+        self.problem.loads.iter().filter(|l| l.follower).all(|l| {
+            let mut edges: HashMap<(u32, u32), i32> = HashMap::new();
+            for f in &l.facets {
+                for k in 0..f.len() {
+                    let (a, b) = (f[k], f[(k + 1) % f.len()]);
+                    *edges.entry((a.min(b), a.max(b))).or_insert(0) += if a < b { 1 } else { -1 };
+                }
+            }
+            !l.facets.is_empty() && edges.values().all(|&c| c == 0)
+        })
+    }
+}
+
+/// Sparse Cholesky, falling back to sparse LU for a factorization whose pivot is not
+/// positive (a symmetric but indefinite tangent far from equilibrium).
+#[derive(Debug)]
+struct CholeskyOrLu;
+
+#[derive(Debug)]
+struct CholeskyOrLuFactorization {
+    pattern: SparsityPattern,
+    llt: Box<dyn Factorization>,
+    lu: Option<Box<dyn Factorization>>,
+    using_lu: bool,
+    count: usize,
+}
+
+impl LinearSolver for CholeskyOrLu {
+    fn name(&self) -> &'static str {
+        "sparse_llt_or_lu"
+    }
+    fn analyze(&self, pattern: &SparsityPattern) -> Result<Box<dyn Factorization>, LinearError> {
+        let llt = linear_solver(LinearKind::SparseLlt).analyze(pattern)?;
+        Ok(Box::new(CholeskyOrLuFactorization { pattern: pattern.clone(), llt, lu: None, using_lu: false, count: 0 }))
+    }
+}
+
+impl Factorization for CholeskyOrLuFactorization {
+    fn factor(&mut self, values: &[f64]) -> Result<(), LinearError> {
+        self.count += 1;
+        match self.llt.factor(values) {
+            Ok(()) => {
+                self.using_lu = false;
+                Ok(())
+            }
+            Err(LinearError::Singular(_)) => {
+                if self.lu.is_none() {
+                    self.lu = Some(linear_solver(LinearKind::SparseLu).analyze(&self.pattern)?);
+                }
+                self.using_lu = true;
+                self.lu.as_mut().expect("created above").factor(values)
+            }
+            Err(e) => Err(e),
+        }
+    }
+    fn solve_in_place(&mut self, rhs: &mut [f64]) -> Result<(), LinearError> {
+        match (&mut self.lu, self.using_lu) {
+            (Some(lu), true) => lu.solve_in_place(rhs),
+            _ => self.llt.solve_in_place(rhs),
+        }
+    }
+    fn solve_transpose_in_place(&mut self, rhs: &mut [f64]) -> Result<(), LinearError> {
+        match (&mut self.lu, self.using_lu) {
+            (Some(lu), true) => lu.solve_transpose_in_place(rhs),
+            _ => self.llt.solve_transpose_in_place(rhs),
+        }
+    }
+    fn n_factorizations(&self) -> usize {
+        self.count
+    }
+}
+
+/// Adds the displacement solve `u(X, P, θ)` with `R(u; X, P, θ) = 0` to `g` as an implicit
+/// operation; returns the free displacements (m).
+///
+/// # Errors
+/// [`GraphError::Shape`] when the inputs do not fit the problem.
+#[track_caller]
+pub fn structure_solve(
+    g: &mut Graph,
+    asm: &Arc<Assembly>,
+    x: VarId,
+    pressure: VarId,
+    params: &[VarId],
+    options: &SolveOptions,
+) -> Result<VarId, GraphError> {
+    let linear: Arc<dyn LinearSolver> = match options.linear {
+        Some(kind) => linear_solver(kind),
+        None if asm.symmetric_tangent() => Arc::new(CholeskyOrLu),
+        None => linear_solver(LinearKind::SparseLu),
+    };
+    let mut opts = ImplicitOptions::new("structure", Arc::new(FemNewton { options: options.newton.clone() }), linear);
+    opts.log = options.log;
+    opts.warm_start = options.warm_start;
+    let mut inputs = vec![x, pressure];
+    inputs.extend_from_slice(params);
+    let asm2 = asm.clone();
+    let outs = implicit(
+        g,
+        &inputs,
+        &[Array::zeros([asm.n_free()])],
+        move |sub, y, p| Ok(vec![fem_residual(sub, &asm2, y[0], p[0], p[1], &p[2..])?]),
+        opts,
+    )?;
+    Ok(outs[0])
+}
+
+/// Options of [`step_to`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct StepOptions {
+    /// Smallest increment tried, as a fraction of the distance to the target (dimensionless).
+    pub min_fraction: f64,
+    /// Most solve attempts before giving up.
+    pub max_attempts: usize,
+}
+
+impl Default for StepOptions {
+    fn default() -> Self {
+        StepOptions { min_fraction: 1.0 / 1024.0, max_attempts: 80 }
+    }
+}
+
+/// What load stepping did.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct StepReport {
+    /// The pressures (Pa) at which a solve converged, in order (the target last).
+    pub converged_pa: Vec<f64>,
+    /// Failed attempts (each followed by a halved increment).
+    pub failures: usize,
+}
+
+/// Runs `program` (whose implicit structure solve warm-starts from its last converged state)
+/// at pressures from `from_pa` to `target_pa`: the whole increment first, halved on failure
+/// (restarting from the last converged state), doubled again after each success.
+///
+/// # Errors
+/// [`StructureError::LoadNotCarried`] when the increment falls below
+/// `min_fraction·|target − from|` or the attempts run out — the structure cannot carry the
+/// load (or the solver cannot follow it); the program then holds the last converged state.
+pub fn step_to(
+    program: &mut Program,
+    pressure: VarId,
+    from_pa: f64,
+    target_pa: f64,
+    options: &StepOptions,
+) -> Result<StepReport, StructureError> {
+    let span = target_pa - from_pa;
+    let min_inc = options.min_fraction * span.abs();
+    let mut at = from_pa;
+    let mut inc = span;
+    let mut report = StepReport::default();
+    let mut last_failure = String::new();
+    let mut attempts = 0;
+    if span == 0.0 {
+        program.set(pressure, &[target_pa])?;
+        program.run()?;
+        report.converged_pa.push(target_pa);
+        return Ok(report);
+    }
+    while (target_pa - at).abs() > 0.0 {
+        if attempts == options.max_attempts || inc.abs() < min_inc {
+            return Err(StructureError::LoadNotCarried {
+                target_pa,
+                reached_pa: at,
+                steps: report.converged_pa.len(),
+                min_increment_pa: inc.abs(),
+                last_failure,
+            });
+        }
+        attempts += 1;
+        let next = if (target_pa - at).abs() <= inc.abs() { target_pa } else { at + inc };
+        program.set(pressure, &[next])?;
+        match program.run() {
+            Ok(()) => {
+                at = next;
+                report.converged_pa.push(next);
+                inc *= 2.0;
+            }
+            Err(e) => {
+                last_failure = describe(&e);
+                report.failures += 1;
+                inc *= 0.5;
+            }
+        }
+    }
+    Ok(report)
+}
+
+fn describe(e: &EvalError) -> String {
+    e.to_string()
+}
+
+/// A graph holding one structural solve: inputs `X` (`x_m`, defaulting to the mesh), `P`
+/// (`pressure_pa`) and one parameter vector per region (`params_<k>`), the implicit solve `u`,
+/// and any outputs added with [`output`](Self::output).
+#[derive(Debug)]
+pub struct StructureGraph {
+    /// The graph.
+    pub graph: Graph,
+    /// The problem.
+    pub asm: Arc<Assembly>,
+    /// Node coordinates input (m), shape `(n_nodes, 3)`.
+    pub x: VarId,
+    /// Pressure input (Pa), scalar.
+    pub pressure: VarId,
+    /// Material parameter inputs, one per region.
+    pub params: Vec<VarId>,
+    /// Free displacements (m).
+    pub u: VarId,
+}
+
+impl StructureGraph {
+    /// Builds the graph with default input values (`pressure_pa`, `params` per region).
+    ///
+    /// # Errors
+    /// [`StructureError::InvalidParameter`] for invalid parameters, or a graph error.
+    pub fn new(asm: Arc<Assembly>, params: &[Vec<f64>], pressure_pa: f64, options: &SolveOptions) -> Result<Self, StructureError> {
+        let problem = asm.problem();
+        if params.len() != problem.materials.len() {
+            return Err(StructureError::Mesh(format!("{} parameter vectors for {} regions", params.len(), problem.materials.len())));
+        }
+        for (m, p) in problem.materials.iter().zip(params) {
+            m.validate(p)?;
+        }
+        let mut g = Graph::new();
+        let xs: Vec<f64> = problem.mesh.nodes_m.iter().flatten().copied().collect();
+        let x = g.input_with("x_m", Array::new([asm.n_nodes(), 3], xs));
+        let pressure = g.input_with("pressure_pa", Array::scalar(pressure_pa));
+        let params: Vec<VarId> =
+            params.iter().enumerate().map(|(k, p)| g.input_with(&format!("params_{k}"), Array::vector(p.clone()))).collect();
+        let u = structure_solve(&mut g, &asm, x, pressure, &params, options)?;
+        Ok(StructureGraph { graph: g, asm, x, pressure, params, u })
+    }
+
+    /// Adds a scalar output.
+    ///
+    /// # Errors
+    /// As [`structure_output`](super::structure_output).
+    pub fn output(&mut self, kind: &super::OutputKind) -> Result<VarId, StructureError> {
+        Ok(super::structure_output(&mut self.graph, &self.asm, kind, self.u, self.x, self.pressure)?)
+    }
+}

@@ -1,0 +1,218 @@
+//! Verification of the structural model: derivatives, patch test, homogeneous responses,
+//! beam theory, the inflated sphere, and bad input.
+
+use super::assemble::Inputs;
+use super::*;
+use anguilla_graph::{Array, CheckOptions, Graph, Program, check_derivatives, derivative};
+use std::sync::Arc;
+
+fn nh(e: f64, nu: f64) -> (Material, Vec<f64>) {
+    Material::from_params("neo_hookean", &[("E", e), ("nu", nu)]).unwrap()
+}
+
+/// A small box with its x = 0 face clamped and a follower pressure on the open top face.
+fn small_problem(element: ElementKind, follower: bool) -> StructureProblem {
+    let mesh = box_mesh([0.03, 0.01, 0.01], [3, 1, 2]);
+    let top = mesh.faces_where(|c| (c[1] - 0.01).abs() < 1e-12);
+    let clamped = mesh.nodes_where(|x| x[0].abs() < 1e-12);
+    StructureProblem {
+        mesh,
+        element,
+        materials: vec![Material::NEO_HOOKEAN],
+        loads: vec![PressureLoad { name: "top".into(), facets: top, sign: 1.0, follower }],
+        clamped_nodes: clamped,
+        fixed_dofs: vec![],
+    }
+}
+
+fn test_u(n: usize, scale: f64) -> Vec<f64> {
+    (0..n).map(|k| scale * ((0.37 * k as f64).sin() + 0.3 * (1.1 * k as f64).cos())).collect()
+}
+
+#[test]
+fn assembled_tangent_is_the_residual_jacobian_with_follower_load() {
+    for element in [ElementKind::Hex8Full, ElementKind::Hex8MeanDilatation] {
+        let asm = Assembly::new(small_problem(element, true)).unwrap();
+        let xs: Vec<f64> = asm.problem().mesh.nodes_m.iter().flatten().copied().collect();
+        let (_, p) = nh(0.22e6, 0.49);
+        let params = [&p[..]];
+        let u = test_u(asm.n_free(), 2e-4);
+        let inp = Inputs { u: &u, x: &xs, pressure_pa: 3e4, params: &params };
+        let nn = 3 * asm.n_nodes();
+        let mut values = vec![0.0; asm.nnz()];
+        asm.tangent(&inp, &mut vec![0.0; nn], &mut values).unwrap();
+        let h = 1e-9;
+        let scale = values.iter().map(|v| v.abs()).fold(0.0, f64::max);
+        let mut asym = 0.0f64;
+        for c in 0..asm.n_free() {
+            let eval = |s: f64| {
+                let mut v = u.clone();
+                v[c] += s;
+                let inp = Inputs { u: &v, x: &xs, pressure_pa: 3e4, params: &params };
+                let mut r = vec![0.0; asm.n_free()];
+                asm.residual(&inp, &mut vec![0.0; nn], &mut vec![0.0; nn], &mut r).unwrap();
+                r
+            };
+            let (a, b) = (eval(h), eval(-h));
+            for r in 0..asm.n_free() {
+                let fd = (a[r] - b[r]) / (2.0 * h);
+                let row = &asm.cols[asm.row_starts[r]..asm.row_starts[r + 1]];
+                let k = row.binary_search(&c).map(|i| values[asm.row_starts[r] + i]).unwrap_or(0.0);
+                assert!((fd - k).abs() < 1e-6 * scale, "{element}: K[{r},{c}] {k} vs fd {fd}");
+                let kt = asm.cols[asm.row_starts[c]..asm.row_starts[c + 1]]
+                    .binary_search(&r)
+                    .map(|i| values[asm.row_starts[c] + i])
+                    .unwrap_or(0.0);
+                asym = asym.max((k - kt).abs());
+            }
+        }
+        // An open follower-loaded surface makes the tangent unsymmetric.
+        assert!(asym > 1e-6 * scale, "{element}: expected an unsymmetric load stiffness");
+        assert!(!asm.symmetric_tangent());
+    }
+}
+
+#[test]
+fn residual_rules_pass_the_derivative_check() {
+    let asm = Arc::new(Assembly::new(small_problem(ElementKind::Hex8MeanDilatation, true)).unwrap());
+    let (_, p) = nh(0.22e6, 0.3);
+    let mut g = Graph::new();
+    let xs: Vec<f64> = asm.problem().mesh.nodes_m.iter().flatten().copied().collect();
+    let u = g.input_with("u", Array::vector(test_u(asm.n_free(), 2e-4)));
+    let x = g.input_with("x", Array::new([asm.n_nodes(), 3], xs));
+    let pr = g.input_with("p", Array::scalar(2e4));
+    let th = g.input_with("theta", Array::vector(p));
+    let r = fem_residual(&mut g, &asm, u, x, pr, &[th]).unwrap();
+    // Steps of at least 1 cm·ε^{1/3} (the coordinates and displacements are small), and an
+    // absolute floor of 1e-12 on entries that are zero but for rounding.
+    let options = CheckOptions { typical: Some(1e-2), atol: 1e-12, ..CheckOptions::rtol(1e-5) };
+    let report = check_derivatives(&g, &[r], &[u, x, pr, th], &[], &options).unwrap();
+    assert!(report.passed, "{report}");
+}
+
+/// The solved small box with outputs, for end-to-end derivative checks.
+#[test]
+fn outputs_of_the_solve_pass_the_derivative_check() {
+    let asm = Arc::new(Assembly::new(small_problem(ElementKind::Hex8MeanDilatation, true)).unwrap());
+    let (_, p) = nh(0.22e6, 0.45);
+    let mut sg = StructureGraph::new(asm, &[p], 60.0, &SolveOptions::default()).unwrap();
+    let w = sg.output(&OutputKind::AppliedWork).unwrap();
+    let a = sg.output(&OutputKind::BendingAngle).unwrap();
+    let v = sg.output(&OutputKind::ChamberVolumeChange { index: 0 }).unwrap();
+    let wrt = [sg.x, sg.pressure, sg.params[0]];
+    // Steps of at least 0.1·ε^{1/3}: the angle is a difference of two nearly equal tangent
+    // directions, so smaller coordinate steps drown the difference quotient in rounding.
+    let options = CheckOptions { typical: Some(0.1), atol: 1e-12, ..CheckOptions::rtol(1e-5) };
+    let report = check_derivatives(&sg.graph, &[w, a, v], &wrt, &[], &options).unwrap();
+    eprintln!("{report}");
+    assert!(report.passed, "{report}");
+}
+
+/// Unit-cube patch with distorted interior nodes, rollers on x = 0, y = 0, z = 0 and a dead
+/// traction on x = 1: the solution is homogeneous uniaxial stress.
+fn patch(element: ElementKind, material: Material) -> StructureProblem {
+    let mut mesh = box_mesh([1.0, 1.0, 1.0], [2, 2, 2]);
+    let centre = mesh.nodes_where(|x| (x[0] - 0.5).abs() < 1e-12 && (x[1] - 0.5).abs() < 1e-12 && (x[2] - 0.5).abs() < 1e-12);
+    mesh.nodes_m[centre[0] as usize] = [0.57, 0.44, 0.53];
+    let mut fixed = Vec::new();
+    for (axis, _) in [(0, ()), (1, ()), (2, ())] {
+        for n in mesh.nodes_where(|x| x[axis].abs() < 1e-12) {
+            fixed.push(3 * n + axis as u32);
+        }
+    }
+    let face = mesh.faces_where(|c| (c[0] - 1.0).abs() < 1e-12);
+    StructureProblem {
+        mesh,
+        element,
+        materials: vec![material],
+        loads: vec![PressureLoad { name: "end".into(), facets: face, sign: 1.0, follower: false }],
+        clamped_nodes: vec![],
+        fixed_dofs: fixed,
+    }
+}
+
+#[test]
+fn patch_test_reproduces_the_homogeneous_response_of_every_material() {
+    let materials = super::material::tests::catalogue();
+    for element in [ElementKind::Hex8Full, ElementKind::Hex8MeanDilatation] {
+        for (m, p, _) in materials.iter().filter(|(m, _, _)| !m.mullins) {
+            let asm = Arc::new(Assembly::new(patch(element, *m)).unwrap());
+            // A tensile nominal stress of 0.3 μ (dead pressure −0.3 μ on the end face).
+            let sigma = 0.3 * m.shear_modulus_pa(p);
+            let mut sg = StructureGraph::new(asm.clone(), &[p.clone()], -sigma, &SolveOptions::default()).unwrap();
+            let mut program = Program::compile(&sg.graph, &[sg.u]).unwrap();
+            let report = step_to(&mut program, sg.pressure, 0.0, -sigma, &StepOptions::default()).unwrap();
+            assert!(!report.converged_pa.is_empty());
+            let u = program.get(sg.u).unwrap().to_vec();
+            let mut full = vec![0.0; 3 * asm.n_nodes()];
+            asm.expand(&u, &mut full);
+            // Every node moves as x ↦ diag(λ, a, a)·x.
+            let mesh = &asm.problem().mesh;
+            let far = mesh.nodes_where(|x| (x[0] - 1.0).abs() < 1e-12 && (x[1] - 1.0).abs() < 1e-12 && (x[2] - 1.0).abs() < 1e-12)[0] as usize;
+            let stretch = 1.0 + full[3 * far];
+            let lateral = 1.0 + full[3 * far + 1];
+            for (n, x) in mesh.nodes_m.iter().enumerate() {
+                let want = [(stretch - 1.0) * x[0], (lateral - 1.0) * x[1], (lateral - 1.0) * x[2]];
+                for i in 0..3 {
+                    assert!((full[3 * n + i] - want[i]).abs() < 1e-9, "{element} {m}: node {n} u[{i}] = {} vs {}", full[3 * n + i], want[i]);
+                }
+            }
+            let coupon = coupon_curve(m, p, CouponMode::Uniaxial, &[stretch], false).unwrap()[0];
+            assert!((coupon.nominal_stress_pa - sigma).abs() < 1e-7 * sigma, "{element} {m}: coupon {} vs FEM {sigma}", coupon.nominal_stress_pa);
+            assert!((coupon.lateral_stretch - lateral).abs() < 1e-9, "{element} {m}: lateral {} vs {lateral}", coupon.lateral_stretch);
+            let _ = &mut sg;
+        }
+    }
+}
+
+/// A cantilever `L × h × h` (L/h = 20), clamped at x = 0, under a small uniform dead pressure
+/// on its top face; returns the mean tip deflection (m) and the Timoshenko value.
+fn cantilever(element: ElementKind, counts: [usize; 3], nu: f64) -> (f64, f64) {
+    let (l, h) = (0.2, 0.01);
+    let e = 1e6;
+    let q = 0.2; // Pa: tip deflection ≈ 0.25 % of L
+    let mesh = box_mesh([l, h, h], counts);
+    let top = mesh.faces_where(|c| (c[1] - h).abs() < 1e-12);
+    let tip = mesh.nodes_where(|x| (x[0] - l).abs() < 1e-12);
+    let problem = StructureProblem {
+        clamped_nodes: mesh.nodes_where(|x| x[0].abs() < 1e-12),
+        mesh,
+        element,
+        materials: vec![Material::NEO_HOOKEAN],
+        loads: vec![PressureLoad { name: "top".into(), facets: top, sign: 1.0, follower: false }],
+        fixed_dofs: vec![],
+    };
+    let (_, p) = nh(e, nu);
+    let mut sg = StructureGraph::new(Arc::new(Assembly::new(problem).unwrap()), &[p], q, &SolveOptions::default()).unwrap();
+    let out = sg.output(&OutputKind::MeanDisplacement { nodes: tip, component: 1 }).unwrap();
+    let mut program = Program::compile(&sg.graph, &[out]).unwrap();
+    program.run().unwrap();
+    let delta = -program.get(out).unwrap()[0];
+    let w = q * h;
+    let inertia = h * h.powi(3) / 12.0;
+    let g_mod = e / (2.0 * (1.0 + nu));
+    let kappa = 10.0 * (1.0 + nu) / (12.0 + 11.0 * nu);
+    let timoshenko = w * l.powi(4) / (8.0 * e * inertia) + w * l * l / (2.0 * kappa * g_mod * h * h);
+    (delta, timoshenko)
+}
+
+#[test]
+fn slender_cantilever_matches_timoshenko_with_mean_dilatation_and_locks_with_full_integration() {
+    let (md, reference) = cantilever(ElementKind::Hex8MeanDilatation, [160, 2, 1], 0.499);
+    eprintln!("cantilever L/h = 20, nu = 0.499: mean dilatation {md:.6e} m, Timoshenko {reference:.6e} m, ratio {:.4}", md / reference);
+    assert!((md / reference - 1.0).abs() < 0.02, "mean dilatation {md} vs Timoshenko {reference}");
+    let (full, _) = cantilever(ElementKind::Hex8Full, [160, 2, 1], 0.499);
+    eprintln!("full integration: {full:.6e} m, ratio {:.4}", full / reference);
+    assert!(full < 0.5 * reference, "full integration should lock: {full} vs {reference}");
+}
+
+
+
+#[test]
+#[ignore]
+fn debug_cantilever_sizes() {
+    for counts in [[160, 4, 1], [160, 2, 1], [320, 4, 1], [80, 8, 1], [160, 4, 2]] {
+        let (md, reference) = cantilever(ElementKind::Hex8MeanDilatation, counts, 0.499);
+        eprintln!("{counts:?}: ratio {:.5}", md / reference);
+    }
+}
