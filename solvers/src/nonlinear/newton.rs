@@ -200,7 +200,6 @@ impl NonlinearSolver for Newton {
                 Ok(step) => {
                     y.copy_from_slice(&y_trial);
                     std::mem::swap(&mut r, &mut r_trial);
-                    let previous = norm;
                     norm = step.norm;
                     factored_at_y = false;
                     iterations += 1;
@@ -209,13 +208,6 @@ impl NonlinearSolver for Newton {
                         note = if note.is_empty() { "step capped".to_string() } else { format!("step capped, {note}") };
                     }
                     monitor.record(ctx, iterations, norm, step.alpha, &note);
-                    // Tight mode: once the ordinary target is met, a step that no longer halves
-                    // |R| has reached the rounding floor of the residual (stiff systems such as
-                    // nearly incompressible finite elements sit above 1e-13 relative).
-                    if target.met_at_rounding_floor(norm) && norm > 0.5 * previous {
-                        how = " (tight; rounding stalls further decrease)";
-                        break;
-                    }
                 }
                 Err(_) if target.met_at_rounding_floor(norm) => {
                     how = " (tight; rounding stops further decrease)";
