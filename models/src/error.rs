@@ -1,5 +1,6 @@
 //! The models crate's error type.
 
+use crate::structure::StructureError;
 use anguilla_graph::{EvalError, GraphError};
 
 /// An error from building or running a model or benchmark workload.
@@ -11,6 +12,9 @@ pub enum ModelError {
     /// Running a compiled program of the model failed.
     #[error(transparent)]
     Eval(#[from] EvalError),
+    /// The structural model failed (bad material, mesh or load; a load it cannot carry).
+    #[error(transparent)]
+    Structure(#[from] StructureError),
     /// An option has a value the model or workload cannot use.
     #[error("{option}: {message}")]
     InvalidOption {

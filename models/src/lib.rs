@@ -11,11 +11,15 @@ mod error;
 mod structure;
 
 pub use bench::{
-    AllocationCounter, B0Graph, B0Options, B0Report, BenchOptions, BenchRecord, Benchmark, CountingAllocator,
-    NotAvailable, UnknownBenchmark, build_b0, run_b0, run_benchmark,
+    AllocationCounter, B0Graph, B0Options, B0Report, B2Options, B2Report, BenchOptions, BenchRecord, Benchmark, CountingAllocator,
+    NotAvailable, UnknownBenchmark, b2_problem, build_b0, run_b0, run_b2, run_benchmark,
 };
 pub use error::ModelError;
 pub use structure::{
-    Assembly, CellShape, CouponMode, CouponPoint, ElementKind, FemMesh, Law, MAX_PARAMS, Material, PressureLoad,
-    StructureError, StructureProblem, Tangent9, box_mesh, coupon_curve,
+    Assembly, CellShape, CouponMode, MODULE_HEIGHT_M, MODULE_LENGTH_M, MODULE_WIDTH_M, SOFT_REGION, STIFF_REGION,
+    baseline_parameters, module_problem, CouponPoint, ElementKind, FemMesh, FemNewton, FemNewtonOptions, FemResidual,
+    FemResidualJvp, FemResidualVjp, Law, MAX_PARAMS, Material, OutputKind, PressureLoad, SolveOptions, StepOptions,
+    StepReport, StructureError, StructureGraph, StructureOutput, StructureOutputJvp, StructureOutputVjp,
+    StructureProblem, Tangent9, box_mesh, coupon_curve, fem_residual, max_principal_stretch, reaction_forces,
+    step_to, strain_energy, structure_output, structure_solve,
 };

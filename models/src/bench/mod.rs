@@ -6,9 +6,11 @@
 //! its arm in [`run_benchmark`].
 
 mod b0;
+mod b2;
 mod counting;
 
 pub use b0::{B0Graph, B0Options, B0Report, build_b0, run_b0};
+pub use b2::{B2Options, B2Report, b2_problem, run_b2};
 pub use counting::CountingAllocator;
 
 use crate::error::ModelError;
@@ -107,6 +109,8 @@ pub struct NotAvailable {
 pub enum BenchRecord {
     /// B0's measurement.
     B0(B0Report),
+    /// B2's measurement.
+    B2(B2Report),
     /// A benchmark that does not exist yet.
     NotAvailable(NotAvailable),
 }
@@ -138,7 +142,18 @@ pub fn run_benchmark(
             return Ok(());
         }
         Benchmark::B1 => "the gather, batched-product and determinant operations it is built from do not exist yet",
-        Benchmark::B2 => "the hyperelastic FEM structure model and the Newton solver do not exist yet",
+        Benchmark::B2 => {
+            let mut b2 = B2Options::default();
+            if let Some(size) = &options.size {
+                let cells: Vec<usize> = size.split('x').filter_map(|v| v.parse().ok()).filter(|&n| n > 0).collect();
+                b2.cells = <[usize; 3]>::try_from(cells).map_err(|_| ModelError::InvalidOption {
+                    option: "--size".into(),
+                    message: format!("B2 takes the cells as NXxNYxNZ (default 40x8x8), got '{size}'"),
+                })?;
+            }
+            emit(&BenchRecord::B2(run_b2(&b2)?));
+            return Ok(());
+        }
         Benchmark::B3 => "implicit operations with a Newton solver and sparse factorizations do not exist yet",
         Benchmark::B4 => "the SQP optimizer does not exist yet",
         Benchmark::B5 => "the fluid model does not exist yet",

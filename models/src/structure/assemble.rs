@@ -496,7 +496,12 @@ impl Assembly {
             if !(want_u || want_p || want_x) {
                 continue;
             }
-            self.prepare_cell(c, inp, u_full, &mut prep, if want_p { Need::Sensitivity } else { Need::Tangent })?;
+            let need = match (want_u || want_x, want_p) {
+                (true, true) => Need::Sensitivity,
+                (true, false) => Need::Tangent,
+                _ => Need::SensitivityOnly,
+            };
+            self.prepare_cell(c, inp, u_full, &mut prep, need)?;
             let cell = mesh.cell(c);
             let mut rbe = [0.0; 3 * MAX_NODES];
             for (a, &node) in cell.iter().enumerate() {

@@ -217,3 +217,28 @@ fn debug_cantilever_sizes() {
         eprintln!("{counts:?}: ratio {:.5}", md / reference);
     }
 }
+
+#[test]
+fn module_bends_toward_positive_z_when_the_z_negative_chamber_is_inflated() {
+    let problem = module_problem(0, MODULE_HEIGHT_M, ElementKind::Hex8MeanDilatation).unwrap();
+    let asm = Arc::new(Assembly::new(problem).unwrap());
+    assert!(asm.symmetric_tangent(), "closed chambers give a symmetric tangent");
+    let opts = SolveOptions { newton: FemNewtonOptions { verbose: true, ..Default::default() }, ..Default::default() };
+    let mut sg = StructureGraph::new(asm.clone(), &baseline_parameters(), 5e3, &opts).unwrap();
+    let angle = sg.output(&OutputKind::BendingAngle).unwrap();
+    let work = sg.output(&OutputKind::AppliedWork).unwrap();
+    let dv_left = sg.output(&OutputKind::ChamberVolumeChange { index: 0 }).unwrap();
+    let dv_right = sg.output(&OutputKind::ChamberVolumeChange { index: 1 }).unwrap();
+    let mut program = Program::compile(&sg.graph, &[sg.u, angle, work, dv_left, dv_right]).unwrap();
+    step_to(&mut program, sg.pressure, 0.0, 5e3, &StepOptions::default()).unwrap();
+    let (a, w) = (program.get(angle).unwrap()[0], program.get(work).unwrap()[0]);
+    let (vl, vr) = (program.get(dv_left).unwrap()[0], program.get(dv_right).unwrap()[0]);
+    let u = program.get(sg.u).unwrap().to_vec();
+    let mut full = vec![0.0; 3 * asm.n_nodes()];
+    asm.expand(&u, &mut full);
+    let end = asm.problem().mesh.nodes_where(|x| x[0].abs() < 1e-12);
+    let uz: f64 = end.iter().map(|&n| full[3 * n as usize + 2]).sum::<f64>() / end.len() as f64;
+    eprintln!("module at 5 kPa: angle {:.4} deg, work {w:.4e} J, dV {vl:.3e} / {vr:.3e} m3, end uz {uz:.3e} m", a.to_degrees());
+    assert!(a > 0.0 && uz > 0.0, "angle {a}, end uz {uz}");
+    assert!(w > 0.0 && vl > 0.0 && vr < 0.0);
+}

@@ -97,6 +97,8 @@ pub(crate) struct Prepared {
     nq: usize,
     mean_dilatation: bool,
     n_params: usize,
+    /// Whether second derivatives were evaluated.
+    second: bool,
     pts: [Point; MAX_QP],
     volume: f64,
     theta: f64,
@@ -111,6 +113,7 @@ impl Prepared {
             nq: 0,
             mean_dilatation: false,
             n_params: 0,
+            second: false,
             pts: [Point::default(); MAX_QP],
             volume: 0.0,
             theta: 1.0,
@@ -128,6 +131,9 @@ pub(crate) enum Need {
     Tangent,
     /// Also the parameter sensitivities.
     Sensitivity,
+    /// Energy, residual and parameter sensitivities, without second derivatives (for
+    /// directional derivatives along parameters only).
+    SensitivityOnly,
 }
 
 /// Evaluates cell `x` (reference node coordinates, m) at displacement `u` (m).
@@ -150,7 +156,8 @@ pub(crate) fn prepare(
     out.n = n;
     out.nq = rule.len();
     out.mean_dilatation = mean_dilatation;
-    out.n_params = if need == Need::Sensitivity { material.n_params() } else { 0 };
+    out.n_params = if matches!(need, Need::Sensitivity | Need::SensitivityOnly) { material.n_params() } else { 0 };
+    out.second = matches!(need, Need::Tangent | Need::Sensitivity);
     let mut volume = 0.0;
     let mut v_def = 0.0;
     for (q, qp) in rule.iter().enumerate() {
@@ -193,7 +200,7 @@ pub(crate) fn prepare(
     }
     out.volume = volume;
     out.theta = v_def / volume;
-    let second = need != Need::Residual;
+    let second = out.second;
     let theta = out.theta;
     let mut p_theta = 0.0;
     let mut dp = [Matrix3::zeros(); MAX_PARAMS];
@@ -361,7 +368,8 @@ impl Prepared {
 
     /// Adds the directional derivative of the cell residual along `(du, dx, dp)` (changes of
     /// displacement, node coordinates and material parameters) into `dr`. Needs
-    /// [`Need::Tangent`] (or [`Need::Sensitivity`] when `dp` is not all zeros).
+    /// [`Need::Tangent`] (or [`Need::Sensitivity`] when `dp` is not all zeros, or
+    /// [`Need::SensitivityOnly`] when `du` and `dx` are zero).
     pub(crate) fn directional(&self, du: &[[f64; 3]], dx: &[[f64; 3]], dp: &[f64], dr: &mut [f64]) {
         let n = self.n;
         let use_dp = dp.iter().any(|v| *v != 0.0) && self.n_params > 0;
@@ -401,11 +409,14 @@ impl Prepared {
         let mut d_psi_f = [Matrix3::zeros(); MAX_QP];
         for q in 0..self.nq {
             let pt = &self.pts[q];
-            let mut x = contract(&pt.psi_ff, &d_f[q]);
+            let mut x = Matrix3::zeros();
             let mut t = 0.0;
-            if self.mean_dilatation {
-                x += pt.psi_ft * d_theta;
-                t = pt.psi_ft.dot(&d_f[q]) + pt.psi_tt * d_theta;
+            if self.second {
+                x = contract(&pt.psi_ff, &d_f[q]);
+                if self.mean_dilatation {
+                    x += pt.psi_ft * d_theta;
+                    t = pt.psi_ft.dot(&d_f[q]) + pt.psi_tt * d_theta;
+                }
             }
             if use_dp {
                 for (k, &dpk) in dp.iter().enumerate().take(self.n_params) {
