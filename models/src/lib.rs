@@ -17,7 +17,7 @@ pub use bench::{
 pub use error::ModelError;
 pub use structure::{
     Assembly, CellShape, CouponMode, MODULE_HEIGHT_M, MODULE_LENGTH_M, MODULE_WIDTH_M, SOFT_REGION, STIFF_REGION,
-    baseline_parameters, module_problem, CouponPoint, ElementKind, FemMesh, FemNewton, FemNewtonOptions, FemResidual,
+    BendingOptions, BendingPoint, BendingResult, baseline_parameters, module_problem, simulate_bending, solution_vtu, CouponPoint, ElementKind, FemMesh, FemNewton, FemNewtonOptions, FemResidual,
     FemResidualJvp, FemResidualVjp, Law, MAX_PARAMS, Material, OutputKind, PressureLoad, SolveOptions, StepOptions,
     StepReport, StructureError, StructureGraph, StructureOutput, StructureOutputJvp, StructureOutputVjp,
     StructureProblem, Tangent9, box_mesh, coupon_curve, fem_residual, max_principal_stretch, reaction_forces,

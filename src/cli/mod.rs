@@ -7,6 +7,7 @@
 
 mod bench;
 mod expr;
+mod simulate;
 
 use clap::{Parser, Subcommand};
 use std::fmt;
@@ -38,6 +39,8 @@ pub enum Command {
     Expr(expr::ExprArgs),
     /// Run a fixed benchmark workload of BENCHMARKS.md (one JSON object per line).
     Bench(bench::BenchArgs),
+    /// Run a virtual experiment: the module's bending curve or a coupon stress–stretch curve.
+    Simulate(simulate::SimulateArgs),
 }
 
 /// Runs the chosen subcommand.
@@ -48,6 +51,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Command::Expr(args) => expr::run(args),
         Command::Bench(args) => bench::run(args),
+        Command::Simulate(args) => simulate::run(args),
     }
 }
 

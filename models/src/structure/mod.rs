@@ -14,11 +14,16 @@ mod newton;
 mod op;
 mod outputs;
 mod stepping;
+mod vtu;
 
 pub use assemble::Assembly;
 pub use element::{CellShape, ElementKind};
 pub use error::StructureError;
-pub use module::{MODULE_HEIGHT_M, MODULE_LENGTH_M, MODULE_WIDTH_M, SOFT_REGION, STIFF_REGION, baseline_parameters, module_problem};
+pub use module::{
+    BendingOptions, BendingPoint, BendingResult, MODULE_HEIGHT_M, MODULE_LENGTH_M, MODULE_WIDTH_M, SOFT_REGION, STIFF_REGION,
+    baseline_parameters, module_problem, simulate_bending,
+};
+pub use vtu::solution_vtu;
 pub use newton::{FemNewton, FemNewtonOptions};
 pub use material::homogeneous::{CouponMode, CouponPoint, coupon_curve};
 pub use material::{Law, MAX_PARAMS, Material, Tangent9};

@@ -168,3 +168,99 @@ pub fn module_problem(k: usize, height_m: f64, element: ElementKind) -> Result<S
 pub fn baseline_parameters() -> Vec<Vec<f64>> {
     vec![vec![0.22e6, 0.499], vec![3.7e6, 0.12]]
 }
+
+/// A virtual bending experiment on the module.
+#[derive(Clone, Debug)]
+pub struct BendingOptions {
+    /// Pump pressures `P` (Pa), in loading order.
+    pub pressures_pa: Vec<f64>,
+    /// The soft material and its parameters.
+    pub soft: (Material, Vec<f64>),
+    /// The stiff region's material and parameters (default neo-Hookean 3.7 MPa, 0.12).
+    pub stiff: (Material, Vec<f64>),
+    /// Module height (m).
+    pub height_m: f64,
+    /// Mesh refinement (see [`module_problem`]).
+    pub refine: usize,
+    /// Element technology.
+    pub element: ElementKind,
+    /// Solver settings.
+    pub solve: super::SolveOptions,
+    /// The paper's push–pull (+P in the z < 0 chamber, −P in the other); otherwise only the
+    /// z < 0 chamber is pressurized.
+    pub push_pull: bool,
+}
+
+impl Default for BendingOptions {
+    fn default() -> Self {
+        let p = baseline_parameters();
+        BendingOptions {
+            pressures_pa: vec![0.0],
+            soft: (Material::NEO_HOOKEAN, p[0].clone()),
+            stiff: (Material::NEO_HOOKEAN, p[1].clone()),
+            height_m: MODULE_HEIGHT_M,
+            refine: 0,
+            element: ElementKind::Hex8MeanDilatation,
+            solve: super::SolveOptions::default(),
+            push_pull: true,
+        }
+    }
+}
+
+/// One point of a bending curve.
+#[derive(Copy, Clone, Debug, PartialEq)]
+pub struct BendingPoint {
+    /// Pump pressure (Pa).
+    pub pressure_pa: f64,
+    /// Signed bending angle 2θ (rad), positive toward +z.
+    pub angle_rad: f64,
+    /// Applied work (J).
+    pub work_j: f64,
+}
+
+/// The result of [`simulate_bending`].
+#[derive(Debug)]
+pub struct BendingResult {
+    /// The curve, one point per pressure.
+    pub points: Vec<BendingPoint>,
+    /// The problem solved.
+    pub asm: std::sync::Arc<super::Assembly>,
+    /// Free displacements at the last pressure (m).
+    pub peak_u: Vec<f64>,
+    /// Load steps taken in total (converged solves).
+    pub steps: usize,
+}
+
+/// Runs the module from zero through each pressure with adaptive load stepping and records
+/// the bending angle and applied work.
+///
+/// # Errors
+/// [`StructureError::LoadNotCarried`] when a pressure cannot be reached, invalid parameters or
+/// mesh options otherwise.
+pub fn simulate_bending(options: &BendingOptions) -> Result<BendingResult, StructureError> {
+    let mut problem = module_problem(options.refine, options.height_m, options.element)?;
+    problem.materials = vec![options.soft.0, options.stiff.0];
+    if !options.push_pull {
+        problem.loads.truncate(1);
+    }
+    let asm = std::sync::Arc::new(super::Assembly::new(problem)?);
+    let params = vec![options.soft.1.clone(), options.stiff.1.clone()];
+    let mut sg = super::StructureGraph::new(asm.clone(), &params, 0.0, &options.solve)?;
+    let angle = sg.output(&super::OutputKind::BendingAngle)?;
+    let work = sg.output(&super::OutputKind::AppliedWork)?;
+    let mut program = anguilla_graph::Program::compile(&sg.graph, &[sg.u, angle, work])?;
+    let mut at = 0.0;
+    let mut points = Vec::with_capacity(options.pressures_pa.len());
+    let mut steps = 0;
+    for &p in &options.pressures_pa {
+        if !p.is_finite() {
+            return Err(StructureError::Mesh(format!("pressure {p} Pa is not finite")));
+        }
+        let report = super::step_to(&mut program, sg.pressure, at, p, &super::StepOptions::default())?;
+        steps += report.converged_pa.len();
+        at = p;
+        points.push(BendingPoint { pressure_pa: p, angle_rad: program.get(angle)?[0], work_j: program.get(work)?[0] });
+    }
+    let peak_u = program.get(sg.u)?.to_vec();
+    Ok(BendingResult { points, asm, peak_u, steps })
+}

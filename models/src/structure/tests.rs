@@ -242,3 +242,15 @@ fn module_bends_toward_positive_z_when_the_z_negative_chamber_is_inflated() {
     assert!(a > 0.0 && uz > 0.0, "angle {a}, end uz {uz}");
     assert!(w > 0.0 && vl > 0.0 && vr < 0.0);
 }
+
+#[test]
+#[ignore]
+fn debug_module_curve() {
+    for (push_pull, element) in [(false, ElementKind::Hex8MeanDilatation), (true, ElementKind::Hex8Full)] {
+        let options = BendingOptions { pressures_pa: vec![5e3, 10e3, 15e3, 20e3], push_pull, element, ..BendingOptions::default() };
+        match simulate_bending(&options) {
+            Ok(r) => eprintln!("push_pull {push_pull} {element}: {:?}", r.points.iter().map(|p| (p.pressure_pa, p.angle_rad.to_degrees(), p.work_j)).collect::<Vec<_>>()),
+            Err(e) => eprintln!("push_pull {push_pull} {element}: {e}"),
+        }
+    }
+}

@@ -1,0 +1,257 @@
+//! `anguilla simulate`: the virtual bending experiment on the actuator module and the coupon
+//! curves (uniaxial, equibiaxial, pure shear), as CLI.md fixes them.
+
+use super::CliError;
+use anguilla::models::{
+    BendingOptions, CouponMode, ElementKind, MODULE_HEIGHT_M, Material, coupon_curve, simulate_bending, solution_vtu,
+};
+use clap::{Args, Subcommand};
+use std::path::{Path, PathBuf};
+
+/// Arguments of `anguilla simulate`.
+#[derive(Debug, Args)]
+pub struct SimulateArgs {
+    /// The experiment.
+    #[command(subcommand)]
+    pub experiment: Experiment,
+}
+
+/// The experiments.
+#[derive(Debug, Subcommand)]
+pub enum Experiment {
+    /// Bending angle and applied work of the push–pull module over a pressure range: writes
+    /// DIR/bending.csv (pressure_kpa,angle_deg,work_j; +P in the z < 0 chamber bends toward
+    /// +z, positive), DIR/peak.vtu and DIR/bending.svg.
+    Bending(BendingArgs),
+    /// Uniaxial coupon: DIR/uniaxial.csv (stretch,nominal_stress_pa).
+    Uniaxial(CouponArgs),
+    /// Equibiaxial coupon: DIR/equibiaxial.csv (stretch,nominal_stress_pa).
+    Equibiaxial(CouponArgs),
+    /// Pure-shear coupon: DIR/pure-shear.csv (stretch,nominal_stress_pa).
+    PureShear(CouponArgs),
+}
+
+/// Material selection shared by the experiments.
+#[derive(Debug, Args, Clone)]
+pub struct MaterialArgs {
+    /// Material law: neo_hookean, gent, yeoh, mooney_rivlin, ogden, mullins (kebab-case aliases
+    /// accepted).
+    #[arg(long, default_value = "neo_hookean")]
+    pub material: String,
+    /// Parameters as KEY=VALUE,… (moduli in Pa; mullins takes base=NAME too). Bending defaults
+    /// to the paper's soft elastomer E=220000,nu=0.499.
+    #[arg(long)]
+    pub param: Option<String>,
+}
+
+/// Arguments of the coupon experiments.
+#[derive(Debug, Args)]
+pub struct CouponArgs {
+    /// The material.
+    #[command(flatten)]
+    pub material: MaterialArgs,
+    /// Stretches start:stop:step (inclusive of stop; a negative step unloads).
+    #[arg(long)]
+    pub stretch: String,
+    /// Exact incompressible kinematics (otherwise the lateral faces are solved traction free).
+    #[arg(long)]
+    pub incompressible: bool,
+    /// Output directory.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// Arguments of the bending experiment.
+#[derive(Debug, Args)]
+pub struct BendingArgs {
+    /// Pump pressures start:stop:step in kPa (inclusive of stop).
+    #[arg(long)]
+    pub pressures_kpa: String,
+    /// The soft material (the stiff septum and end walls stay neo-Hookean E = 3.7 MPa,
+    /// ν = 0.12).
+    #[command(flatten)]
+    pub material: MaterialArgs,
+    /// Module height in m.
+    #[arg(long, default_value_t = MODULE_HEIGHT_M)]
+    pub height_m: f64,
+    /// The four width deltas d1..d4 in m; only zeros until the geometry model's module mesh
+    /// is wired in (the structured stand-in mesh has the baseline widths).
+    #[arg(long, value_delimiter = ',')]
+    pub width_deltas_m: Option<Vec<f64>>,
+    /// FEM mesh level: 0 (≈1.4e4 unknowns, default), 1 (≈1e5), 2 (≈3e5).
+    #[arg(long, default_value_t = 0)]
+    pub refine: usize,
+    /// Element: hex8-mean-dilatation (locking free, default) or hex8 (full integration).
+    #[arg(long, default_value = "hex8-mean-dilatation")]
+    pub element: String,
+    /// Output directory.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// Parses `start:stop:step`, inclusive of stop.
+fn parse_range(text: &str, flag: &str) -> Result<Vec<f64>, CliError> {
+    let bad = || CliError::error(format!("{flag}: expected start:stop:step, got '{text}'"));
+    let parts: Vec<f64> = text.split(':').map(|p| p.trim().parse::<f64>().map_err(|_| bad())).collect::<Result<_, _>>()?;
+    let [a, b, s] = parts[..] else { return Err(bad()) };
+    if !(a.is_finite() && b.is_finite() && s.is_finite()) || s == 0.0 || (b - a) * s < 0.0 {
+        return Err(CliError::error(format!("{flag}: '{text}' has a zero step or one pointing away from stop")));
+    }
+    let n = ((b - a) / s + 1e-9).floor() as usize;
+    let mut v: Vec<f64> = (0..=n).map(|k| a + s * k as f64).collect();
+    if let Some(last) = v.last_mut()
+        && (b - *last).abs() < 1e-9 * s.abs()
+    {
+        *last = b;
+    } else {
+        v.push(b);
+    }
+    Ok(v)
+}
+
+/// Parses `--material` and `--param` into a material and its values.
+fn material(args: &MaterialArgs, default: Option<&str>) -> Result<(Material, Vec<f64>), CliError> {
+    let text = args.param.as_deref().or(default).unwrap_or("");
+    let mut base = None;
+    let mut pairs: Vec<(String, f64)> = Vec::new();
+    for item in text.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        let (k, v) = item.split_once('=').ok_or_else(|| CliError::error(format!("--param: expected KEY=VALUE, got '{item}'")))?;
+        if k.trim() == "base" {
+            base = Some(v.trim().to_string());
+            continue;
+        }
+        let value: f64 = v.trim().parse().map_err(|_| CliError::error(format!("--param: {k} = '{v}' is not a number")))?;
+        pairs.push((k.trim().to_string(), value));
+    }
+    let refs: Vec<(&str, f64)> = pairs.iter().map(|(k, v)| (k.as_str(), *v)).collect();
+    Material::from_params_with_base(&args.material, base.as_deref(), &refs).map_err(|e| CliError::error(format!("--param: {e}")))
+}
+
+/// Writes `contents` to `dir/name` atomically (temporary file, then rename).
+fn write_atomic(dir: &Path, name: &str, contents: &str) -> Result<(), CliError> {
+    let tmp = dir.join(format!(".{name}.tmp"));
+    std::fs::write(&tmp, contents)
+        .and_then(|()| std::fs::rename(&tmp, dir.join(name)))
+        .map_err(|e| CliError::error(format!("{}: cannot write: {e}", dir.join(name).display())))
+}
+
+/// Runs `body`; on error leaves only `error.txt` (the message) in `out`.
+fn with_out(out: &Path, body: impl FnOnce() -> Result<(), CliError>) -> Result<(), CliError> {
+    std::fs::create_dir_all(out).map_err(|e| CliError::error(format!("{}: cannot create: {e}", out.display())))?;
+    let result = body();
+    if let Err(e) = &result {
+        let _ = write_atomic(out, "error.txt", &format!("{}\n", e.message));
+    }
+    result
+}
+
+/// A line plot of the bending curve as SVG (angle in degrees against pressure in kPa).
+fn bending_svg(points: &[(f64, f64)]) -> String {
+    let (w, h, m) = (640.0, 420.0, 60.0);
+    let xmax = points.iter().map(|p| p.0).fold(1e-9f64, f64::max);
+    let ymin = points.iter().map(|p| p.1).fold(0.0f64, f64::min);
+    let ymax = points.iter().map(|p| p.1).fold(1e-9f64, f64::max);
+    let sx = |x: f64| m + (w - 2.0 * m) * x / xmax;
+    let sy = |y: f64| h - m - (h - 2.0 * m) * (y - ymin) / (ymax - ymin);
+    let path: Vec<String> = points.iter().map(|&(x, y)| format!("{:.2},{:.2}", sx(x), sy(y))).collect();
+    let dots: String = points.iter().map(|&(x, y)| format!("<circle cx=\"{:.2}\" cy=\"{:.2}\" r=\"3\"/>", sx(x), sy(y))).collect();
+    format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n\
+<line x1=\"{m}\" y1=\"{y0:.2}\" x2=\"{x1}\" y2=\"{y0:.2}\" stroke=\"black\"/><line x1=\"{m}\" y1=\"{m}\" x2=\"{m}\" y2=\"{yb}\" stroke=\"black\"/>\n\
+<text x=\"{cx}\" y=\"{tb}\" text-anchor=\"middle\" font-size=\"14\">pressure (kPa), 0 to {xmax:.1}</text>\n\
+<text x=\"16\" y=\"{cy}\" font-size=\"14\" transform=\"rotate(-90 16 {cy})\" text-anchor=\"middle\">bending angle (deg), {ymin:.1} to {ymax:.1}</text>\n\
+<polyline fill=\"none\" stroke=\"steelblue\" stroke-width=\"2\" points=\"{}\"/>\n<g fill=\"steelblue\">{dots}</g>\n</svg>\n",
+        path.join(" "),
+        y0 = sy(0.0f64.max(ymin)),
+        x1 = w - m,
+        yb = h - m,
+        cx = w / 2.0,
+        tb = h - 15.0,
+        cy = h / 2.0,
+    )
+}
+
+/// Runs `anguilla simulate`.
+///
+/// # Errors
+/// Exit code 1 for bad input or a failed model (the message also goes to `DIR/error.txt`).
+pub fn run(args: SimulateArgs) -> Result<(), CliError> {
+    match args.experiment {
+        Experiment::Bending(a) => bending(a),
+        Experiment::Uniaxial(a) => coupon(a, CouponMode::Uniaxial),
+        Experiment::Equibiaxial(a) => coupon(a, CouponMode::Equibiaxial),
+        Experiment::PureShear(a) => coupon(a, CouponMode::PureShear),
+    }
+}
+
+fn coupon(args: CouponArgs, mode: CouponMode) -> Result<(), CliError> {
+    let out = args.out.clone();
+    with_out(&out, || {
+        let (m, p) = material(&args.material, None)?;
+        let stretches = parse_range(&args.stretch, "--stretch")?;
+        let curve = coupon_curve(&m, &p, mode, &stretches, args.incompressible).map_err(|e| CliError::error(format!("{mode}: {e}")))?;
+        let mut csv = String::from("stretch,nominal_stress_pa\n");
+        for pt in curve {
+            csv.push_str(&format!("{},{}\n", pt.stretch, pt.nominal_stress_pa));
+        }
+        write_atomic(&out, &format!("{}.csv", mode.name()), &csv)
+    })
+}
+
+fn bending(args: BendingArgs) -> Result<(), CliError> {
+    let out = args.out.clone();
+    with_out(&out, || {
+        let soft = material(&args.material, Some("E=220000,nu=0.499"))?;
+        if let Some(d) = &args.width_deltas_m
+            && d.iter().any(|v| *v != 0.0)
+        {
+            return Err(CliError::error(
+                "--width-deltas-m: non-zero width deltas need the geometry model's module mesh, which is not wired in yet (the stand-in mesh has the baseline widths)",
+            ));
+        }
+        if !(args.height_m >= 0.6 * MODULE_HEIGHT_M && args.height_m <= 2.0 * MODULE_HEIGHT_M) {
+            return Err(CliError::error(format!(
+                "--height-m: {} m is outside [0.6, 2.0]·H0 = [{:.5}, {:.5}] m",
+                args.height_m,
+                0.6 * MODULE_HEIGHT_M,
+                2.0 * MODULE_HEIGHT_M
+            )));
+        }
+        let element: ElementKind = args.element.parse().map_err(|e: String| CliError::error(format!("--element: {e}")))?;
+        let pressures_kpa = parse_range(&args.pressures_kpa, "--pressures-kpa")?;
+        let options = BendingOptions {
+            pressures_pa: pressures_kpa.iter().map(|p| p * 1e3).collect(),
+            soft,
+            height_m: args.height_m,
+            refine: args.refine,
+            element,
+            ..BendingOptions::default()
+        };
+        let result = simulate_bending(&options).map_err(|e| CliError::error(format!("simulate bending: {e}")))?;
+        let mut csv = String::from("pressure_kpa,angle_deg,work_j\n");
+        let mut plot = Vec::new();
+        for (pt, kpa) in result.points.iter().zip(&pressures_kpa) {
+            csv.push_str(&format!("{},{},{}\n", kpa, pt.angle_rad.to_degrees(), pt.work_j));
+            plot.push((*kpa, pt.angle_rad.to_degrees()));
+        }
+        let vtu = solution_vtu(&result.asm, &result.peak_u).map_err(|e| CliError::error(format!("peak.vtu: {e}")))?;
+        write_atomic(&out, "peak.vtu", &vtu)?;
+        write_atomic(&out, "bending.svg", &bending_svg(&plot))?;
+        write_atomic(&out, "bending.csv", &csv)
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ranges_are_inclusive_of_stop() {
+        assert_eq!(parse_range("0:45:5", "r").unwrap().len(), 10);
+        assert_eq!(parse_range("1:2:0.25", "r").unwrap(), vec![1.0, 1.25, 1.5, 1.75, 2.0]);
+        assert_eq!(parse_range("2:1:-0.5", "r").unwrap(), vec![2.0, 1.5, 1.0]);
+        assert!(parse_range("0:1:0", "r").is_err());
+        assert!(parse_range("0:1", "r").is_err());
+        assert!(parse_range("0:1:-1", "r").is_err());
+    }
+}
