@@ -84,6 +84,9 @@ pub struct BendingArgs {
     /// Element: hex8-mean-dilatation (locking free, default) or hex8 (full integration).
     #[arg(long, default_value = "hex8-mean-dilatation")]
     pub element: String,
+    /// Pressurize only the z < 0 chamber (+P) instead of the paper's push–pull (+P / −P).
+    #[arg(long)]
+    pub one_chamber: bool,
     /// Output directory.
     #[arg(long)]
     pub out: PathBuf,
@@ -225,6 +228,7 @@ fn bending(args: BendingArgs) -> Result<(), CliError> {
             height_m: args.height_m,
             refine: args.refine,
             element,
+            push_pull: !args.one_chamber,
             ..BendingOptions::default()
         };
         let result = simulate_bending(&options).map_err(|e| CliError::error(format!("simulate bending: {e}")))?;

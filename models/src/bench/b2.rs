@@ -43,7 +43,8 @@ pub struct B2Report {
     pub tip_uy: f64,
     /// Median wall time of the solve from u = 0 (s).
     pub t_solve_s: f64,
-    /// Median wall time of the adjoint (solve-and-gradient run minus solve run, s).
+    /// Median wall time of the adjoint: a run of the solve-and-gradient program at its converged
+    /// state (the solve takes no iteration and reuses its factorization), s.
     pub t_adjoint_s: f64,
     /// `d tip_uy / dE` (m/Pa).
     #[serde(rename = "dtip_dE")]
@@ -91,8 +92,12 @@ pub fn b2_problem(cells: [usize; 3]) -> Result<(Arc<Assembly>, Vec<u32>), ModelE
 /// [`ModelError::Structure`] or graph/evaluation errors of the model.
 pub fn run_b2(options: &B2Options) -> Result<B2Report, ModelError> {
     let (asm, tip) = b2_problem(options.cells)?;
+    // Relative residual 1e-10 from u = 0, written as an absolute tolerance on ‖R‖ (‖R(0)‖ is
+    // the load vector's norm), so a warm-started repeat at the solution takes no iteration and
+    // its run times the adjoint alone.
+    let r0 = asm.load_norm(200.0)?;
     let solve = SolveOptions {
-        newton: FemNewtonOptions { atol: 0.0, rtol: 1e-10, max_iterations: 30, ..Default::default() },
+        newton: FemNewtonOptions { atol: 1e-10 * r0, rtol: 0.0, max_iterations: 30, factor_at_solution: false, ..Default::default() },
         ..Default::default()
     };
     let mut sg = StructureGraph::new(asm.clone(), &[vec![0.22e6, 0.45]], 200.0, &solve)?;
@@ -118,16 +123,23 @@ pub fn run_b2(options: &B2Options) -> Result<B2Report, ModelError> {
         iterations = solve_only.counter("newton_iterations") - before;
         tip_uy = solve_only.get(out)?[0];
         with_adjoint.reset_state();
+        with_adjoint.run()?;
+        // Again at the same inputs: the solve starts at its converged state (no iteration, the
+        // kept factorization is at that state), so this run is the adjoint.
         let before_f = with_adjoint.counter("factorizations_in_adjoint");
+        let before_s = with_adjoint.counter("factorizations_in_solve");
         let t0 = Instant::now();
         with_adjoint.run()?;
         ta.push(t0.elapsed().as_secs_f64());
+        if with_adjoint.counter("factorizations_in_solve") != before_s {
+            return Err(ModelError::InvalidOption { option: "B2".into(), message: "the repeated run refactorized; the adjoint time would include a factorization".into() });
+        }
         adjoint_factorizations = with_adjoint.counter("factorizations_in_adjoint") - before_f;
         d_e = with_adjoint.get(grads[0])?[0];
         d_p = with_adjoint.get(grads[1])?[0];
     }
     let t_solve = median(ts.clone());
-    let t_adjoint = (median(ta) - t_solve).max(0.0);
+    let t_adjoint = median(ta);
     let t_iter = t_solve / iterations.max(1) as f64;
     Ok(B2Report {
         bench: "B2",

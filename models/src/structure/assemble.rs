@@ -319,6 +319,26 @@ impl Assembly {
         Ok(())
     }
 
+    /// `‖R(u = 0)‖₂` at the reference coordinates and default parameters of neo-Hookean type —
+    /// the norm of the load vector (N) at pressure `pressure_pa` (internal forces vanish at
+    /// `u = 0` for every stress-free law).
+    ///
+    /// # Errors
+    /// As [`residual`](Self::residual).
+    pub fn load_norm(&self, pressure_pa: f64) -> Result<f64, StructureError> {
+        let x: Vec<f64> = self.problem.mesh.nodes_m.iter().flatten().copied().collect();
+        let nn = 3 * self.n_nodes();
+        let (mut uf, mut rf) = (vec![0.0; nn], vec![0.0; nn]);
+        let mut r = vec![0.0; self.n_free()];
+        let u = vec![0.0; self.n_free()];
+        // Stress-free laws give no internal force at u = 0, so any valid parameters do.
+        let params: Vec<Vec<f64>> = self.problem.materials.iter().map(default_params).collect();
+        let refs: Vec<&[f64]> = params.iter().map(|p| p.as_slice()).collect();
+        let inp = Inputs { u: &u, x: &x, pressure_pa, params: &refs };
+        self.residual(&inp, &mut uf, &mut rf, &mut r)?;
+        Ok(r.iter().map(|v| v * v).sum::<f64>().sqrt())
+    }
+
     /// The residual at the unknowns (`r`, length `n_free`).
     ///
     /// # Errors
@@ -589,4 +609,27 @@ impl Assembly {
         }
         Ok(())
     }
+}
+
+/// Valid parameters of a material (for evaluations that do not depend on them).
+fn default_params(m: &super::material::Material) -> Vec<f64> {
+    use super::material::Law;
+    let mut p = match m.law {
+        Law::NeoHookean => vec![1e5, 0.3],
+        Law::Gent => vec![1e5, 0.3, 10.0],
+        Law::Yeoh => vec![1e4, 0.0, 0.0, 0.3],
+        Law::MooneyRivlin => vec![1e4, 1e4, 0.3],
+        Law::Ogden { terms } => {
+            let mut v = Vec::new();
+            for _ in 0..terms {
+                v.extend_from_slice(&[1e4, 2.0]);
+            }
+            v.push(0.3);
+            v
+        }
+    };
+    if m.mullins {
+        p.extend_from_slice(&[2.0, 1e3, 0.1]);
+    }
+    p
 }

@@ -28,13 +28,17 @@ pub struct FemNewtonOptions {
     pub rtol: f64,
     /// Smallest step fraction tried when trial states cannot be evaluated (dimensionless).
     pub min_step: f64,
+    /// Factorize the tangent at the returned state when the last factorization was at an
+    /// earlier iterate, so the adjoint reuses the exact one (the implicit operation also does
+    /// this itself when an adjoint is attached).
+    pub factor_at_solution: bool,
     /// Print the iteration table to stderr.
     pub verbose: bool,
 }
 
 impl Default for FemNewtonOptions {
     fn default() -> Self {
-        FemNewtonOptions { max_iterations: 25, atol: 1e-9, rtol: 1e-10, min_step: 1.0 / 256.0, verbose: false }
+        FemNewtonOptions { max_iterations: 25, atol: 1e-9, rtol: 1e-10, min_step: 1.0 / 256.0, factor_at_solution: true, verbose: false }
     }
 }
 
@@ -165,7 +169,7 @@ impl NonlinearSolver for FemNewton {
                 break; // tight mode: rounding stalls the decrease
             }
         }
-        if !factored_at_y {
+        if o.factor_at_solution && !factored_at_y && iterations > 0 {
             factorizations += 1;
             if let Err(e) = system.factor_jacobian(y) {
                 return Err(fail(FailureReason::SingularJacobian, iterations, &history, &r, format!("converged, but the tangent at the solution cannot be factorized: {e}")));
