@@ -231,7 +231,16 @@ fn bending(args: BendingArgs) -> Result<(), CliError> {
             push_pull: !args.one_chamber,
             ..BendingOptions::default()
         };
+        let started = std::time::Instant::now();
         let result = simulate_bending(&options).map_err(|e| CliError::error(format!("simulate bending: {e}")))?;
+        eprintln!(
+            "simulate bending: {} cells, {} unknowns, {} element, {} load steps, {:.2} s",
+            result.asm.problem().mesh.n_cells(),
+            result.asm.n_free(),
+            element,
+            result.steps,
+            started.elapsed().as_secs_f64()
+        );
         let mut csv = String::from("pressure_kpa,angle_deg,work_j\n");
         let mut plot = Vec::new();
         for (pt, kpa) in result.points.iter().zip(&pressures_kpa) {

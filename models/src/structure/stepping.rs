@@ -288,3 +288,42 @@ impl StructureGraph {
         Ok(super::structure_output(&mut self.graph, &self.asm, kind, self.u, self.x, self.pressure)?)
     }
 }
+
+impl StructureGraph {
+    /// As [`new`](Self::new), with the height as a design input: `X(H) = X₀ + (H/H₀ − 1)·Y₀`
+    /// (the y coordinates scale with the height `H`, `H₀ = reference_height_m`, input
+    /// `height_m`, defaulting to `H₀`). Returns the graph and the height input.
+    ///
+    /// # Errors
+    /// As [`new`](Self::new).
+    pub fn with_height(
+        asm: Arc<Assembly>,
+        params: &[Vec<f64>],
+        pressure_pa: f64,
+        options: &SolveOptions,
+        reference_height_m: f64,
+    ) -> Result<(Self, VarId), StructureError> {
+        let problem = asm.problem();
+        if params.len() != problem.materials.len() {
+            return Err(StructureError::Mesh(format!("{} parameter vectors for {} regions", params.len(), problem.materials.len())));
+        }
+        for (m, p) in problem.materials.iter().zip(params) {
+            m.validate(p)?;
+        }
+        let mut g = Graph::new();
+        let n = asm.n_nodes();
+        let y0: Vec<f64> = problem.mesh.nodes_m.iter().flat_map(|x| [0.0, x[1], 0.0]).collect();
+        let base: Vec<f64> = problem.mesh.nodes_m.iter().flat_map(|x| [x[0], 0.0, x[2]]).collect();
+        let height = g.input_with("height_m", Array::scalar(reference_height_m));
+        let ratio = anguilla_graph::scale(&mut g, height, 1.0 / reference_height_m)?;
+        let y0 = g.constant(Array::new([n, 3], y0));
+        let base = g.constant(Array::new([n, 3], base));
+        let y = anguilla_ops::mul(&mut g, y0, ratio)?;
+        let x = anguilla_ops::add(&mut g, base, y)?;
+        let pressure = g.input_with("pressure_pa", Array::scalar(pressure_pa));
+        let params: Vec<VarId> =
+            params.iter().enumerate().map(|(k, p)| g.input_with(&format!("params_{k}"), Array::vector(p.clone()))).collect();
+        let u = structure_solve(&mut g, &asm, x, pressure, &params, options)?;
+        Ok((StructureGraph { graph: g, asm, x, pressure, params, u }, height))
+    }
+}

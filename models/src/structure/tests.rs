@@ -254,3 +254,23 @@ fn debug_module_curve() {
         }
     }
 }
+
+/// Derivatives of the bending angle and applied work of the coarse module with respect to
+/// E_s, ν_s, E_c, ν_c, the pressure and the height (run in release: `cargo test --release
+/// -p anguilla-models module_derivatives -- --ignored --nocapture`).
+#[test]
+#[ignore]
+fn module_derivatives_pass_the_derivative_check() {
+    let problem = module_problem(0, MODULE_HEIGHT_M, ElementKind::Hex8MeanDilatation).unwrap();
+    let asm = Arc::new(Assembly::new(problem).unwrap());
+    let (mut sg, height) =
+        StructureGraph::with_height(asm, &baseline_parameters(), 5e3, &SolveOptions::default(), MODULE_HEIGHT_M).unwrap();
+    let angle = sg.output(&OutputKind::BendingAngle).unwrap();
+    let work = sg.output(&OutputKind::AppliedWork).unwrap();
+    let wrt = [sg.params[0], sg.params[1], sg.pressure, height];
+    let options = CheckOptions { typical: Some(1e-3), ..CheckOptions::rtol(1e-5) };
+    let started = std::time::Instant::now();
+    let report = check_derivatives(&sg.graph, &[angle, work], &wrt, &[], &options).unwrap();
+    eprintln!("{report}\n({:.1} s)", started.elapsed().as_secs_f64());
+    assert!(report.passed, "{report}");
+}
