@@ -11,15 +11,16 @@ mod error;
 mod structure;
 
 pub use bench::{
-    AllocationCounter, B0Graph, B0Options, B0Report, B2Options, B2Report, BenchOptions, BenchRecord, Benchmark, CountingAllocator,
-    NotAvailable, UnknownBenchmark, b2_problem, build_b0, run_b0, run_b2, run_benchmark,
+    AllocationCounter, B0Graph, B0Options, B0Report, B2Options, B2Report, BenchOptions, BenchRecord, Benchmark,
+    CountingAllocator, NotAvailable, UnknownBenchmark, b2_problem, build_b0, run_b0, run_b2, run_benchmark,
 };
 pub use error::ModelError;
 pub use structure::{
-    Assembly, CellShape, CouponMode, MODULE_HEIGHT_M, MODULE_LENGTH_M, MODULE_WIDTH_M, SOFT_REGION, STIFF_REGION,
-    BendingOptions, BendingPoint, BendingResult, baseline_parameters, module_problem, simulate_bending, solution_vtu, CouponPoint, ElementKind, FemMesh, FemNewton, FemNewtonOptions, FemResidual,
-    FemResidualJvp, FemResidualVjp, Law, MAX_PARAMS, Material, OutputKind, PressureLoad, SolveOptions, StepOptions,
-    StepReport, StructureError, StructureGraph, StructureOutput, StructureOutputJvp, StructureOutputVjp,
-    StructureProblem, Tangent9, box_mesh, coupon_curve, fem_residual, max_principal_stretch, reaction_forces,
-    step_to, strain_energy, structure_output, structure_solve,
+    Assembly, BendingOptions, BendingPoint, BendingResult, CellShape, CouponMode, CouponPoint, ElementKind, FemMesh,
+    FemNewton, FemNewtonOptions, FemResidual, FemResidualJvp, FemResidualVjp, Law, MAX_PARAMS, MODULE_HEIGHT_M,
+    MODULE_LENGTH_M, MODULE_WIDTH_M, Material, OutputKind, PressureLoad, SOFT_REGION, STIFF_REGION, SolveOptions,
+    StepOptions, StepReport, StructureError, StructureGraph, StructureOutput, StructureOutputJvp, StructureOutputVjp,
+    StructureProblem, Tangent9, baseline_parameters, box_mesh, coupon_curve, fem_residual, max_principal_stretch,
+    module_problem, reaction_forces, simulate_bending, solution_vtu, step_to, strain_energy, structure_output,
+    structure_solve,
 };

@@ -95,7 +95,8 @@ pub struct BendingArgs {
 /// Parses `start:stop:step`, inclusive of stop.
 fn parse_range(text: &str, flag: &str) -> Result<Vec<f64>, CliError> {
     let bad = || CliError::error(format!("{flag}: expected start:stop:step, got '{text}'"));
-    let parts: Vec<f64> = text.split(':').map(|p| p.trim().parse::<f64>().map_err(|_| bad())).collect::<Result<_, _>>()?;
+    let parts: Vec<f64> =
+        text.split(':').map(|p| p.trim().parse::<f64>().map_err(|_| bad())).collect::<Result<_, _>>()?;
     let [a, b, s] = parts[..] else { return Err(bad()) };
     if !(a.is_finite() && b.is_finite() && s.is_finite()) || s == 0.0 || (b - a) * s < 0.0 {
         return Err(CliError::error(format!("{flag}: '{text}' has a zero step or one pointing away from stop")));
@@ -118,16 +119,20 @@ fn material(args: &MaterialArgs, default: Option<&str>) -> Result<(Material, Vec
     let mut base = None;
     let mut pairs: Vec<(String, f64)> = Vec::new();
     for item in text.split(',').map(str::trim).filter(|s| !s.is_empty()) {
-        let (k, v) = item.split_once('=').ok_or_else(|| CliError::error(format!("--param: expected KEY=VALUE, got '{item}'")))?;
+        let (k, v) = item
+            .split_once('=')
+            .ok_or_else(|| CliError::error(format!("--param: expected KEY=VALUE, got '{item}'")))?;
         if k.trim() == "base" {
             base = Some(v.trim().to_string());
             continue;
         }
-        let value: f64 = v.trim().parse().map_err(|_| CliError::error(format!("--param: {k} = '{v}' is not a number")))?;
+        let value: f64 =
+            v.trim().parse().map_err(|_| CliError::error(format!("--param: {k} = '{v}' is not a number")))?;
         pairs.push((k.trim().to_string(), value));
     }
     let refs: Vec<(&str, f64)> = pairs.iter().map(|(k, v)| (k.as_str(), *v)).collect();
-    Material::from_params_with_base(&args.material, base.as_deref(), &refs).map_err(|e| CliError::error(format!("--param: {e}")))
+    Material::from_params_with_base(&args.material, base.as_deref(), &refs)
+        .map_err(|e| CliError::error(format!("--param: {e}")))
 }
 
 /// Writes `contents` to `dir/name` atomically (temporary file, then rename).
@@ -157,7 +162,8 @@ fn bending_svg(points: &[(f64, f64)]) -> String {
     let sx = |x: f64| m + (w - 2.0 * m) * x / xmax;
     let sy = |y: f64| h - m - (h - 2.0 * m) * (y - ymin) / (ymax - ymin);
     let path: Vec<String> = points.iter().map(|&(x, y)| format!("{:.2},{:.2}", sx(x), sy(y))).collect();
-    let dots: String = points.iter().map(|&(x, y)| format!("<circle cx=\"{:.2}\" cy=\"{:.2}\" r=\"3\"/>", sx(x), sy(y))).collect();
+    let dots: String =
+        points.iter().map(|&(x, y)| format!("<circle cx=\"{:.2}\" cy=\"{:.2}\" r=\"3\"/>", sx(x), sy(y))).collect();
     format!(
         "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n\
 <line x1=\"{m}\" y1=\"{y0:.2}\" x2=\"{x1}\" y2=\"{y0:.2}\" stroke=\"black\"/><line x1=\"{m}\" y1=\"{m}\" x2=\"{m}\" y2=\"{yb}\" stroke=\"black\"/>\n\
@@ -192,7 +198,8 @@ fn coupon(args: CouponArgs, mode: CouponMode) -> Result<(), CliError> {
     with_out(&out, || {
         let (m, p) = material(&args.material, None)?;
         let stretches = parse_range(&args.stretch, "--stretch")?;
-        let curve = coupon_curve(&m, &p, mode, &stretches, args.incompressible).map_err(|e| CliError::error(format!("{mode}: {e}")))?;
+        let curve = coupon_curve(&m, &p, mode, &stretches, args.incompressible)
+            .map_err(|e| CliError::error(format!("{mode}: {e}")))?;
         let mut csv = String::from("stretch,nominal_stress_pa\n");
         for pt in curve {
             csv.push_str(&format!("{},{}\n", pt.stretch, pt.nominal_stress_pa));
@@ -220,7 +227,8 @@ fn bending(args: BendingArgs) -> Result<(), CliError> {
                 2.0 * MODULE_HEIGHT_M
             )));
         }
-        let element: ElementKind = args.element.parse().map_err(|e: String| CliError::error(format!("--element: {e}")))?;
+        let element: ElementKind =
+            args.element.parse().map_err(|e: String| CliError::error(format!("--element: {e}")))?;
         let pressures_kpa = parse_range(&args.pressures_kpa, "--pressures-kpa")?;
         let options = BendingOptions {
             pressures_pa: pressures_kpa.iter().map(|p| p * 1e3).collect(),

@@ -97,7 +97,13 @@ pub fn run_b2(options: &B2Options) -> Result<B2Report, ModelError> {
     // its run times the adjoint alone.
     let r0 = asm.load_norm(200.0)?;
     let solve = SolveOptions {
-        newton: FemNewtonOptions { atol: 1e-10 * r0, rtol: 0.0, max_iterations: 30, factor_at_solution: false, ..Default::default() },
+        newton: FemNewtonOptions {
+            atol: 1e-10 * r0,
+            rtol: 0.0,
+            max_iterations: 30,
+            factor_at_solution: false,
+            ..Default::default()
+        },
         ..Default::default()
     };
     let mut sg = StructureGraph::new(asm.clone(), &[vec![0.22e6, 0.45]], 200.0, &solve)?;
@@ -132,7 +138,10 @@ pub fn run_b2(options: &B2Options) -> Result<B2Report, ModelError> {
         with_adjoint.run()?;
         ta.push(t0.elapsed().as_secs_f64());
         if with_adjoint.counter("factorizations_in_solve") != before_s {
-            return Err(ModelError::InvalidOption { option: "B2".into(), message: "the repeated run refactorized; the adjoint time would include a factorization".into() });
+            return Err(ModelError::InvalidOption {
+                option: "B2".into(),
+                message: "the repeated run refactorized; the adjoint time would include a factorization".into(),
+            });
         }
         adjoint_factorizations = with_adjoint.counter("factorizations_in_adjoint") - before_f;
         d_e = with_adjoint.get(grads[0])?[0];

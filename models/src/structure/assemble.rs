@@ -219,7 +219,14 @@ impl Assembly {
         if m == 3 { &self.tri_rule } else { &self.quad_rule }
     }
 
-    fn gather(&self, c: usize, x: &[f64], u_full: &[f64], xe: &mut [[f64; 3]; MAX_NODES], ue: &mut [[f64; 3]; MAX_NODES]) {
+    fn gather(
+        &self,
+        c: usize,
+        x: &[f64],
+        u_full: &[f64],
+        xe: &mut [[f64; 3]; MAX_NODES],
+        ue: &mut [[f64; 3]; MAX_NODES],
+    ) {
         for (a, &node) in self.problem.mesh.cell(c).iter().enumerate() {
             let b = 3 * node as usize;
             xe[a] = [x[b], x[b + 1], x[b + 2]];
@@ -227,7 +234,14 @@ impl Assembly {
         }
     }
 
-    fn prepare_cell(&self, c: usize, inp: &Inputs<'_>, u_full: &[f64], prep: &mut Prepared, need: Need) -> Result<(), StructureError> {
+    fn prepare_cell(
+        &self,
+        c: usize,
+        inp: &Inputs<'_>,
+        u_full: &[f64],
+        prep: &mut Prepared,
+        need: Need,
+    ) -> Result<(), StructureError> {
         let mut xe = [[0.0; 3]; MAX_NODES];
         let mut ue = [[0.0; 3]; MAX_NODES];
         self.gather(c, inp.x, u_full, &mut xe, &mut ue);
@@ -285,7 +299,12 @@ impl Assembly {
     ///
     /// # Errors
     /// As [`residual`](Self::residual).
-    pub(crate) fn full_residual(&self, inp: &Inputs<'_>, u_full: &mut [f64], r_full: &mut [f64]) -> Result<(), StructureError> {
+    pub(crate) fn full_residual(
+        &self,
+        inp: &Inputs<'_>,
+        u_full: &mut [f64],
+        r_full: &mut [f64],
+    ) -> Result<(), StructureError> {
         self.check_params(inp.params)?;
         self.expand(inp.u, u_full);
         r_full.iter_mut().for_each(|v| *v = 0.0);
@@ -344,7 +363,13 @@ impl Assembly {
     /// # Errors
     /// [`StructureError::Domain`] when a cell is inverted (`J ≤ 0`) or outside the material's
     /// domain; [`StructureError::InvalidParameter`] for invalid material parameters.
-    pub(crate) fn residual(&self, inp: &Inputs<'_>, u_full: &mut [f64], r_full: &mut [f64], r: &mut [f64]) -> Result<(), StructureError> {
+    pub(crate) fn residual(
+        &self,
+        inp: &Inputs<'_>,
+        u_full: &mut [f64],
+        r_full: &mut [f64],
+        r: &mut [f64],
+    ) -> Result<(), StructureError> {
         self.full_residual(inp, u_full, r_full)?;
         for (k, &d) in self.free_dofs.iter().enumerate() {
             r[k] = r_full[d as usize];
@@ -356,7 +381,12 @@ impl Assembly {
     ///
     /// # Errors
     /// As [`residual`](Self::residual).
-    pub(crate) fn tangent(&self, inp: &Inputs<'_>, u_full: &mut [f64], values: &mut [f64]) -> Result<(), StructureError> {
+    pub(crate) fn tangent(
+        &self,
+        inp: &Inputs<'_>,
+        u_full: &mut [f64],
+        values: &mut [f64],
+    ) -> Result<(), StructureError> {
         self.check_params(inp.params)?;
         self.expand(inp.u, u_full);
         values.iter_mut().for_each(|v| *v = 0.0);
@@ -487,7 +517,7 @@ impl Assembly {
         &self,
         inp: &Inputs<'_>,
         r_bar: &[f64],
-        mut u_bar: Option<&mut [f64]>,
+        u_bar: Option<&mut [f64]>,
         mut x_bar: Option<&mut [f64]>,
         mut p_bar: Option<&mut f64>,
         params_bar: &mut [Option<&mut [f64]>],
@@ -602,7 +632,7 @@ impl Assembly {
                 }
             }
         }
-        if let Some(ub) = u_bar.as_deref_mut() {
+        if let Some(ub) = u_bar {
             for (k, &d) in self.free_dofs.iter().enumerate() {
                 ub[k] += ub_full[d as usize];
             }

@@ -117,10 +117,12 @@ mod tests {
     fn facet_stiffness_and_flux_gradients_match_finite_differences() {
         for m in [3usize, 4] {
             let rule = facet_rule(m);
-            let x0: Vec<[f64; 3]> = (0..m).map(|a| {
-                let t = a as f64;
-                [0.01 * t.cos() + 0.001 * t, 0.012 * t.sin(), 0.002 * (1.3 * t).sin()]
-            }).collect();
+            let x0: Vec<[f64; 3]> = (0..m)
+                .map(|a| {
+                    let t = a as f64;
+                    [0.01 * t.cos() + 0.001 * t, 0.012 * t.sin(), 0.002 * (1.3 * t).sin()]
+                })
+                .collect();
             let w: Vec<[f64; 3]> = (0..m).map(|a| [1e-3 * (a as f64).sin(), 2e-3, -1e-3 * a as f64]).collect();
             let mut k = [0.0; 144];
             add_stiffness(&rule, &x0, 1.0, &mut k);

@@ -149,10 +149,15 @@ impl StructureProblem {
     pub fn validate(&self) -> Result<(), StructureError> {
         let m = &self.mesh;
         if self.element.shape() != m.shape {
-            return Err(StructureError::Mesh(format!("element {} needs {:?} cells, the mesh has {:?}", self.element, self.element.shape(), m.shape)));
+            return Err(StructureError::Mesh(format!(
+                "element {} needs {:?} cells, the mesh has {:?}",
+                self.element,
+                self.element.shape(),
+                m.shape
+            )));
         }
         let n = m.nodes_m.len() as u32;
-        if m.cells.len() % m.shape.n_nodes() != 0 || m.regions.len() != m.n_cells() {
+        if !m.cells.len().is_multiple_of(m.shape.n_nodes()) || m.regions.len() != m.n_cells() {
             return Err(StructureError::Mesh("cell and region arrays have inconsistent lengths".into()));
         }
         if let Some(bad) = m.cells.iter().find(|&&c| c >= n) {
@@ -167,7 +172,11 @@ impl StructureProblem {
         for load in &self.loads {
             for f in &load.facets {
                 if !(f.len() == 3 || f.len() == 4) || f.iter().any(|&v| v >= n) {
-                    return Err(StructureError::Mesh(format!("load {}: a facet has {} nodes or an unknown node", load.name, f.len())));
+                    return Err(StructureError::Mesh(format!(
+                        "load {}: a facet has {} nodes or an unknown node",
+                        load.name,
+                        f.len()
+                    )));
                 }
             }
             if load.sign != 1.0 && load.sign != -1.0 {

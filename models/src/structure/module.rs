@@ -11,10 +11,10 @@
 //! k = 0 gives ≈ 1.4×10⁴ unknowns (the default), k = 1 ≈ 1×10⁵, k = 2 ≈ 3×10⁵.
 
 use super::StructureError;
+use super::element::CellShape;
 use super::element::ElementKind;
 use super::material::Material;
 use super::mesh::{FemMesh, PressureLoad, StructureProblem};
-use super::element::CellShape;
 
 /// The module's reference height (m), width (m) and length (m).
 pub const MODULE_HEIGHT_M: f64 = 0.06667;
@@ -46,10 +46,15 @@ fn refine(base: &[f64], k: usize) -> Vec<f64> {
 /// [`StructureError::Mesh`] for a non-positive height or a refinement above 4.
 pub fn module_problem(k: usize, height_m: f64, element: ElementKind) -> Result<StructureProblem, StructureError> {
     if !(height_m > 0.0 && height_m.is_finite()) || k > 4 {
-        return Err(StructureError::Mesh(format!("module: needs a positive height and refinement 0..=4, got {height_m} m and {k}")));
+        return Err(StructureError::Mesh(format!(
+            "module: needs a positive height and refinement 0..=4, got {height_m} m and {k}"
+        )));
     }
     if element.shape() != CellShape::Hex8 {
-        return Err(StructureError::Mesh(format!("module: the stand-in mesh is hexahedral, {element} needs {:?}", element.shape())));
+        return Err(StructureError::Mesh(format!(
+            "module: the stand-in mesh is hexahedral, {element} needs {:?}",
+            element.shape()
+        )));
     }
     let mm = 1e-3;
     // Nine 2.9 mm rib cavities from x = 10 to 70 mm (the first and last against the end caps)
@@ -74,11 +79,16 @@ pub fn module_problem(k: usize, height_m: f64, element: ElementKind) -> Result<S
     let zs = refine(&[-20.0, -18.0, -14.0, -10.0, -8.0, -4.75, -1.5, 1.5, 4.75, 8.0, 10.0, 14.0, 18.0, 20.0], k);
     let (nx, ny, nz) = (xs.len() - 1, ys.len() - 1, zs.len() - 1);
     let scale_y = height_m / MODULE_HEIGHT_M;
-    let centre = |i: usize, j: usize, l: usize| [0.5 * (xs[i] + xs[i + 1]), 0.5 * (ys[j] + ys[j + 1]), 0.5 * (zs[l] + zs[l + 1])];
+    let centre = |i: usize, j: usize, l: usize| {
+        [0.5 * (xs[i] + xs[i + 1]), 0.5 * (ys[j] + ys[j + 1]), 0.5 * (zs[l] + zs[l + 1])]
+    };
     let cavity = |i: usize, j: usize, l: usize| {
         let c = centre(i, j, l);
         let plenum = c[0] > 10.0 && c[0] < 70.0 && c[2].abs() > 1.5 && c[2].abs() < 8.0 && c[1].abs() < 7.0;
-        let rib = c[2].abs() > 8.0 && c[2].abs() < 18.0 && c[1].abs() < 23.7 && slots.iter().any(|&(a, b)| c[0] > a && c[0] < b);
+        let rib = c[2].abs() > 8.0
+            && c[2].abs() < 18.0
+            && c[1].abs() < 23.7
+            && slots.iter().any(|&(a, b)| c[0] > a && c[0] < b);
         plenum || rib
     };
     let cell_id = |i: usize, j: usize, l: usize| i + nx * (j + ny * l);

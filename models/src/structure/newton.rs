@@ -9,7 +9,9 @@
 //! is also the full step). Steps that diverge instead end in the iteration limit, and the load
 //! stepping of [`step_to`](super::step_to) halves the load increment.
 
-use anguilla_graph::{FailureReason, IterationLog, NonlinearSolver, NonlinearSystem, SolveContext, SolveFailure, SolveReport};
+use anguilla_graph::{
+    FailureReason, IterationLog, NonlinearSolver, NonlinearSystem, SolveContext, SolveFailure, SolveReport,
+};
 use serde::{Deserialize, Serialize};
 
 /// Options of [`FemNewton`].
@@ -38,7 +40,14 @@ pub struct FemNewtonOptions {
 
 impl Default for FemNewtonOptions {
     fn default() -> Self {
-        FemNewtonOptions { max_iterations: 25, atol: 1e-9, rtol: 1e-10, min_step: 1.0 / 256.0, factor_at_solution: true, verbose: false }
+        FemNewtonOptions {
+            max_iterations: 25,
+            atol: 1e-9,
+            rtol: 1e-10,
+            min_step: 1.0 / 256.0,
+            factor_at_solution: true,
+            verbose: false,
+        }
     }
 }
 
@@ -74,28 +83,41 @@ impl NonlinearSolver for FemNewton {
         let n = system.len();
         let label = system.label().to_string();
         let mut history = Vec::new();
-        let fail = |reason: FailureReason, iterations: usize, history: &[f64], r: &[f64], detail: String| SolveFailure {
-            operation: label.clone(),
-            reason,
-            iterations,
-            residual_history: history.to_vec(),
-            worst_entries: worst(r),
-            detail,
-        };
+        let fail =
+            |reason: FailureReason, iterations: usize, history: &[f64], r: &[f64], detail: String| SolveFailure {
+                operation: label.clone(),
+                reason,
+                iterations,
+                residual_history: history.to_vec(),
+                worst_entries: worst(r),
+                detail,
+            };
         let mut r = vec![0.0; n];
         if let Err(e) = system.residual(y, &mut r) {
-            return Err(fail(FailureReason::NonFiniteResidual, 0, &history, &[], format!("at the starting point: {e}")));
+            return Err(fail(
+                FailureReason::NonFiniteResidual,
+                0,
+                &history,
+                &[],
+                format!("at the starting point: {e}"),
+            ));
         }
         let mut norm = norm2(&r);
         if !norm.is_finite() {
-            return Err(fail(FailureReason::NonFiniteResidual, 0, &history, &r, "the starting residual is not finite".into()));
+            return Err(fail(
+                FailureReason::NonFiniteResidual,
+                0,
+                &history,
+                &r,
+                "the starting residual is not finite".into(),
+            ));
         }
         history.push(norm);
         let ordinary = o.atol.max(o.rtol * norm);
         let goal = if ctx.tight { ordinary.min(1e-13 * norm) } else { ordinary };
         // In tight mode the rounding floor is only accepted below the relative tolerance.
         let floor_ok = o.rtol.min(1e-10) * norm;
-        let mut log = |ctx: &mut SolveContext<'_>, iteration: usize, norm: f64, step: f64| {
+        let log = |ctx: &mut SolveContext<'_>, iteration: usize, norm: f64, step: f64| {
             let line = IterationLog { label: label.clone(), iteration, residual_norm: norm, step_length: step };
             if o.verbose {
                 eprintln!("{line}");
@@ -123,12 +145,24 @@ impl NonlinearSolver for FemNewton {
             }
             factorizations += 1;
             if let Err(e) = system.factor_jacobian(y) {
-                return Err(fail(FailureReason::SingularJacobian, iterations, &history, &r, format!("factorizing the tangent at iteration {iterations}: {e}")));
+                return Err(fail(
+                    FailureReason::SingularJacobian,
+                    iterations,
+                    &history,
+                    &r,
+                    format!("factorizing the tangent at iteration {iterations}: {e}"),
+                ));
             }
             factored_at_y = true;
             dy.copy_from_slice(&r);
             if let Err(e) = system.solve(&mut dy) {
-                return Err(fail(FailureReason::SingularJacobian, iterations, &history, &r, format!("solving with the tangent at iteration {iterations}: {e}")));
+                return Err(fail(
+                    FailureReason::SingularJacobian,
+                    iterations,
+                    &history,
+                    &r,
+                    format!("solving with the tangent at iteration {iterations}: {e}"),
+                ));
             }
             let step_inf = dy.iter().fold(0.0f64, |a, b| a.max(b.abs()));
             let y_inf = y.iter().fold(0.0f64, |a, b| a.max(b.abs()));
@@ -136,7 +170,7 @@ impl NonlinearSolver for FemNewton {
                 break; // tight mode: the step is below the rounding of u
             }
             let mut alpha = 1.0;
-            let mut last_error = String::new();
+            let mut last_error;
             loop {
                 for k in 0..n {
                     trial[k] = y[k] - alpha * dy[k];
@@ -153,7 +187,11 @@ impl NonlinearSolver for FemNewton {
                         iterations,
                         &history,
                         &r,
-                        format!("no step down to {} of the Newton step can be evaluated at iteration {}: {last_error}", o.min_step, iterations + 1),
+                        format!(
+                            "no step down to {} of the Newton step can be evaluated at iteration {}: {last_error}",
+                            o.min_step,
+                            iterations + 1
+                        ),
                     ));
                 }
             }
@@ -172,7 +210,13 @@ impl NonlinearSolver for FemNewton {
         if o.factor_at_solution && !factored_at_y && iterations > 0 {
             factorizations += 1;
             if let Err(e) = system.factor_jacobian(y) {
-                return Err(fail(FailureReason::SingularJacobian, iterations, &history, &r, format!("converged, but the tangent at the solution cannot be factorized: {e}")));
+                return Err(fail(
+                    FailureReason::SingularJacobian,
+                    iterations,
+                    &history,
+                    &r,
+                    format!("converged, but the tangent at the solution cannot be factorized: {e}"),
+                ));
             }
         }
         Ok(SolveReport { iterations, residual_norm: norm, residual_history: history, factorizations })

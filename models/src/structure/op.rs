@@ -8,10 +8,10 @@
 
 use super::StructureError;
 use super::assemble::{Assembly, Inputs};
+use anguilla_graph::materialize;
 use anguilla_graph::{
     ArrayMut, ArrayRef, Dependence, EvalCtx, EvalError, Graph, GraphError, Op, Shape, ShapeError, Site, Tangent,
 };
-use anguilla_graph::materialize;
 use std::sync::Arc;
 
 pub(crate) fn eval_error(e: StructureError) -> EvalError {
@@ -34,7 +34,11 @@ fn n_regions(asm: &Assembly) -> usize {
 fn check_primal(asm: &Assembly, name: &str, inputs: &[Shape]) -> Result<(), ShapeError> {
     let r = n_regions(asm);
     if inputs.len() < 3 + r {
-        return Err(ShapeError::new(format!("{name} takes {} inputs (u, X, P, one parameter vector per region), got {}", 3 + r, inputs.len())));
+        return Err(ShapeError::new(format!(
+            "{name} takes {} inputs (u, X, P, one parameter vector per region), got {}",
+            3 + r,
+            inputs.len()
+        )));
     }
     if inputs[0].dims() != [asm.n_free()] {
         return Err(ShapeError::new(format!("{name}: u must have shape ({},), found {}", asm.n_free(), inputs[0])));
@@ -82,7 +86,11 @@ impl Op for FemResidual {
     fn infer(&self, inputs: &[Shape]) -> Result<Vec<Shape>, ShapeError> {
         check_primal(&self.asm, self.name(), inputs)?;
         if inputs.len() != 3 + n_regions(&self.asm) {
-            return Err(ShapeError::new(format!("fem_residual takes {} inputs, got {}", 3 + n_regions(&self.asm), inputs.len())));
+            return Err(ShapeError::new(format!(
+                "fem_residual takes {} inputs, got {}",
+                3 + n_regions(&self.asm),
+                inputs.len()
+            )));
         }
         Ok(vec![Shape::from([self.asm.n_free()])])
     }
@@ -215,7 +223,10 @@ impl Op for FemResidualVjp {
         }
         check_primal(&self.asm, self.name(), &inputs[..m])?;
         if inputs[m] != inputs[0] {
-            return Err(ShapeError::new(format!("fem_residual_vjp: the cotangent has shape {}, R has {}", inputs[m], inputs[0])));
+            return Err(ShapeError::new(format!(
+                "fem_residual_vjp: the cotangent has shape {}, R has {}",
+                inputs[m], inputs[0]
+            )));
         }
         Ok(inputs[..m].iter().zip(&self.wanted).filter(|(_, w)| **w).map(|(s, _)| s.clone()).collect())
     }

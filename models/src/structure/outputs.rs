@@ -21,8 +21,10 @@ use super::assemble::Assembly;
 use super::element::shape::{MAX_NODES, cell_rule, facet_rule};
 use super::loads::flux;
 use super::op::{declined, eval_error};
-use anguilla_graph::{ArrayMut, ArrayRef, EvalCtx, EvalError, Graph, GraphError, Op, Shape, ShapeError, Site, Tangent, VarId};
 use anguilla_graph::materialize;
+use anguilla_graph::{
+    ArrayMut, ArrayRef, EvalCtx, EvalError, Graph, GraphError, Op, Shape, ShapeError, Site, Tangent, VarId,
+};
 use nalgebra::{DMatrix, DVector};
 use std::fmt::Debug;
 use std::sync::Arc;
@@ -34,7 +36,15 @@ pub(crate) trait Functional: Debug + Send + Sync + 'static {
     /// `f` at the full displacement `u` (3·n_nodes), coordinates `x` and pressure `p`.
     fn value(&self, asm: &Assembly, u: &[f64], x: &[f64], p: f64) -> Result<f64, StructureError>;
     /// Adds `∂f/∂u` (full dofs) into `gu`, `∂f/∂X` into `gx`; returns `∂f/∂P`.
-    fn gradient(&self, asm: &Assembly, u: &[f64], x: &[f64], p: f64, gu: &mut [f64], gx: &mut [f64]) -> Result<f64, StructureError>;
+    fn gradient(
+        &self,
+        asm: &Assembly,
+        u: &[f64],
+        x: &[f64],
+        p: f64,
+        gu: &mut [f64],
+        gx: &mut [f64],
+    ) -> Result<f64, StructureError>;
 }
 
 /// The mean of one displacement component over a node set (m).
@@ -51,7 +61,15 @@ impl Functional for NodalMean {
     fn value(&self, _: &Assembly, u: &[f64], _: &[f64], _: f64) -> Result<f64, StructureError> {
         Ok(self.nodes.iter().map(|&n| u[3 * n as usize + self.component]).sum::<f64>() / self.nodes.len() as f64)
     }
-    fn gradient(&self, _: &Assembly, _: &[f64], _: &[f64], _: f64, gu: &mut [f64], _: &mut [f64]) -> Result<f64, StructureError> {
+    fn gradient(
+        &self,
+        _: &Assembly,
+        _: &[f64],
+        _: &[f64],
+        _: f64,
+        gu: &mut [f64],
+        _: &mut [f64],
+    ) -> Result<f64, StructureError> {
         let w = 1.0 / self.nodes.len() as f64;
         for &n in &self.nodes {
             gu[3 * n as usize + self.component] += w;
@@ -91,7 +109,15 @@ impl Functional for AppliedWork {
         }
         Ok(w)
     }
-    fn gradient(&self, asm: &Assembly, u: &[f64], x: &[f64], p: f64, gu: &mut [f64], gx: &mut [f64]) -> Result<f64, StructureError> {
+    fn gradient(
+        &self,
+        asm: &Assembly,
+        u: &[f64],
+        x: &[f64],
+        p: f64,
+        gu: &mut [f64],
+        gx: &mut [f64],
+    ) -> Result<f64, StructureError> {
         let mut dp = 0.0;
         let mut gw = [0.0; 12];
         let mut gpos = [0.0; 12];
@@ -138,7 +164,15 @@ impl Functional for ChamberVolumeChange {
         }
         Ok(v)
     }
-    fn gradient(&self, asm: &Assembly, u: &[f64], x: &[f64], _: f64, gu: &mut [f64], gx: &mut [f64]) -> Result<f64, StructureError> {
+    fn gradient(
+        &self,
+        asm: &Assembly,
+        u: &[f64],
+        x: &[f64],
+        _: f64,
+        gu: &mut [f64],
+        gx: &mut [f64],
+    ) -> Result<f64, StructureError> {
         let load = &asm.problem().loads[self.load];
         let mut g1 = [0.0; 12];
         let mut g2 = [0.0; 12];
@@ -293,7 +327,15 @@ impl Functional for BendingAngle {
         let (a0, _, _) = phi(&self.tangent(x, None));
         Ok(2.0 * (a - a0))
     }
-    fn gradient(&self, _: &Assembly, u: &[f64], x: &[f64], _: f64, gu: &mut [f64], gx: &mut [f64]) -> Result<f64, StructureError> {
+    fn gradient(
+        &self,
+        _: &Assembly,
+        u: &[f64],
+        x: &[f64],
+        _: f64,
+        gu: &mut [f64],
+        gx: &mut [f64],
+    ) -> Result<f64, StructureError> {
         let (_, dx, dz) = phi(&self.tangent(x, Some(u)));
         let (_, dx0, dz0) = phi(&self.tangent(x, None));
         for (n, &w) in self.weights.iter().enumerate() {
@@ -364,7 +406,14 @@ impl Op for StructureOutput {
     }
 }
 
-fn gradient_into(op_asm: &Assembly, f: &dyn Functional, x: &[ArrayRef<'_>], scratch: &mut [f64], gu_free: &mut [f64], gx: &mut [f64]) -> Result<f64, EvalError> {
+fn gradient_into(
+    op_asm: &Assembly,
+    f: &dyn Functional,
+    x: &[ArrayRef<'_>],
+    scratch: &mut [f64],
+    gu_free: &mut [f64],
+    gx: &mut [f64],
+) -> Result<f64, EvalError> {
     let nn = 3 * op_asm.n_nodes();
     let (u_full, gu) = scratch.split_at_mut(nn);
     op_asm.expand(x[0].data, u_full);
@@ -482,7 +531,14 @@ pub enum OutputKind {
 /// [`GraphError::Shape`] when the inputs do not fit; [`GraphError::Invalid`] for an unknown
 /// load index, an empty node set or a component above 2.
 #[track_caller]
-pub fn structure_output(g: &mut Graph, asm: &Arc<Assembly>, kind: &OutputKind, u: VarId, x: VarId, pressure: VarId) -> Result<VarId, GraphError> {
+pub fn structure_output(
+    g: &mut Graph,
+    asm: &Arc<Assembly>,
+    kind: &OutputKind,
+    u: VarId,
+    x: VarId,
+    pressure: VarId,
+) -> Result<VarId, GraphError> {
     let f: Arc<dyn Functional> = match kind {
         OutputKind::AppliedWork => Arc::new(AppliedWork),
         OutputKind::BendingAngle => Arc::new(BendingAngle::new(asm)),
@@ -494,7 +550,9 @@ pub fn structure_output(g: &mut Graph, asm: &Arc<Assembly>, kind: &OutputKind, u
         }
         OutputKind::MeanDisplacement { nodes, component } => {
             if nodes.is_empty() || *component > 2 || nodes.iter().any(|&n| n as usize >= asm.n_nodes()) {
-                return Err(GraphError::Invalid("mean_displacement: needs a non-empty node set of the mesh and a component 0..=2".into()));
+                return Err(GraphError::Invalid(
+                    "mean_displacement: needs a non-empty node set of the mesh and a component 0..=2".into(),
+                ));
             }
             Arc::new(NodalMean { nodes: nodes.clone(), component: *component })
         }
@@ -531,7 +589,8 @@ pub fn max_principal_stretch(asm: &Assembly, u_free: &[f64]) -> Result<Vec<f64>,
                     }
                 }
             }
-            let inv_t = j0.try_inverse().ok_or_else(|| StructureError::Domain(format!("cell {c} is degenerate")))?.transpose();
+            let inv_t =
+                j0.try_inverse().ok_or_else(|| StructureError::Domain(format!("cell {c} is degenerate")))?.transpose();
             let mut f = nalgebra::Matrix3::<f64>::identity();
             for a in 0..n {
                 let g = inv_t * nalgebra::Vector3::new(q.dn[a][0], q.dn[a][1], q.dn[a][2]);
@@ -550,12 +609,21 @@ pub fn max_principal_stretch(asm: &Assembly, u_free: &[f64]) -> Result<Vec<f64>,
     Ok(out)
 }
 
+/// Reaction forces per constrained node `(node, [f_x, f_y, f_z])` (N) and their sum (N).
+pub type Reactions = (Vec<(u32, [f64; 3])>, [f64; 3]);
+
 /// Reaction forces (N) at the constrained nodes: the negated internal-plus-load force on each
 /// fixed component, per node `(node, [f_x, f_y, f_z])`, and their sum.
 ///
 /// # Errors
 /// As the residual.
-pub fn reaction_forces(asm: &Assembly, u_free: &[f64], x: &[f64], pressure_pa: f64, params: &[&[f64]]) -> Result<(Vec<(u32, [f64; 3])>, [f64; 3]), StructureError> {
+pub fn reaction_forces(
+    asm: &Assembly,
+    u_free: &[f64],
+    x: &[f64],
+    pressure_pa: f64,
+    params: &[&[f64]],
+) -> Result<Reactions, StructureError> {
     let nn = 3 * asm.n_nodes();
     let mut u = vec![0.0; nn];
     let mut r = vec![0.0; nn];

@@ -5,12 +5,12 @@
 
 use super::StructureError;
 use super::assemble::Assembly;
+use super::newton::{FemNewton, FemNewtonOptions};
 use super::op::fem_residual;
 use anguilla_graph::{
     Array, EvalError, Factorization, Graph, GraphError, ImplicitOptions, LinearError, LinearKind, LinearSolver,
     Program, SparsityPattern, VarId, implicit,
 };
-use super::newton::{FemNewton, FemNewtonOptions};
 use anguilla_solvers::linear_solver;
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -32,12 +32,7 @@ pub struct SolveOptions {
 
 impl Default for SolveOptions {
     fn default() -> Self {
-        SolveOptions {
-            newton: FemNewtonOptions::default(),
-            linear: None,
-            log: false,
-            warm_start: true,
-        }
+        SolveOptions { newton: FemNewtonOptions::default(), linear: None, log: false, warm_start: true }
     }
 }
 
@@ -262,10 +257,19 @@ impl StructureGraph {
     ///
     /// # Errors
     /// [`StructureError::InvalidParameter`] for invalid parameters, or a graph error.
-    pub fn new(asm: Arc<Assembly>, params: &[Vec<f64>], pressure_pa: f64, options: &SolveOptions) -> Result<Self, StructureError> {
+    pub fn new(
+        asm: Arc<Assembly>,
+        params: &[Vec<f64>],
+        pressure_pa: f64,
+        options: &SolveOptions,
+    ) -> Result<Self, StructureError> {
         let problem = asm.problem();
         if params.len() != problem.materials.len() {
-            return Err(StructureError::Mesh(format!("{} parameter vectors for {} regions", params.len(), problem.materials.len())));
+            return Err(StructureError::Mesh(format!(
+                "{} parameter vectors for {} regions",
+                params.len(),
+                problem.materials.len()
+            )));
         }
         for (m, p) in problem.materials.iter().zip(params) {
             m.validate(p)?;
@@ -274,8 +278,11 @@ impl StructureGraph {
         let xs: Vec<f64> = problem.mesh.nodes_m.iter().flatten().copied().collect();
         let x = g.input_with("x_m", Array::new([asm.n_nodes(), 3], xs));
         let pressure = g.input_with("pressure_pa", Array::scalar(pressure_pa));
-        let params: Vec<VarId> =
-            params.iter().enumerate().map(|(k, p)| g.input_with(&format!("params_{k}"), Array::vector(p.clone()))).collect();
+        let params: Vec<VarId> = params
+            .iter()
+            .enumerate()
+            .map(|(k, p)| g.input_with(&format!("params_{k}"), Array::vector(p.clone())))
+            .collect();
         let u = structure_solve(&mut g, &asm, x, pressure, &params, options)?;
         Ok(StructureGraph { graph: g, asm, x, pressure, params, u })
     }
@@ -305,7 +312,11 @@ impl StructureGraph {
     ) -> Result<(Self, VarId), StructureError> {
         let problem = asm.problem();
         if params.len() != problem.materials.len() {
-            return Err(StructureError::Mesh(format!("{} parameter vectors for {} regions", params.len(), problem.materials.len())));
+            return Err(StructureError::Mesh(format!(
+                "{} parameter vectors for {} regions",
+                params.len(),
+                problem.materials.len()
+            )));
         }
         for (m, p) in problem.materials.iter().zip(params) {
             m.validate(p)?;
@@ -321,8 +332,11 @@ impl StructureGraph {
         let y = anguilla_ops::mul(&mut g, y0, ratio)?;
         let x = anguilla_ops::add(&mut g, base, y)?;
         let pressure = g.input_with("pressure_pa", Array::scalar(pressure_pa));
-        let params: Vec<VarId> =
-            params.iter().enumerate().map(|(k, p)| g.input_with(&format!("params_{k}"), Array::vector(p.clone()))).collect();
+        let params: Vec<VarId> = params
+            .iter()
+            .enumerate()
+            .map(|(k, p)| g.input_with(&format!("params_{k}"), Array::vector(p.clone())))
+            .collect();
         let u = structure_solve(&mut g, &asm, x, pressure, &params, options)?;
         Ok((StructureGraph { graph: g, asm, x, pressure, params, u }, height))
     }

@@ -3,7 +3,7 @@
 
 use super::assemble::Inputs;
 use super::*;
-use anguilla_graph::{Array, CheckOptions, Graph, Program, check_derivatives, derivative};
+use anguilla_graph::{Array, CheckOptions, Graph, Program, check_derivatives};
 use std::sync::Arc;
 
 fn nh(e: f64, nu: f64) -> (Material, Vec<f64>) {
@@ -113,7 +113,8 @@ fn outputs_of_the_solve_pass_the_derivative_check() {
 /// traction on x = 1: the solution is homogeneous uniaxial stress.
 fn patch(element: ElementKind, material: Material) -> StructureProblem {
     let mut mesh = box_mesh([1.0, 1.0, 1.0], [2, 2, 2]);
-    let centre = mesh.nodes_where(|x| (x[0] - 0.5).abs() < 1e-12 && (x[1] - 0.5).abs() < 1e-12 && (x[2] - 0.5).abs() < 1e-12);
+    let centre =
+        mesh.nodes_where(|x| (x[0] - 0.5).abs() < 1e-12 && (x[1] - 0.5).abs() < 1e-12 && (x[2] - 0.5).abs() < 1e-12);
     mesh.nodes_m[centre[0] as usize] = [0.57, 0.44, 0.53];
     let mut fixed = Vec::new();
     for (axis, _) in [(0, ()), (1, ()), (2, ())] {
@@ -140,7 +141,8 @@ fn patch_test_reproduces_the_homogeneous_response_of_every_material() {
             let asm = Arc::new(Assembly::new(patch(element, *m)).unwrap());
             // A tensile nominal stress of 0.3 μ (dead pressure −0.3 μ on the end face).
             let sigma = 0.3 * m.shear_modulus_pa(p);
-            let mut sg = StructureGraph::new(asm.clone(), &[p.clone()], -sigma, &SolveOptions::default()).unwrap();
+            let sg =
+                StructureGraph::new(asm.clone(), std::slice::from_ref(p), -sigma, &SolveOptions::default()).unwrap();
             let mut program = Program::compile(&sg.graph, &[sg.u]).unwrap();
             let report = step_to(&mut program, sg.pressure, 0.0, -sigma, &StepOptions::default()).unwrap();
             assert!(!report.converged_pa.is_empty());
@@ -149,19 +151,33 @@ fn patch_test_reproduces_the_homogeneous_response_of_every_material() {
             asm.expand(&u, &mut full);
             // Every node moves as x ↦ diag(λ, a, a)·x.
             let mesh = &asm.problem().mesh;
-            let far = mesh.nodes_where(|x| (x[0] - 1.0).abs() < 1e-12 && (x[1] - 1.0).abs() < 1e-12 && (x[2] - 1.0).abs() < 1e-12)[0] as usize;
+            let far = mesh
+                .nodes_where(|x| (x[0] - 1.0).abs() < 1e-12 && (x[1] - 1.0).abs() < 1e-12 && (x[2] - 1.0).abs() < 1e-12)
+                [0] as usize;
             let stretch = 1.0 + full[3 * far];
             let lateral = 1.0 + full[3 * far + 1];
             for (n, x) in mesh.nodes_m.iter().enumerate() {
                 let want = [(stretch - 1.0) * x[0], (lateral - 1.0) * x[1], (lateral - 1.0) * x[2]];
                 for i in 0..3 {
-                    assert!((full[3 * n + i] - want[i]).abs() < 1e-9, "{element} {m}: node {n} u[{i}] = {} vs {}", full[3 * n + i], want[i]);
+                    assert!(
+                        (full[3 * n + i] - want[i]).abs() < 1e-9,
+                        "{element} {m}: node {n} u[{i}] = {} vs {}",
+                        full[3 * n + i],
+                        want[i]
+                    );
                 }
             }
             let coupon = coupon_curve(m, p, CouponMode::Uniaxial, &[stretch], false).unwrap()[0];
-            assert!((coupon.nominal_stress_pa - sigma).abs() < 1e-7 * sigma, "{element} {m}: coupon {} vs FEM {sigma}", coupon.nominal_stress_pa);
-            assert!((coupon.lateral_stretch - lateral).abs() < 1e-9, "{element} {m}: lateral {} vs {lateral}", coupon.lateral_stretch);
-            let _ = &mut sg;
+            assert!(
+                (coupon.nominal_stress_pa - sigma).abs() < 1e-7 * sigma,
+                "{element} {m}: coupon {} vs FEM {sigma}",
+                coupon.nominal_stress_pa
+            );
+            assert!(
+                (coupon.lateral_stretch - lateral).abs() < 1e-9,
+                "{element} {m}: lateral {} vs {lateral}",
+                coupon.lateral_stretch
+            );
         }
     }
 }
@@ -184,7 +200,8 @@ fn cantilever(element: ElementKind, counts: [usize; 3], nu: f64) -> (f64, f64) {
         fixed_dofs: vec![],
     };
     let (_, p) = nh(e, nu);
-    let mut sg = StructureGraph::new(Arc::new(Assembly::new(problem).unwrap()), &[p], q, &SolveOptions::default()).unwrap();
+    let mut sg =
+        StructureGraph::new(Arc::new(Assembly::new(problem).unwrap()), &[p], q, &SolveOptions::default()).unwrap();
     let out = sg.output(&OutputKind::MeanDisplacement { nodes: tip, component: 1 }).unwrap();
     let mut program = Program::compile(&sg.graph, &[out]).unwrap();
     program.run().unwrap();
@@ -200,14 +217,15 @@ fn cantilever(element: ElementKind, counts: [usize; 3], nu: f64) -> (f64, f64) {
 #[test]
 fn slender_cantilever_matches_timoshenko_with_mean_dilatation_and_locks_with_full_integration() {
     let (md, reference) = cantilever(ElementKind::Hex8MeanDilatation, [160, 2, 1], 0.499);
-    eprintln!("cantilever L/h = 20, nu = 0.499: mean dilatation {md:.6e} m, Timoshenko {reference:.6e} m, ratio {:.4}", md / reference);
+    eprintln!(
+        "cantilever L/h = 20, nu = 0.499: mean dilatation {md:.6e} m, Timoshenko {reference:.6e} m, ratio {:.4}",
+        md / reference
+    );
     assert!((md / reference - 1.0).abs() < 0.02, "mean dilatation {md} vs Timoshenko {reference}");
     let (full, _) = cantilever(ElementKind::Hex8Full, [160, 2, 1], 0.499);
     eprintln!("full integration: {full:.6e} m, ratio {:.4}", full / reference);
     assert!(full < 0.7 * reference, "full integration should lock: {full} vs {reference}");
 }
-
-
 
 #[test]
 #[ignore]
@@ -238,7 +256,10 @@ fn module_bends_toward_positive_z_when_the_z_negative_chamber_is_inflated() {
     asm.expand(&u, &mut full);
     let end = asm.problem().mesh.nodes_where(|x| x[0].abs() < 1e-12);
     let uz: f64 = end.iter().map(|&n| full[3 * n as usize + 2]).sum::<f64>() / end.len() as f64;
-    eprintln!("module at 5 kPa: angle {:.4} deg, work {w:.4e} J, dV {vl:.3e} / {vr:.3e} m3, end uz {uz:.3e} m", a.to_degrees());
+    eprintln!(
+        "module at 5 kPa: angle {:.4} deg, work {w:.4e} J, dV {vl:.3e} / {vr:.3e} m3, end uz {uz:.3e} m",
+        a.to_degrees()
+    );
     assert!(a > 0.0 && uz > 0.0, "angle {a}, end uz {uz}");
     assert!(w > 0.0 && vl > 0.0 && vr < 0.0);
 }
@@ -247,9 +268,17 @@ fn module_bends_toward_positive_z_when_the_z_negative_chamber_is_inflated() {
 #[ignore]
 fn debug_module_curve() {
     for (push_pull, element) in [(false, ElementKind::Hex8MeanDilatation), (true, ElementKind::Hex8Full)] {
-        let options = BendingOptions { pressures_pa: vec![5e3, 10e3, 15e3, 20e3], push_pull, element, ..BendingOptions::default() };
+        let options = BendingOptions {
+            pressures_pa: vec![5e3, 10e3, 15e3, 20e3],
+            push_pull,
+            element,
+            ..BendingOptions::default()
+        };
         match simulate_bending(&options) {
-            Ok(r) => eprintln!("push_pull {push_pull} {element}: {:?}", r.points.iter().map(|p| (p.pressure_pa, p.angle_rad.to_degrees(), p.work_j)).collect::<Vec<_>>()),
+            Ok(r) => eprintln!(
+                "push_pull {push_pull} {element}: {:?}",
+                r.points.iter().map(|p| (p.pressure_pa, p.angle_rad.to_degrees(), p.work_j)).collect::<Vec<_>>()
+            ),
             Err(e) => eprintln!("push_pull {push_pull} {element}: {e}"),
         }
     }
@@ -264,7 +293,8 @@ fn module_derivatives_pass_the_derivative_check() {
     let problem = module_problem(0, MODULE_HEIGHT_M, ElementKind::Hex8MeanDilatation).unwrap();
     let asm = Arc::new(Assembly::new(problem).unwrap());
     let (mut sg, height) =
-        StructureGraph::with_height(asm, &baseline_parameters(), 5e3, &SolveOptions::default(), MODULE_HEIGHT_M).unwrap();
+        StructureGraph::with_height(asm, &baseline_parameters(), 5e3, &SolveOptions::default(), MODULE_HEIGHT_M)
+            .unwrap();
     let angle = sg.output(&OutputKind::BendingAngle).unwrap();
     let work = sg.output(&OutputKind::AppliedWork).unwrap();
     let wrt = [sg.params[0], sg.params[1], sg.pressure, height];

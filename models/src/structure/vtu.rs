@@ -23,7 +23,10 @@ pub fn solution_vtu(asm: &Assembly, u_free: &[f64]) -> Result<String, StructureE
     };
     let mut s = String::new();
     let nc = mesh.n_cells();
-    let _ = writeln!(s, "<?xml version=\"1.0\"?>\n<VTKFile type=\"UnstructuredGrid\" version=\"0.1\" byte_order=\"LittleEndian\">\n<UnstructuredGrid>");
+    let _ = writeln!(
+        s,
+        "<?xml version=\"1.0\"?>\n<VTKFile type=\"UnstructuredGrid\" version=\"0.1\" byte_order=\"LittleEndian\">\n<UnstructuredGrid>"
+    );
     let _ = writeln!(s, "<Piece NumberOfPoints=\"{}\" NumberOfCells=\"{nc}\">", mesh.n_nodes());
     s.push_str("<Points><DataArray type=\"Float64\" NumberOfComponents=\"3\" format=\"ascii\">\n");
     for x in &mesh.nodes_m {

@@ -305,8 +305,7 @@ impl Prepared {
                     let g = &pt.g[b];
                     for kk in 0..3 {
                         let c = 3 * kk;
-                        row[3 * b + kk] =
-                            pt.omega * (d[(r, c)] * g[0] + d[(r, c + 1)] * g[1] + d[(r, c + 2)] * g[2]);
+                        row[3 * b + kk] = pt.omega * (d[(r, c)] * g[0] + d[(r, c + 1)] * g[1] + d[(r, c + 2)] * g[2]);
                     }
                 }
             }

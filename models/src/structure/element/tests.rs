@@ -5,15 +5,26 @@ use crate::structure::material::Material;
 
 fn cell(shape: CellShape) -> Vec<[f64; 3]> {
     let base: Vec<[f64; 3]> = match shape {
-        CellShape::Hex8 => hex_corners().iter().map(|c| [0.01 * (1.0 + c[0]), 0.007 * (1.0 + c[1]), 0.005 * (1.0 + c[2])]).collect(),
+        CellShape::Hex8 => {
+            hex_corners().iter().map(|c| [0.01 * (1.0 + c[0]), 0.007 * (1.0 + c[1]), 0.005 * (1.0 + c[2])]).collect()
+        }
         CellShape::Tet4 => vec![[0.0, 0.0, 0.0], [0.01, 0.0, 0.0], [0.0, 0.008, 0.0], [0.0, 0.0, 0.006]],
     };
     // Distort the cell a little so no symmetry hides an error.
-    base.iter().enumerate().map(|(a, x)| [x[0] + 4e-4 * (a as f64).sin(), x[1] + 3e-4 * (1.7 * a as f64).cos(), x[2] + 2e-4 * (a as f64 * 0.3).sin()]).collect()
+    base.iter()
+        .enumerate()
+        .map(|(a, x)| {
+            [x[0] + 4e-4 * (a as f64).sin(), x[1] + 3e-4 * (1.7 * a as f64).cos(), x[2] + 2e-4 * (a as f64 * 0.3).sin()]
+        })
+        .collect()
 }
 
 fn displacement(n: usize, scale: f64) -> Vec<[f64; 3]> {
-    (0..n).map(|a| [scale * (0.9 * a as f64).sin(), scale * (1.3 * a as f64 + 0.4).cos(), scale * (0.7 * a as f64 + 1.0).sin()]).collect()
+    (0..n)
+        .map(|a| {
+            [scale * (0.9 * a as f64).sin(), scale * (1.3 * a as f64 + 0.4).cos(), scale * (0.7 * a as f64 + 1.0).sin()]
+        })
+        .collect()
 }
 
 fn eval(kind: ElementKind, m: &Material, p: &[f64], x: &[[f64; 3]], u: &[[f64; 3]], need: Need) -> Prepared {
@@ -62,7 +73,10 @@ fn residual_is_the_energy_gradient_and_tangent_its_hessian() {
                     let d = (plus[row] - minus[row]) / (2.0 * h);
                     let want = k[row * 24 + 3 * a + i];
                     assert!((d - want).abs() < 1e-6 * k_scale, "{kind}: K[{row},{}] {d} vs {want}", 3 * a + i);
-                    assert!((k[row * 24 + 3 * a + i] - k[(3 * a + i) * 24 + row]).abs() < 1e-9 * k_scale, "{kind}: K not symmetric");
+                    assert!(
+                        (k[row * 24 + 3 * a + i] - k[(3 * a + i) * 24 + row]).abs() < 1e-9 * k_scale,
+                        "{kind}: K not symmetric"
+                    );
                 }
             }
         }
@@ -88,8 +102,16 @@ fn directional_derivatives_match_finite_differences_in_u_x_and_parameters() {
             prep.directional(&du, &dx, &dp, &mut dr);
             let h = 1e-7;
             let at = |s: f64| {
-                let uu: Vec<[f64; 3]> = u.iter().zip(&du).map(|(a, b)| [a[0] + s * b[0] * 1e-3, a[1] + s * b[1] * 1e-3, a[2] + s * b[2] * 1e-3]).collect();
-                let xx: Vec<[f64; 3]> = x.iter().zip(&dx).map(|(a, b)| [a[0] + s * b[0] * 1e-3, a[1] + s * b[1] * 1e-3, a[2] + s * b[2] * 1e-3]).collect();
+                let uu: Vec<[f64; 3]> = u
+                    .iter()
+                    .zip(&du)
+                    .map(|(a, b)| [a[0] + s * b[0] * 1e-3, a[1] + s * b[1] * 1e-3, a[2] + s * b[2] * 1e-3])
+                    .collect();
+                let xx: Vec<[f64; 3]> = x
+                    .iter()
+                    .zip(&dx)
+                    .map(|(a, b)| [a[0] + s * b[0] * 1e-3, a[1] + s * b[1] * 1e-3, a[2] + s * b[2] * 1e-3])
+                    .collect();
                 let pp: Vec<f64> = p.iter().zip(&dp).map(|(a, b)| a + s * b * 1e-3).collect();
                 let mut out = vec![0.0; 24];
                 eval(kind, m, &pp, &xx, &uu, Need::Residual).residual(&mut out);
@@ -111,10 +133,13 @@ fn mean_dilatation_equals_full_integration_for_homogeneous_states() {
     let (m, p) = Material::from_params("neo_hookean", &[("E", 0.22e6), ("nu", 0.499)]).unwrap();
     let x = cell(CellShape::Hex8);
     let f = nalgebra::Matrix3::new(1.1, 0.05, 0.0, -0.02, 0.95, 0.03, 0.01, 0.0, 0.98);
-    let u: Vec<[f64; 3]> = x.iter().map(|xa| {
-        let v = (f - nalgebra::Matrix3::identity()) * nalgebra::Vector3::new(xa[0], xa[1], xa[2]);
-        [v[0], v[1], v[2]]
-    }).collect();
+    let u: Vec<[f64; 3]> = x
+        .iter()
+        .map(|xa| {
+            let v = (f - nalgebra::Matrix3::identity()) * nalgebra::Vector3::new(xa[0], xa[1], xa[2]);
+            [v[0], v[1], v[2]]
+        })
+        .collect();
     let a = eval(ElementKind::Hex8Full, &m, &p, &x, &u, Need::Residual);
     let b = eval(ElementKind::Hex8MeanDilatation, &m, &p, &x, &u, Need::Residual);
     assert!((a.energy() - b.energy()).abs() < 1e-12 * a.energy().abs());
@@ -140,4 +165,3 @@ fn inverted_cells_are_domain_errors() {
     let err = prepare(&mut prep, &rule, 8, false, &m, &p, &x, &u, Need::Residual).unwrap_err();
     assert!(err.to_string().contains("inverted element"), "{err}");
 }
-

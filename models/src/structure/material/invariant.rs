@@ -26,7 +26,6 @@ pub(crate) struct Kinematics {
     pub(crate) g: Matrix3<f64>,
     pub(crate) i1: f64,
     pub(crate) i2: f64,
-    pub(crate) j: f64,
     pub(crate) ln_j: f64,
 }
 
@@ -41,7 +40,7 @@ impl Kinematics {
         let c = f.transpose() * f;
         let i1 = c.trace();
         let i2 = 0.5 * (i1 * i1 - c.component_mul(&c).sum());
-        Some(Kinematics { f: *f, c, g: inv.transpose(), i1, i2, j, ln_j: j.ln() })
+        Some(Kinematics { f: *f, c, g: inv.transpose(), i1, i2, ln_j: j.ln() })
     }
 }
 
@@ -52,13 +51,7 @@ pub(crate) fn stress(k: &Kinematics, d: &DevTerms, v: f64) -> Matrix3<f64> {
 }
 
 /// `dP` for an increment `dF` (the tangent applied to one direction).
-pub(crate) fn stress_increment(
-    k: &Kinematics,
-    d: &DevTerms,
-    v: f64,
-    lambda: f64,
-    df: &Matrix3<f64>,
-) -> Matrix3<f64> {
+pub(crate) fn stress_increment(k: &Kinematics, d: &DevTerms, v: f64, lambda: f64, df: &Matrix3<f64>) -> Matrix3<f64> {
     let f = &k.f;
     let di1 = 2.0 * f.dot(df);
     let d2 = (f * k.i1 - f * k.c) * 2.0;
