@@ -304,3 +304,42 @@ fn module_derivatives_pass_the_derivative_check() {
     eprintln!("{report}\n({:.1} s)", started.elapsed().as_secs_f64());
     assert!(report.passed, "{report}");
 }
+
+#[test]
+fn load_stepping_ends_in_a_typed_error_when_no_increment_converges() {
+    // One Newton iteration per solve cannot reach 1e-10 relative on a nonlinear response, so
+    // every increment fails until the increment limit: a typed error, not a hang.
+    let asm = Arc::new(Assembly::new(small_problem(ElementKind::Hex8MeanDilatation, true)).unwrap());
+    let (_, p) = nh(0.22e6, 0.45);
+    let solve = SolveOptions { newton: FemNewtonOptions { max_iterations: 1, ..Default::default() }, ..Default::default() };
+    let sg = StructureGraph::new(asm, &[p], 0.0, &solve).unwrap();
+    let mut program = Program::compile(&sg.graph, &[sg.u]).unwrap();
+    let options = StepOptions { min_fraction: 1.0 / 64.0, max_attempts: 40 };
+    match step_to(&mut program, sg.pressure, 0.0, 2e4, &options) {
+        Err(e @ StructureError::LoadNotCarried { .. }) => {
+            let StructureError::LoadNotCarried { reached_pa, target_pa, ref last_failure, .. } = e else { unreachable!() };
+            assert!(reached_pa < target_pa, "reached {reached_pa}");
+            assert!(last_failure.contains("did not converge"), "{last_failure}");
+            assert!(e.to_string().starts_with("the structure cannot carry 2.000000e4 Pa"), "{e}");
+        }
+        other => panic!("expected LoadNotCarried, got {other:?}"),
+    }
+}
+
+#[test]
+fn inverted_elements_are_domain_errors_of_the_residual() {
+    let asm = Arc::new(Assembly::new(small_problem(ElementKind::Hex8Full, false)).unwrap());
+    let (_, p) = nh(0.22e6, 0.45);
+    let mut g = Graph::new();
+    let xs: Vec<f64> = asm.problem().mesh.nodes_m.iter().flatten().copied().collect();
+    // Push every free node far through the clamped face: cells invert.
+    let u = g.input_with("u", Array::vector(vec![-0.05; asm.n_free()]));
+    let x = g.input_with("x", Array::new([asm.n_nodes(), 3], xs));
+    let pr = g.input_with("p", Array::scalar(0.0));
+    let th = g.input_with("theta", Array::vector(p));
+    let r = fem_residual(&mut g, &asm, u, x, pr, &[th]).unwrap();
+    let mut program = Program::compile(&g, &[r]).unwrap();
+    let err = program.run().unwrap_err();
+    assert_eq!(err.kind, anguilla_graph::EvalErrorKind::Domain);
+    assert!(err.to_string().contains("fem_residual") && err.to_string().contains("inverted"), "{err}");
+}
