@@ -2,6 +2,7 @@
 
 use crate::structure::StructureError;
 use anguilla_graph::{EvalError, GraphError};
+use anguilla_solvers::OptimizeError;
 
 /// An error from building or running a model or benchmark workload.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -15,6 +16,9 @@ pub enum ModelError {
     /// The structural model failed (bad material, mesh or load; a load it cannot carry).
     #[error(transparent)]
     Structure(#[from] StructureError),
+    /// Setting up an optimization or estimation problem failed.
+    #[error(transparent)]
+    Optimize(#[from] OptimizeError),
     /// An option has a value the model or workload cannot use.
     #[error("{option}: {message}")]
     InvalidOption {

@@ -6,13 +6,14 @@
 //! - `structure`: hyperelastic finite elements of the actuator module, materials, coupons.
 #![warn(missing_docs)]
 
-mod bench;
+pub mod bench;
 mod error;
 mod structure;
 
 pub use bench::{
-    AllocationCounter, B0Graph, B0Options, B0Report, B2Options, B2Report, BenchOptions, BenchRecord, Benchmark,
-    CountingAllocator, NotAvailable, UnknownBenchmark, b2_problem, build_b0, run_b0, run_b2, run_benchmark,
+    AllocationCounter, B0Graph, B0Options, B0Report, B2Options, B2Report, B4Record, BenchOptions, BenchRecord,
+    Benchmark, CountingAllocator, HS_PROBLEMS, HsProblem, NotAvailable, UnknownBenchmark, b2_problem, build_b0,
+    hs_problem, run_b0, run_b2, run_b4, run_b4_problem, run_benchmark,
 };
 pub use error::ModelError;
 pub use structure::{

@@ -10,6 +10,8 @@
 //! - `concat`: `concat`, `stack` and the multi-output `split`.
 //! - `model`: [`build`], [`Model`] and [`Var`]: operator overloading for model authors.
 //! - `expr`: text expressions (the `anguilla expr` grammar) parsed into graph nodes.
+//! - `linalg`: einsum and matrix products, constant sparse matrix products, dense solves,
+//!   batched 3×3 determinant, inverse, cofactor and cross product.
 #![warn(missing_docs)]
 
 mod broadcast;
@@ -19,6 +21,7 @@ mod expr;
 mod index;
 mod kernel;
 mod layout;
+mod linalg;
 mod model;
 mod reduce;
 
@@ -32,6 +35,7 @@ pub use index::{
     slice_update,
 };
 pub use layout::{Permute, Reshape, expand_dims, flatten, permute, reshape, squeeze, transpose};
+pub use linalg::*;
 pub use model::{Model, Var, build};
 pub use reduce::{
     LinearRecurrence, Mean, Norm, Prod, Sum, linear_recurrence, mean, mean_all, norm, prod, sum, sum_all,
