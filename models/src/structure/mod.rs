@@ -2,7 +2,22 @@
 //! graph model, with a material library (paper §3, `reference/paper-model-chain.md`).
 //!
 //! - `material`: the laws of `CLI.md` (neo-Hookean as the paper's, Gent, Yeoh, Mooney–Rivlin,
-//!   Ogden, Ogden–Roxburgh softening) and homogeneous coupon deformations.
+//!   Ogden, Ogden–Roxburgh softening) with tangents and parameter sensitivities, and
+//!   homogeneous coupon deformations through the same code.
+//! - `element`: hex8 with full integration, hex8 mean dilatation (Q1/P0, locking free), tet4.
+//! - `mesh`: meshes, regions, pressure loads, clamps; a structured box mesh.
+//! - `loads`: facet pressure (follower by Nanson's formula, or dead) and its stiffness.
+//! - `assemble`: free-dof map, fixed CSR pattern with precomputed positions, residual, tangent,
+//!   forward and reverse products.
+//! - `op`: the graph operations `fem_residual` (tangent as local Jacobian) and its rules.
+//! - `newton`: full-step Newton for nearly incompressible solids.
+//! - `stepping`: the implicit solve, linear-solver choice, adaptive load stepping, the
+//!   [`StructureGraph`] builder.
+//! - `outputs`: applied work, bending angle, chamber volume change, mean displacement (graph
+//!   operations), principal stretch, reactions, strain energy.
+//! - `module`: the structured PneuNet-like stand-in of the actuator module and the bending
+//!   experiment.
+//! - `vtu`: solution output as VTK unstructured grid.
 // Comparisons are written `!(x > 0.0)` on purpose so NaN fails them, and index loops follow
 // the tensor index notation of the formulas they implement.
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]

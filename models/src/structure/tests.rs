@@ -311,13 +311,16 @@ fn load_stepping_ends_in_a_typed_error_when_no_increment_converges() {
     // every increment fails until the increment limit: a typed error, not a hang.
     let asm = Arc::new(Assembly::new(small_problem(ElementKind::Hex8MeanDilatation, true)).unwrap());
     let (_, p) = nh(0.22e6, 0.45);
-    let solve = SolveOptions { newton: FemNewtonOptions { max_iterations: 1, ..Default::default() }, ..Default::default() };
+    let solve =
+        SolveOptions { newton: FemNewtonOptions { max_iterations: 1, ..Default::default() }, ..Default::default() };
     let sg = StructureGraph::new(asm, &[p], 0.0, &solve).unwrap();
     let mut program = Program::compile(&sg.graph, &[sg.u]).unwrap();
     let options = StepOptions { min_fraction: 1.0 / 64.0, max_attempts: 40 };
     match step_to(&mut program, sg.pressure, 0.0, 2e4, &options) {
         Err(e @ StructureError::LoadNotCarried { .. }) => {
-            let StructureError::LoadNotCarried { reached_pa, target_pa, ref last_failure, .. } = e else { unreachable!() };
+            let StructureError::LoadNotCarried { reached_pa, target_pa, ref last_failure, .. } = e else {
+                unreachable!()
+            };
             assert!(reached_pa < target_pa, "reached {reached_pa}");
             assert!(last_failure.contains("did not converge"), "{last_failure}");
             assert!(e.to_string().starts_with("the structure cannot carry 2.000000e4 Pa"), "{e}");

@@ -1,0 +1,71 @@
+//! `anguilla simulate` end to end: coupon CSV columns and values, and refused input (exit 1,
+//! one line on stderr, only `error.txt` left in `--out`).
+
+use std::process::{Command, Output};
+
+fn anguilla(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_anguilla")).args(args).output().expect("the binary runs")
+}
+
+fn out_dir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("anguilla-structure-cli-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+#[test]
+fn incompressible_uniaxial_coupon_matches_neo_hookean_closed_form() {
+    let dir = out_dir("uniaxial");
+    let o = anguilla(&[
+        "simulate",
+        "uniaxial",
+        "--material",
+        "neo-hookean",
+        "--param",
+        "E=300000,nu=0.45",
+        "--stretch",
+        "1:2:0.5",
+        "--incompressible",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let csv = std::fs::read_to_string(dir.join("uniaxial.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(lines.next(), Some("stretch,nominal_stress_pa"));
+    let mu = 3e5 / (2.0 * 1.45);
+    let rows: Vec<(f64, f64)> = lines
+        .map(|l| {
+            let (a, b) = l.split_once(',').unwrap();
+            (a.parse().unwrap(), b.parse().unwrap())
+        })
+        .collect();
+    assert_eq!(rows.len(), 3);
+    for (l, p) in rows {
+        let want = mu * (l - 1.0 / (l * l));
+        assert!((p - want).abs() < 1e-9 * mu, "stretch {l}: {p} vs {want}");
+    }
+}
+
+#[test]
+fn invalid_parameters_exit_1_with_one_line_and_error_txt() {
+    let dir = out_dir("bad");
+    let o = anguilla(&[
+        "simulate",
+        "pure-shear",
+        "--material",
+        "gent",
+        "--param",
+        "E=1e5,nu=0.3,Jm=-1",
+        "--stretch",
+        "1:1.5:0.1",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("Jm") && err.contains("-1"), "{err}");
+    let files: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert_eq!(files, vec![std::ffi::OsString::from("error.txt")]);
+}
