@@ -228,15 +228,6 @@ fn slender_cantilever_matches_timoshenko_with_mean_dilatation_and_locks_with_ful
 }
 
 #[test]
-#[ignore]
-fn debug_cantilever_sizes() {
-    for counts in [[160, 4, 1], [160, 2, 1], [320, 4, 1], [80, 8, 1], [160, 4, 2]] {
-        let (md, reference) = cantilever(ElementKind::Hex8MeanDilatation, counts, 0.499);
-        eprintln!("{counts:?}: ratio {:.5}", md / reference);
-    }
-}
-
-#[test]
 fn module_bends_toward_positive_z_when_the_z_negative_chamber_is_inflated() {
     let problem = module_problem(0, MODULE_HEIGHT_M, ElementKind::Hex8MeanDilatation).unwrap();
     let asm = Arc::new(Assembly::new(problem).unwrap());
@@ -262,26 +253,6 @@ fn module_bends_toward_positive_z_when_the_z_negative_chamber_is_inflated() {
     );
     assert!(a > 0.0 && uz > 0.0, "angle {a}, end uz {uz}");
     assert!(w > 0.0 && vl > 0.0 && vr < 0.0);
-}
-
-#[test]
-#[ignore]
-fn debug_module_curve() {
-    for (push_pull, element) in [(false, ElementKind::Hex8MeanDilatation), (true, ElementKind::Hex8Full)] {
-        let options = BendingOptions {
-            pressures_pa: vec![5e3, 10e3, 15e3, 20e3],
-            push_pull,
-            element,
-            ..BendingOptions::default()
-        };
-        match simulate_bending(&options) {
-            Ok(r) => eprintln!(
-                "push_pull {push_pull} {element}: {:?}",
-                r.points.iter().map(|p| (p.pressure_pa, p.angle_rad.to_degrees(), p.work_j)).collect::<Vec<_>>()
-            ),
-            Err(e) => eprintln!("push_pull {push_pull} {element}: {e}"),
-        }
-    }
 }
 
 /// Derivatives of the bending angle and applied work of the coarse module with respect to
