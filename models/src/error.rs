@@ -1,5 +1,6 @@
 //! The models crate's error type.
 
+use crate::structure::StructureError;
 use anguilla_graph::{EvalError, GraphError};
 use anguilla_solvers::OptimizeError;
 
@@ -12,6 +13,9 @@ pub enum ModelError {
     /// Running a compiled program of the model failed.
     #[error(transparent)]
     Eval(#[from] EvalError),
+    /// The structural model failed (bad material, mesh or load; a load it cannot carry).
+    #[error(transparent)]
+    Structure(#[from] StructureError),
     /// Setting up an optimization or estimation problem failed.
     #[error(transparent)]
     Optimize(#[from] OptimizeError),

@@ -10,6 +10,7 @@ mod expr;
 mod geometry;
 mod optimize;
 mod problem_file;
+mod simulate;
 
 use clap::{Parser, Subcommand};
 use std::fmt;
@@ -46,6 +47,8 @@ pub enum Command {
     /// Minimize a problem file's objective under its constraints (SQP), or fit its
     /// least-squares section (Levenberg-Marquardt); history and summary in --out.
     Optimize(optimize::OptimizeArgs),
+    /// Run a virtual experiment: the module's bending curve or a coupon stress–stretch curve.
+    Simulate(simulate::SimulateArgs),
 }
 
 /// Runs the chosen subcommand.
@@ -58,6 +61,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Command::Bench(args) => bench::run(args),
         Command::Geometry(args) => geometry::run(args),
         Command::Optimize(args) => optimize::run(args),
+        Command::Simulate(args) => simulate::run(args),
     }
 }
 

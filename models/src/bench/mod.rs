@@ -7,12 +7,14 @@
 
 mod b0;
 mod b1;
+mod b2;
 mod b3;
 mod b4;
 mod counting;
 
 pub use b0::{B0Graph, B0Options, B0Report, build_b0, run_b0};
 pub use b1::{B1Graph, B1Options, B1Report, build_b1, parse_b1_sizes, reference_energy, run_b1_size};
+pub use b2::{B2Options, B2Report, b2_problem, run_b2};
 pub use b3::{B3Graph, B3Options, B3Report, b3_implicit_options, build_b3, negative_laplacian, run_b3};
 pub use b4::{B4Record, HS_PROBLEMS, HsProblem, hs_problem, run_b4, run_b4_problem};
 pub use counting::CountingAllocator;
@@ -116,6 +118,8 @@ pub enum BenchRecord {
     B0(B0Report),
     /// One mesh size of B1.
     B1(B1Report),
+    /// B2's measurement.
+    B2(B2Report),
     /// B3's measurement.
     B3(B3Report),
     /// B4's record of one problem.
@@ -160,7 +164,18 @@ pub fn run_benchmark(
             }
             return Ok(());
         }
-        Benchmark::B2 => "the hyperelastic FEM structure model and the Newton solver do not exist yet",
+        Benchmark::B2 => {
+            let mut b2 = B2Options::default();
+            if let Some(size) = &options.size {
+                let cells: Vec<usize> = size.split('x').filter_map(|v| v.parse().ok()).filter(|&n| n > 0).collect();
+                b2.cells = <[usize; 3]>::try_from(cells).map_err(|_| ModelError::InvalidOption {
+                    option: "--size".into(),
+                    message: format!("B2 takes the cells as NXxNYxNZ (default 40x8x8), got '{size}'"),
+                })?;
+            }
+            emit(&BenchRecord::B2(run_b2(&b2)?));
+            return Ok(());
+        }
         Benchmark::B3 => {
             let mut b3 = B3Options::default();
             if let Some(size) = &options.size {

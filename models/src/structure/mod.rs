@@ -1,0 +1,58 @@
+//! Nearly incompressible hyperelastic finite elements of the actuator module as an implicit
+//! graph model, with a material library (paper §3, `reference/paper-model-chain.md`).
+//!
+//! - `material`: the laws of `CLI.md` (neo-Hookean as the paper's, Gent, Yeoh, Mooney–Rivlin,
+//!   Ogden, Ogden–Roxburgh softening) with tangents and parameter sensitivities, and
+//!   homogeneous coupon deformations through the same code.
+//! - `element`: hex8 with full integration, hex8 mean dilatation (Q1/P0, locking free), tet4.
+//! - `mesh`: meshes, regions, pressure loads, clamps; a structured box mesh.
+//! - `loads`: facet pressure (follower by Nanson's formula, or dead) and its stiffness.
+//! - `assemble`: free-dof map, fixed CSR pattern with precomputed positions, residual, tangent,
+//!   forward and reverse products.
+//! - `op`: the graph operations `fem_residual` (tangent as local Jacobian) and its rules.
+//! - `newton`: full-step Newton for nearly incompressible solids.
+//! - `stepping`: the implicit solve, linear-solver choice, adaptive load stepping, the
+//!   [`StructureGraph`] builder.
+//! - `outputs`: applied work, bending angle, chamber volume change, mean displacement (graph
+//!   operations), principal stretch, reactions, strain energy.
+//! - `module`: the structured PneuNet-like stand-in of the actuator module and the bending
+//!   experiment.
+//! - `vtu`: solution output as VTK unstructured grid.
+// Comparisons are written `!(x > 0.0)` on purpose so NaN fails them, and index loops follow
+// the tensor index notation of the formulas they implement.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
+
+mod assemble;
+mod element;
+mod error;
+mod loads;
+mod material;
+mod mesh;
+mod module;
+mod newton;
+mod op;
+mod outputs;
+mod stepping;
+mod vtu;
+
+pub use assemble::Assembly;
+pub use element::{CellShape, ElementKind};
+pub use error::StructureError;
+pub use material::homogeneous::{CouponMode, CouponPoint, coupon_curve};
+pub use material::{Law, MAX_PARAMS, Material, Tangent9};
+pub use module::{
+    BendingOptions, BendingPoint, BendingResult, MODULE_HEIGHT_M, MODULE_LENGTH_M, MODULE_WIDTH_M, SOFT_REGION,
+    STIFF_REGION, baseline_parameters, module_problem, simulate_bending,
+};
+pub use newton::{FemNewton, FemNewtonOptions};
+pub use op::{FemResidual, FemResidualJvp, FemResidualVjp, fem_residual};
+pub use outputs::{
+    OutputKind, StructureOutput, StructureOutputJvp, StructureOutputVjp, max_principal_stretch, reaction_forces,
+    strain_energy, structure_output,
+};
+pub use stepping::{SolveOptions, StepOptions, StepReport, StructureGraph, step_to, structure_solve};
+pub use vtu::solution_vtu;
+
+#[cfg(test)]
+mod tests;
+pub use mesh::{FemMesh, PressureLoad, StructureProblem, box_mesh};
