@@ -3,13 +3,16 @@
 //!
 //! - `bench`: the fixed workloads of BENCHMARKS.md, shared by `anguilla bench` and `benches/`.
 //! - `error`: [`ModelError`].
+//! - `structure`: hyperelastic finite elements of the actuator module, materials, coupons.
 #![warn(missing_docs)]
 
 pub mod bench;
 mod error;
+mod structure;
 
 pub use bench::{
     AllocationCounter, B0Graph, B0Options, B0Report, BenchOptions, BenchRecord, Benchmark, CountingAllocator,
     NotAvailable, UnknownBenchmark, build_b0, run_b0, run_benchmark,
 };
 pub use error::ModelError;
+pub use structure::{CouponMode, CouponPoint, Law, MAX_PARAMS, Material, StructureError, Tangent9, coupon_curve};
