@@ -1,11 +1,13 @@
 //! The models of Anguilla, built on its graph: fixed benchmark workloads (`bench`), and later
 //! geometry, structure, fluid, the eel co-design and measured-data assimilation.
 //!
+//! - `assimilation`: measured data, calibration and discrepancy discovery.
 //! - `bench`: the fixed workloads of BENCHMARKS.md, shared by `anguilla bench` and `benches/`.
 //! - `error`: [`ModelError`].
 //! - `structure`: hyperelastic finite elements of the actuator module, materials, coupons.
 #![warn(missing_docs)]
 
+pub mod assimilation;
 pub mod bench;
 mod error;
 mod structure;

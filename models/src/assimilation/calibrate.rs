@@ -1,0 +1,264 @@
+//! Calibration of a named material law against an experiment: Levenberg–Marquardt from several
+//! starts over the free parameters (logarithms of the positive ones), 95% confidence intervals
+//! from the covariance `σ̂²(JᵀJ)⁻¹`, and the identifiability report — the singular values of the
+//! column-scaled Jacobian and the parameter combinations the data cannot see.
+
+use super::error::AssimilationError;
+use super::experiment::{Experiment, ExperimentKind};
+use super::fit::fit;
+use super::model::{CouponResponse, DirectLaw};
+use crate::structure::{Law, Material};
+use anguilla_solvers::spread_starts;
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// Options of [`calibrate`].
+#[derive(Clone, Debug)]
+pub struct CalibrateOptions {
+    /// `CLI.md` material name.
+    pub material: String,
+    /// Base law of `mullins`.
+    pub base: Option<String>,
+    /// Parameters held fixed, by key.
+    pub fix: Vec<(String, f64)>,
+    /// Coupon kinematics.
+    pub incompressible: bool,
+    /// Relative singular value below which a combination is poorly determined.
+    pub threshold: f64,
+}
+
+impl Default for CalibrateOptions {
+    fn default() -> Self {
+        CalibrateOptions {
+            material: "neo_hookean".into(),
+            base: None,
+            fix: vec![],
+            incompressible: true,
+            threshold: 1e-3,
+        }
+    }
+}
+
+/// A parameter combination the data barely determine.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PoorlyDetermined {
+    /// Weights of the normalized parameters (`‖∂r/∂z_j‖·z_j`, `z` the fit variables) by key.
+    pub combination: BTreeMap<String, f64>,
+    /// Its singular value (relative to the largest, which is at most `√n_free`).
+    pub singular_value: f64,
+}
+
+/// The result of [`calibrate`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Calibration {
+    /// The material's name.
+    pub material: String,
+    /// The law.
+    pub law: Material,
+    /// All parameters by key (fitted and fixed), in the law's order.
+    pub params: Vec<(String, f64)>,
+    /// 95% intervals of the fitted parameters (`None` when not identifiable).
+    pub ci95: Vec<(String, Option<[f64; 2]>)>,
+    /// RMSE over all rows (SI).
+    pub rmse: f64,
+    /// Singular values of the column-scaled Jacobian, largest first.
+    pub singular_values: Vec<f64>,
+    /// Poorly determined combinations.
+    pub poorly_determined: Vec<PoorlyDetermined>,
+    /// Predictions at every row (SI).
+    pub predictions: Vec<f64>,
+    /// Whether the fit converged.
+    pub converged: bool,
+}
+
+fn positive_key(law: &Material, key: &str) -> bool {
+    matches!(key, "E" | "Jm" | "m") || (key == "C10" && law.law != Law::MooneyRivlin)
+}
+
+fn default_value(key: &str, mu: f64) -> f64 {
+    match key {
+        "E" => 3.0 * mu,
+        "nu" => 0.49,
+        "Jm" => 50.0,
+        "C10" => mu / 2.0,
+        "C20" | "C30" | "C01" => 0.0,
+        k if k.starts_with("mu") => mu,
+        k if k.starts_with("alpha") => 2.0,
+        "r" => 2.0,
+        "m" => mu,
+        "beta" => 0.1,
+        _ => 1.0,
+    }
+}
+
+/// Calibrates `options.material` against a coupon experiment.
+///
+/// # Errors
+/// Unknown materials or keys, invalid fixed values, too few rows, a law failing at a row (its
+/// line), or a bending experiment (calibrated through a bending model, which this function does
+/// not take).
+pub fn calibrate(experiment: &Experiment, options: &CalibrateOptions) -> Result<Calibration, AssimilationError> {
+    if experiment.kind == ExperimentKind::Bending {
+        return Err(AssimilationError::File {
+            file: experiment.file.clone(),
+            message: "bending experiments are calibrated through the module's finite-element model, which this build does not provide yet".into(),
+        });
+    }
+    let y = experiment.responses()?;
+    let name = options.material.replace('-', "_").to_ascii_lowercase();
+    let law = keys_of(&name, options.base.as_deref())?.0;
+    let keys = law.keys();
+    for (k, _) in &options.fix {
+        if !keys.contains(&k.as_str()) {
+            return Err(AssimilationError::InvalidOption {
+                option: format!("--fix {k}"),
+                message: format!("{} has no parameter '{k}' (keys: {})", law, keys.join(", ")),
+            });
+        }
+    }
+    // A modulus scale from the data: stress over strain at the largest stretch.
+    let (mut num, mut den) = (0.0, 0.0);
+    for (r, &yi) in experiment.rows.iter().zip(&y) {
+        let g = r.x - r.x.powi(-2);
+        num += g * yi;
+        den += g * g;
+    }
+    let mu = if num > 0.0 && den > 0.0 { num / den } else { 1e5 };
+    let mut values: Vec<f64> = keys
+        .iter()
+        .map(|k| options.fix.iter().find(|(f, _)| f == k).map_or(default_value(k, mu), |(_, v)| *v))
+        .collect();
+    if let Some(i) = keys.iter().position(|k| *k == "E")
+        && !options.fix.iter().any(|(f, _)| f == "E")
+    {
+        let nu = keys.iter().position(|k| *k == "nu").map_or(0.49, |j| values[j]);
+        values[i] = 2.0 * (1.0 + nu) * mu;
+    }
+    law.validate(&values)?;
+    let free: Vec<usize> = (0..keys.len()).filter(|&j| !options.fix.iter().any(|(f, _)| f == keys[j])).collect();
+    if free.is_empty() {
+        return Err(AssimilationError::InvalidOption {
+            option: "--fix".into(),
+            message: "every parameter is fixed: nothing to calibrate".into(),
+        });
+    }
+    let log: Vec<bool> = free.iter().map(|&j| positive_key(&law, keys[j])).collect();
+    let mut lower = Vec::new();
+    let mut upper = Vec::new();
+    for (k, &j) in free.iter().enumerate() {
+        let key = keys[j];
+        let (lo, hi) = if log[k] {
+            (values[j].ln() - 12.0, values[j].ln() + 12.0)
+        } else {
+            match key {
+                "nu" => (-0.99, 0.4999),
+                "r" => (1.0 + 1e-6, 1e6),
+                "beta" => (0.0, 100.0),
+                k if k.starts_with("alpha") => (-30.0, 30.0),
+                _ => (-1e3 * mu.abs().max(1.0), 1e3 * mu.abs().max(1.0)),
+            }
+        };
+        lower.push(lo);
+        upper.push(hi);
+    }
+    let direct =
+        DirectLaw { material: law, values: values.clone(), free: free.clone(), log: log.clone(), lower, upper };
+    let response = CouponResponse::direct(direct.clone(), options.incompressible, experiment);
+    let z0 = direct.z_of(&values);
+    let center = z0.clone();
+    let width: Vec<f64> = log.iter().map(|&l| if l { 1.0 } else { 1.0 }).collect();
+    let lo_s: Vec<f64> = z0.iter().zip(&direct.lower).map(|(z, l)| (z - 1.0).max(*l)).collect();
+    let hi_s: Vec<f64> = z0.iter().zip(&direct.upper).map(|(z, u)| (z + 1.0).min(*u)).collect();
+    let mut starts = vec![z0.clone()];
+    starts.extend(spread_starts(&center, &width, &lo_s, &hi_s, 6));
+    let rows: Vec<usize> = (0..experiment.n_rows()).collect();
+    let f = fit(&response, &y, &rows, &starts).map_err(|e| match e {
+        Ok(e) => e,
+        Err(fail) => AssimilationError::Row {
+            file: experiment.file.clone(),
+            line: experiment.rows.get(fail.row).map_or(0, |r| r.line),
+            model: law.to_string(),
+            message: fail.message,
+        },
+    })?;
+    let p = direct.values_at(&f.z);
+    let se = f.std_errors();
+    let mut ci95 = Vec::new();
+    for (k, &j) in free.iter().enumerate() {
+        let interval = se.as_ref().map(|se| {
+            let (a, b) = (f.z[k] - 1.96 * se[k], f.z[k] + 1.96 * se[k]);
+            if log[k] { [a.exp(), b.exp()] } else { [a, b] }
+        });
+        ci95.push((keys[j].to_string(), interval));
+    }
+    let (singular_values, poorly_determined) = match &f.statistics {
+        Some(st) => {
+            let id = &st.identifiability;
+            let free_idx: Vec<usize> = (0..free.len()).filter(|&k| !st.at_bound[k]).collect();
+            let pd = id
+                .poorly_determined
+                .iter()
+                .map(|&i| PoorlyDetermined {
+                    combination: id.directions[i]
+                        .iter()
+                        .enumerate()
+                        .map(|(c, w)| (keys[free[free_idx[c]]].to_string(), *w))
+                        .collect(),
+                    singular_value: id.singular_values[i],
+                })
+                .collect();
+            (id.singular_values.clone(), pd)
+        }
+        None => (vec![], vec![]),
+    };
+    let rmse = f.rmse(&y, &rows);
+    Ok(Calibration {
+        material: law.name().to_string(),
+        law,
+        params: keys.iter().zip(&p).map(|(k, v)| (k.to_string(), *v)).collect(),
+        ci95,
+        rmse,
+        singular_values,
+        poorly_determined,
+        predictions: f.predictions.clone(),
+        converged: f.converged,
+    })
+}
+
+/// The law of `name` (with `base` for Mullins) without parameter values.
+fn keys_of(name: &str, base: Option<&str>) -> Result<(Material, ()), AssimilationError> {
+    // Build with every key at a valid placeholder so the library reports the law.
+    for terms in [1usize, 2, 3] {
+        let trial: Vec<(&str, f64)> = placeholder(name, base, terms);
+        if let Ok((m, _)) = Material::from_params_with_base(name, base, &trial) {
+            return Ok((m, ()));
+        }
+    }
+    Err(Material::from_params_with_base(name, base, &[]).map(|_| ()).unwrap_err().into())
+}
+
+fn placeholder(name: &str, base: Option<&str>, terms: usize) -> Vec<(&'static str, f64)> {
+    let law = if name == "mullins" { base.unwrap_or("neo_hookean") } else { name };
+    let mut v: Vec<(&'static str, f64)> = match law.replace('-', "_").as_str() {
+        "neo_hookean" => vec![("E", 1e5), ("nu", 0.45)],
+        "gent" => vec![("E", 1e5), ("nu", 0.45), ("Jm", 50.0)],
+        "yeoh" => vec![("C10", 1e4), ("C20", 0.0), ("C30", 0.0), ("nu", 0.45)],
+        "mooney_rivlin" => vec![("C10", 1e4), ("C01", 0.0), ("nu", 0.45)],
+        "ogden" => {
+            let mut o = vec![("mu1", 1e4), ("alpha1", 2.0)];
+            if terms >= 2 {
+                o.extend([("mu2", 1e3), ("alpha2", 4.0)]);
+            }
+            if terms >= 3 {
+                o.extend([("mu3", -1e2), ("alpha3", -2.0)]);
+            }
+            o.push(("nu", 0.45));
+            o
+        }
+        _ => vec![],
+    };
+    if name == "mullins" {
+        v.extend([("r", 2.0), ("m", 1e4), ("beta", 0.1)]);
+    }
+    v
+}

@@ -1,0 +1,572 @@
+//! The discovery pipeline: what does the baseline get wrong, which extension explains it, and
+//! how much better does the extended model predict rows it never saw?
+//!
+//! 1. Hold out every 4th row in file order (index `i % 4 == 3`); nothing below uses them except
+//!    the reported held-out errors.
+//! 2. Fit the baseline (multi-start Levenberg–Marquardt) on the training rows.
+//! 3. Diagnostics on its residuals (Holm family at `alpha`).
+//! 4. Score tests of every applicable extension at its null.
+//! 5. Refit every applicable extension (the library is small; each from its null and spread
+//!    starts, nuisance parameters from their grid).
+//! 6. For each: AICc, the likelihood ratio against the baseline with its reference
+//!    (`χ²(k)`; `½χ²₀ + ½χ²₁` on a boundary; with a nuisance parameter, a parametric bootstrap
+//!    of the fitted baseline calibrating a scaled `χ²`), blocked cross-validation (five folds
+//!    of contiguous explanatory-variable blocks per stratum, so the end blocks extrapolate).
+//! 7. Supported: Holm-adjusted p below `alpha` and ΔAICc ≤ −10. None supported and no
+//!    diagnostic rejects: `none`; none supported but a diagnostic rejects: `unexplained`.
+//! 8. The best supported (lowest AICc) must pass the post-checks — its residuals pass the
+//!    diagnostics, its new parameters are identifiable (finite standard errors, no poorly
+//!    determined combination, not at a bound), and it cross-validates better than the
+//!    baseline — or the verdict is `unexplained`. Other supported candidates within 2 of its
+//!    AICc that pass the post-checks too make the verdict `ambiguous`.
+
+use super::bending::BendingModel;
+use super::diagnostics::{Diagnostic, diagnose, rejects};
+use super::error::AssimilationError;
+use super::experiment::Experiment;
+use super::extension::Extension;
+use super::fit::{Fit, bounds, fit, starts};
+use super::model::{ModelSpec, Response, RowFailure, response_for, scales_for};
+use super::screening::{NUISANCE_GRID, Score, score_test};
+use super::stats::{chi2_sf, holm};
+use rand_chacha::ChaCha8Rng;
+use rand_chacha::rand_core::{RngCore, SeedableRng};
+use std::sync::Arc;
+
+/// Options of [`discover`].
+#[derive(Clone, Debug)]
+pub struct DiscoverOptions {
+    /// Noise standard deviation of the response (SI), if known.
+    pub noise_sd: Option<f64>,
+    /// Poisson ratio of the soft material (held fixed).
+    pub nu: f64,
+    /// Coupon kinematics.
+    pub incompressible: bool,
+    /// Seed of the parametric bootstrap.
+    pub seed: u64,
+    /// Family-wise level of the diagnostics and of the candidate tests.
+    pub alpha: f64,
+    /// Bootstrap replicates for nuisance-parameter candidates.
+    pub bootstrap: usize,
+    /// The library to screen (default: all of [`Extension::ALL`] that apply).
+    pub library: Vec<Extension>,
+    /// Modulus (Pa) to start bending fits from.
+    pub start_e_pa: f64,
+}
+
+impl Default for DiscoverOptions {
+    fn default() -> Self {
+        DiscoverOptions {
+            noise_sd: None,
+            nu: 0.499,
+            incompressible: true,
+            seed: 0,
+            alpha: 0.01,
+            bootstrap: 40,
+            library: Extension::ALL.to_vec(),
+            start_e_pa: 0.22e6,
+        }
+    }
+}
+
+/// The verdict.
+#[derive(Copy, Clone, Debug, PartialEq, Eq)]
+pub enum Verdict {
+    /// One extension explains the discrepancy.
+    Explained,
+    /// No detectable discrepancy.
+    None,
+    /// A discrepancy no library extension explains.
+    Unexplained,
+    /// Several extensions explain it equally well.
+    Ambiguous,
+}
+
+impl Verdict {
+    /// The `report.json` word.
+    pub fn name(self) -> &'static str {
+        match self {
+            Verdict::Explained => "explained",
+            Verdict::None => "none",
+            Verdict::Unexplained => "unexplained",
+            Verdict::Ambiguous => "ambiguous",
+        }
+    }
+}
+
+/// A refitted candidate.
+#[derive(Clone, Debug)]
+pub struct Candidate {
+    /// The extension.
+    pub extension: Extension,
+    /// Its fit.
+    pub fit: Fit,
+    /// AICc.
+    pub aicc: f64,
+    /// AICc minus the baseline's.
+    pub delta_aicc: f64,
+    /// Blocked cross-validation RMSE (SI).
+    pub cv_rmse: f64,
+    /// Likelihood-ratio statistic against the baseline.
+    pub lr: f64,
+    /// Its p-value (before adjustment).
+    pub p_value: f64,
+    /// Holm-adjusted over the candidates.
+    pub p_adjusted: f64,
+    /// How the p-value was referred (`chi2`, `boundary_mixture`, `bootstrap`).
+    pub reference: &'static str,
+    /// Diagnostics of its residuals.
+    pub diagnostics: Vec<Diagnostic>,
+    /// Post-check failures (empty when it passes).
+    pub post_check_failures: Vec<String>,
+}
+
+/// The result of [`discover`].
+#[derive(Clone, Debug)]
+pub struct Discovery {
+    /// The measured responses (SI).
+    pub y: Vec<f64>,
+    /// Training rows.
+    pub train: Vec<usize>,
+    /// Held-out rows.
+    pub heldout: Vec<usize>,
+    /// Baseline fit.
+    pub baseline: Fit,
+    /// Baseline blocked-CV RMSE.
+    pub baseline_cv_rmse: f64,
+    /// Baseline AICc.
+    pub baseline_aicc: f64,
+    /// Diagnostics of the baseline residuals.
+    pub diagnostics: Vec<Diagnostic>,
+    /// Score tests.
+    pub scores: Vec<Score>,
+    /// Extensions not screened, with the reason.
+    pub skipped: Vec<(Extension, String)>,
+    /// Refitted candidates, best AICc first.
+    pub candidates: Vec<Candidate>,
+    /// The verdict.
+    pub verdict: Verdict,
+    /// The cause(s) (empty unless explained or ambiguous).
+    pub cause: Vec<Extension>,
+    /// Index into `candidates` of the extended model (the best supported one).
+    pub extended: Option<usize>,
+    /// Notes on the decision, in sentences.
+    pub notes: Vec<String>,
+    /// The noise s.d. used (SI), if given.
+    pub noise_sd: Option<f64>,
+}
+
+/// Training rows: `i % 4 != 3`.
+pub fn training_rows(n: usize) -> Vec<usize> {
+    (0..n).filter(|i| i % 4 != 3).collect()
+}
+
+/// Held-out rows: `i % 4 == 3`.
+pub fn heldout_rows(n: usize) -> Vec<usize> {
+    (0..n).filter(|i| i % 4 == 3).collect()
+}
+
+fn row_error(experiment: &Experiment, model: &str, f: RowFailure) -> AssimilationError {
+    AssimilationError::Row {
+        file: experiment.file.clone(),
+        line: experiment.rows.get(f.row).map_or(0, |r| r.line),
+        model: model.to_string(),
+        message: f.message,
+    }
+}
+
+fn fit_error(experiment: &Experiment, model: &str, e: Result<AssimilationError, RowFailure>) -> AssimilationError {
+    match e {
+        Ok(e) => e,
+        Err(f) => row_error(experiment, model, f),
+    }
+}
+
+/// AICc with known (`sigma2`) or unknown noise.
+fn aicc(rss: f64, n: usize, k: usize, sigma2: Option<f64>) -> f64 {
+    let (n_f, k_f) = (n as f64, k as f64);
+    let fit_term = match sigma2 {
+        Some(s2) => rss / s2,
+        None => n_f * (rss / n_f).ln(),
+    };
+    let corr = if n > k + 1 { 2.0 * k_f * (k_f + 1.0) / (n_f - k_f - 1.0) } else { f64::INFINITY };
+    fit_term + 2.0 * k_f + corr
+}
+
+fn lr_stat(rss0: f64, rss1: f64, n: usize, sigma2: Option<f64>) -> f64 {
+    match sigma2 {
+        Some(s2) => ((rss0 - rss1) / s2).max(0.0),
+        None => (n as f64 * (rss0 / rss1).ln()).max(0.0),
+    }
+}
+
+/// Five blocked folds: contiguous blocks of the explanatory variable within each stratum.
+fn folds(experiment: &Experiment, train: &[usize], k: usize) -> Vec<Vec<usize>> {
+    let stratum = |i: usize| {
+        let r = &experiment.rows[i];
+        format!("{:?}|{:?}|{:?}", r.mode.map(|m| m.name()), r.design, r.trial)
+    };
+    let mut keys: Vec<String> = train.iter().map(|&i| stratum(i)).collect();
+    keys.sort();
+    keys.dedup();
+    let mut out = vec![Vec::new(); k];
+    for key in keys {
+        let mut idx: Vec<usize> = train.iter().copied().filter(|&i| stratum(i) == key).collect();
+        idx.sort_by(|&a, &b| experiment.rows[a].x.total_cmp(&experiment.rows[b].x).then(a.cmp(&b)));
+        let m = idx.len();
+        for (rank, i) in idx.into_iter().enumerate() {
+            out[rank * k / m.max(1)].push(i);
+        }
+    }
+    out.into_iter().filter(|f| !f.is_empty()).collect()
+}
+
+struct Ctx<'a> {
+    experiment: &'a Experiment,
+    y: &'a [f64],
+    bending: Option<&'a Arc<dyn BendingModel>>,
+}
+
+impl Ctx<'_> {
+    fn response(&self, spec: ModelSpec) -> Result<Box<dyn Response>, AssimilationError> {
+        let name = spec.name();
+        response_for(spec, self.experiment, self.bending).map_err(|f| row_error(self.experiment, name, f))
+    }
+
+    fn starts_for(&self, spec: &ModelSpec, ln_e: f64) -> Vec<Vec<f64>> {
+        let params = spec.params();
+        match params.iter().position(|p| p.nuisance) {
+            Some(c) => {
+                let mut out = Vec::new();
+                for &v in &NUISANCE_GRID {
+                    let mut z: Vec<f64> = params.iter().map(|p| p.null).collect();
+                    z[0] = ln_e;
+                    z[c] = v;
+                    // The tested parameter starts inside its box.
+                    let (lo, hi) = bounds(spec);
+                    z[1] = lo[1] + 0.1 * (hi[1].min(lo[1] + 10.0) - lo[1]);
+                    out.push(z);
+                }
+                out
+            }
+            None => starts(spec, ln_e, if params.len() > 1 { 3 } else { 0 }),
+        }
+    }
+
+    fn fit_rows(
+        &self,
+        response: &dyn Response,
+        rows: &[usize],
+        starts: &[Vec<f64>],
+        y: &[f64],
+    ) -> Result<Fit, AssimilationError> {
+        let name = response.name();
+        fit(response, y, rows, starts).map_err(|e| fit_error(self.experiment, &name, e))
+    }
+
+    fn cv_rmse(&self, response: &dyn Response, folds: &[Vec<usize>], train: &[usize], start: &[f64]) -> f64 {
+        let mut sse = 0.0;
+        let mut count = 0usize;
+        for fold in folds {
+            let rows: Vec<usize> = train.iter().copied().filter(|i| !fold.contains(i)).collect();
+            let Ok(f) = fit(response, self.y, &rows, &[start.to_vec()]) else { return f64::INFINITY };
+            for &i in fold {
+                sse += (self.y[i] - f.predictions[i]).powi(2);
+                count += 1;
+            }
+        }
+        (sse / count.max(1) as f64).sqrt()
+    }
+}
+
+/// Standard normal draws (Box–Muller) from a seeded generator.
+fn normal(rng: &mut ChaCha8Rng) -> f64 {
+    let u = ((rng.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
+    let v = ((rng.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
+    (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
+}
+
+/// Runs the discovery pipeline on `experiment` (which must have a response column).
+///
+/// # Errors
+/// Missing responses, too few rows, or a model failing at a row (named by its line).
+pub fn discover(
+    experiment: &Experiment,
+    bending: Option<&Arc<dyn BendingModel>>,
+    options: &DiscoverOptions,
+) -> Result<Discovery, AssimilationError> {
+    let y = experiment.responses()?;
+    let n = y.len();
+    if n < 12 {
+        return Err(AssimilationError::File {
+            file: experiment.file.clone(),
+            message: format!("{n} data rows; discovery needs at least 12 (a quarter is held out)"),
+        });
+    }
+    let train = training_rows(n);
+    let heldout = heldout_rows(n);
+    let ctx = Ctx { experiment, y: &y, bending };
+    let sigma2_known = options.noise_sd.map(|s| s * s);
+    // Baseline: a first fit fixes the data scales, a second fits with them.
+    let provisional = scales_for(experiment, options.start_e_pa, options.nu);
+    let mut spec =
+        ModelSpec { extension: None, nu: options.nu, incompressible: options.incompressible, scales: provisional };
+    let ln_e0 = initial_ln_e(&ctx, &spec, &train, options)?;
+    let base_resp = ctx.response(spec.clone())?;
+    let baseline = ctx.fit_rows(base_resp.as_ref(), &train, &[vec![ln_e0]], &y)?;
+    spec.scales = scales_for(experiment, baseline.z[0].exp(), options.nu);
+    let base_resp = ctx.response(spec.clone())?;
+    let baseline = ctx.fit_rows(base_resp.as_ref(), &train, &[baseline.z.clone()], &y)?;
+    let nt = train.len();
+    let sigma2 = sigma2_known.unwrap_or(baseline.rss / (nt - 1) as f64);
+    let r0 = baseline.residuals(&y, &train);
+    let p0: Vec<f64> = train.iter().map(|&i| baseline.predictions[i]).collect();
+    let diagnostics = diagnose(experiment, &train, &r0, &p0, 1, options.noise_sd);
+    let folds = folds(experiment, &train, 5);
+    let baseline_cv_rmse = ctx.cv_rmse(base_resp.as_ref(), &folds, &train, &baseline.z);
+    let baseline_aicc = aicc(baseline.rss, nt, 1, sigma2_known);
+    let mut notes = Vec::new();
+    let mut skipped = Vec::new();
+    let mut scores = Vec::new();
+    let mut candidates = Vec::new();
+    let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
+    for &ext in &options.library {
+        if let Err(why) = ext.applicability(experiment) {
+            skipped.push((ext, why.to_string()));
+            continue;
+        }
+        let cspec = spec.with(Some(ext));
+        let resp = ctx.response(cspec.clone())?;
+        if let Some(s) = score_test(ext, &baseline, resp.as_ref(), &y, &train, sigma2) {
+            scores.push(s);
+        }
+        let fit = match ctx.fit_rows(resp.as_ref(), &train, &ctx.starts_for(&cspec, baseline.z[0]), &y) {
+            Ok(f) => f,
+            Err(e) => {
+                skipped.push((ext, format!("refit failed: {e}")));
+                continue;
+            }
+        };
+        let k = cspec.n_params();
+        let a = aicc(fit.rss, nt, k, sigma2_known);
+        let lr = lr_stat(baseline.rss, fit.rss, nt, sigma2_known);
+        let n_tested = ext.n_tested() as f64;
+        let has_nuisance = ext.params().iter().any(|p| p.nuisance);
+        let (mut p, mut reference) = if ext.boundary_null() && n_tested == 1.0 {
+            (0.5 * chi2_sf(lr, 1.0), "boundary_mixture")
+        } else {
+            (chi2_sf(lr, n_tested), "chi2")
+        };
+        if has_nuisance {
+            let bonferroni = (p * NUISANCE_GRID.len() as f64).min(1.0);
+            p = bonferroni;
+            reference = "boundary_mixture_grid";
+            if options.bootstrap > 0 && bonferroni < 0.5 && bonferroni > options.alpha * 1e-3 {
+                p = bootstrap_p(
+                    &ctx,
+                    &baseline,
+                    base_resp.as_ref(),
+                    resp.as_ref(),
+                    &cspec,
+                    &train,
+                    lr,
+                    sigma2,
+                    sigma2_known,
+                    options.bootstrap,
+                    &mut rng,
+                );
+                reference = "bootstrap";
+            }
+        }
+        let rr = fit.residuals(&y, &train);
+        let pr: Vec<f64> = train.iter().map(|&i| fit.predictions[i]).collect();
+        let diags = diagnose(experiment, &train, &rr, &pr, k, options.noise_sd);
+        let cv = ctx.cv_rmse(resp.as_ref(), &folds, &train, &fit.z);
+        candidates.push(Candidate {
+            extension: ext,
+            fit,
+            aicc: a,
+            delta_aicc: a - baseline_aicc,
+            cv_rmse: cv,
+            lr,
+            p_value: p,
+            p_adjusted: 1.0,
+            reference,
+            diagnostics: diags,
+            post_check_failures: Vec::new(),
+        });
+    }
+    let adj = holm(&candidates.iter().map(|c| c.p_value).collect::<Vec<_>>());
+    for (c, a) in candidates.iter_mut().zip(adj) {
+        c.p_adjusted = a;
+    }
+    for c in &mut candidates {
+        c.post_check_failures = post_checks(c, baseline_cv_rmse, options.alpha);
+    }
+    candidates.sort_by(|a, b| a.aicc.total_cmp(&b.aicc).then(a.extension.cmp(&b.extension)));
+    let detected = rejects(&diagnostics, options.alpha);
+    let supported: Vec<usize> = (0..candidates.len())
+        .filter(|&i| candidates[i].p_adjusted < options.alpha && candidates[i].delta_aicc <= -10.0)
+        .collect();
+    let (verdict, cause, extended) = if supported.is_empty() {
+        if detected {
+            notes.push("the residual diagnostics reject the baseline, but no library extension is supported (ΔAICc ≤ −10 and an adjusted p below the level)".into());
+            (Verdict::Unexplained, vec![], None)
+        } else {
+            notes.push("no diagnostic rejects the baseline and no extension is supported".into());
+            (Verdict::None, vec![], None)
+        }
+    } else {
+        let best = supported[0];
+        let b = &candidates[best];
+        if !b.post_check_failures.is_empty() {
+            notes.push(format!(
+                "the best-supported extension, {}, fails its post-checks ({}), so the discrepancy stays unexplained",
+                b.extension,
+                b.post_check_failures.join("; ")
+            ));
+            (Verdict::Unexplained, vec![], None)
+        } else {
+            let alts: Vec<usize> = supported[1..]
+                .iter()
+                .copied()
+                .filter(|&i| candidates[i].aicc - b.aicc < 2.0 && candidates[i].post_check_failures.is_empty())
+                .collect();
+            if alts.is_empty() {
+                (Verdict::Explained, vec![b.extension], Some(best))
+            } else {
+                let mut cause = vec![b.extension];
+                cause.extend(alts.iter().map(|&i| candidates[i].extension));
+                notes.push(format!(
+                    "{} fit within 2 AICc units of each other and pass the post-checks; the data cannot separate them",
+                    cause.iter().map(|e| e.name()).collect::<Vec<_>>().join(" and ")
+                ));
+                (Verdict::Ambiguous, cause, Some(best))
+            }
+        }
+    };
+    Ok(Discovery {
+        y,
+        train,
+        heldout,
+        baseline,
+        baseline_cv_rmse,
+        baseline_aicc,
+        diagnostics,
+        scores,
+        skipped,
+        candidates,
+        verdict,
+        cause,
+        extended,
+        notes,
+        noise_sd: options.noise_sd,
+    })
+}
+
+/// The post-checks of a candidate (failures as phrases).
+fn post_checks(c: &Candidate, baseline_cv: f64, alpha: f64) -> Vec<String> {
+    let mut out = Vec::new();
+    if rejects(&c.diagnostics, alpha) {
+        let worst = c
+            .diagnostics
+            .iter()
+            .filter(|d| d.in_family)
+            .min_by(|a, b| a.p_adjusted.total_cmp(&b.p_adjusted))
+            .map(|d| format!("{} along {} (adjusted p = {:.2e})", d.test, d.ordering, d.p_adjusted))
+            .unwrap_or_default();
+        out.push(format!("its residuals still show structure: {worst}"));
+    }
+    let spec = c.fit.spec.as_ref().expect("candidates are extension models");
+    let params = spec.params();
+    let (lo, hi) = bounds(spec);
+    match c.fit.std_errors() {
+        None => out.push("its parameters are not identifiable (rank-deficient Jacobian)".into()),
+        Some(se) => {
+            for k in 1..params.len() {
+                if params[k].nuisance {
+                    continue;
+                }
+                let z = c.fit.z[k];
+                if z <= lo[k] || z >= hi[k] {
+                    out.push(format!("{} ends at its bound", params[k].name));
+                } else if !(se[k].is_finite() && se[k] > 0.0) || (z - params[k].null).abs() < 2.0 * se[k] {
+                    out.push(format!("{} is not determined (|estimate − null| < 2 standard errors)", params[k].name));
+                }
+            }
+        }
+    }
+    if let Some(st) = &c.fit.statistics
+        && !st.identifiability.poorly_determined.is_empty()
+    {
+        out.push("a combination of its parameters is poorly determined".into());
+    }
+    if !(c.cv_rmse < baseline_cv) {
+        out.push("it does not cross-validate better than the baseline".into());
+    }
+    out
+}
+
+#[allow(clippy::too_many_arguments)]
+fn bootstrap_p(
+    ctx: &Ctx<'_>,
+    baseline: &Fit,
+    base_resp: &dyn Response,
+    resp: &dyn Response,
+    spec: &ModelSpec,
+    train: &[usize],
+    lr: f64,
+    sigma2: f64,
+    sigma2_known: Option<f64>,
+    replicates: usize,
+    rng: &mut ChaCha8Rng,
+) -> f64 {
+    let sd = sigma2.sqrt();
+    let mut stats = Vec::with_capacity(replicates);
+    for _ in 0..replicates {
+        let mut ys = baseline.predictions.clone();
+        for &i in train {
+            ys[i] += sd * normal(rng);
+        }
+        let Ok(f0) = fit(base_resp, &ys, train, &[baseline.z.clone()]) else { continue };
+        let Ok(f1) = fit(resp, &ys, train, &ctx.starts_for(spec, f0.z[0])) else { continue };
+        stats.push(lr_stat(f0.rss, f1.rss.min(f0.rss), train.len(), sigma2_known));
+    }
+    if stats.len() < 5 {
+        return 1.0;
+    }
+    // A scaled χ²: c·χ²(d) with the replicates' mean and variance (mean = cd, var = 2c²d).
+    let m = stats.iter().sum::<f64>() / stats.len() as f64;
+    let v = stats.iter().map(|s| (s - m).powi(2)).sum::<f64>() / (stats.len() - 1) as f64;
+    if !(m > 0.0 && v > 0.0) {
+        return if lr > 0.0 { 0.0 } else { 1.0 };
+    }
+    let c = v / (2.0 * m);
+    let d = m / c;
+    let exceed = stats.iter().filter(|&&s| s >= lr).count();
+    let empirical = (exceed + 1) as f64 / (stats.len() + 1) as f64;
+    // The fitted tail, never far below the empirical resolution when replicates exceed lr.
+    let fitted = chi2_sf(lr / c, d);
+    if exceed > 0 { fitted.max(empirical * 0.5) } else { fitted }
+}
+
+fn initial_ln_e(
+    ctx: &Ctx<'_>,
+    spec: &ModelSpec,
+    train: &[usize],
+    options: &DiscoverOptions,
+) -> Result<f64, AssimilationError> {
+    // Coupon stresses of the baseline are proportional to E: one evaluation at E = 1 Pa gives the
+    // least-squares modulus. Bending starts from the given modulus.
+    if ctx.experiment.kind == super::experiment::ExperimentKind::Coupon {
+        let resp = ctx.response(spec.clone())?;
+        let mut g = vec![0.0; resp.n_rows()];
+        resp.evaluate(&[0.0], &mut g, None).map_err(|f| row_error(ctx.experiment, "neo_hookean", f))?;
+        let num: f64 = train.iter().map(|&i| g[i] * ctx.y[i]).sum();
+        let den: f64 = train.iter().map(|&i| g[i] * g[i]).sum();
+        if num > 0.0 && den > 0.0 {
+            return Ok((num / den).ln());
+        }
+    }
+    Ok(options.start_e_pa.ln())
+}
