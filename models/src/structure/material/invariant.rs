@@ -52,7 +52,13 @@ pub(crate) fn stress(k: &Kinematics, d: &DevTerms, v: f64) -> Matrix3<f64> {
 }
 
 /// `dP` for an increment `dF` (the tangent applied to one direction).
-pub(crate) fn stress_increment(k: &Kinematics, d: &DevTerms, v: f64, lambda: f64, df: &Matrix3<f64>) -> Matrix3<f64> {
+pub(crate) fn stress_increment(
+    k: &Kinematics,
+    d: &DevTerms,
+    v: f64,
+    lambda: f64,
+    df: &Matrix3<f64>,
+) -> Matrix3<f64> {
     let f = &k.f;
     let di1 = 2.0 * f.dot(df);
     let d2 = (f * k.i1 - f * k.c) * 2.0;

@@ -17,8 +17,8 @@ mod erf;
 mod gent;
 pub(crate) mod homogeneous;
 pub(crate) mod invariant;
-mod moduli;
 mod mooney_rivlin;
+mod moduli;
 mod mullins;
 mod neo_hookean;
 mod ogden;
@@ -182,8 +182,7 @@ impl Material {
     ) -> Result<(Material, Vec<f64>), StructureError> {
         let canonical = name.replace('-', "_").to_ascii_lowercase();
         let (law_name, mullins) = if canonical == "mullins" {
-            let b = base
-                .ok_or_else(|| StructureError::MissingParameter { material: "mullins".into(), key: "base".into() })?;
+            let b = base.ok_or_else(|| StructureError::MissingParameter { material: "mullins".into(), key: "base".into() })?;
             (b.to_string(), true)
         } else {
             (canonical.clone(), false)
@@ -207,14 +206,14 @@ impl Material {
                 });
             }
         }
-        let values =
-            keys.iter()
-                .map(|key| {
-                    params.iter().find(|(k, _)| k == key).map(|(_, v)| *v).ok_or_else(|| {
-                        StructureError::MissingParameter { material: material.to_string(), key: key.to_string() }
-                    })
+        let values = keys
+            .iter()
+            .map(|key| {
+                params.iter().find(|(k, _)| k == key).map(|(_, v)| *v).ok_or_else(|| {
+                    StructureError::MissingParameter { material: material.to_string(), key: key.to_string() }
                 })
-                .collect::<Result<Vec<f64>, _>>()?;
+            })
+            .collect::<Result<Vec<f64>, _>>()?;
         material.validate(&values)?;
         Ok((material, values))
     }
@@ -341,11 +340,7 @@ impl Material {
 
     fn kinematics(&self, f: &Matrix3<f64>) -> Result<Kinematics, StructureError> {
         Kinematics::new(f).ok_or_else(|| {
-            StructureError::Domain(format!(
-                "{}: det F = {:.6e} is not positive (inverted material)",
-                self,
-                f.determinant()
-            ))
+            StructureError::Domain(format!("{}: det F = {:.6e} is not positive (inverted material)", self, f.determinant()))
         })
     }
 

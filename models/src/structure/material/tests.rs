@@ -5,19 +5,12 @@ use super::*;
 pub(crate) fn catalogue() -> Vec<(Material, Vec<f64>, f64)> {
     let nh = Material::from_params("neo_hookean", &[("E", 0.22e6), ("nu", 0.45)]).unwrap();
     let gent = Material::from_params("gent", &[("E", 0.3e6), ("nu", 0.4), ("Jm", 5.0)]).unwrap();
-    let yeoh = Material::from_params("yeoh", &[("C10", 4e4), ("C20", -2e3), ("C30", 300.0), ("nu", 0.45)]).unwrap();
+    let yeoh =
+        Material::from_params("yeoh", &[("C10", 4e4), ("C20", -2e3), ("C30", 300.0), ("nu", 0.45)]).unwrap();
     let mr = Material::from_params("mooney-rivlin", &[("C10", 3e4), ("C01", 1e4), ("nu", 0.4)]).unwrap();
     let ogden = Material::from_params(
         "ogden",
-        &[
-            ("mu1", 6.3e5),
-            ("alpha1", 1.3),
-            ("mu2", 1.2e3),
-            ("alpha2", 5.0),
-            ("mu3", -1e4),
-            ("alpha3", -2.0),
-            ("nu", 0.45),
-        ],
+        &[("mu1", 6.3e5), ("alpha1", 1.3), ("mu2", 1.2e3), ("alpha2", 5.0), ("mu3", -1e4), ("alpha3", -2.0), ("nu", 0.45)],
     )
     .unwrap();
     let ogden1 = Material::from_params("ogden", &[("mu1", 5e4), ("alpha1", 2.5), ("nu", 0.3)]).unwrap();
@@ -142,24 +135,14 @@ fn parameter_sensitivities_match_finite_differences() {
             };
             let de_fd = fd(h, |s| m.energy_with_history(&at(s), &f0, w).unwrap());
             let scale_e = de.iter().map(|v| v.abs()).fold(de_fd.abs(), f64::max).max(1e-12);
-            assert!(
-                (de_fd - de[k]).abs() < 1e-6 * scale_e + 1e-7 * de_fd.abs(),
-                "{m} dpsi/d{}: {de_fd} vs {}",
-                m.keys()[k],
-                de[k]
-            );
+            assert!((de_fd - de[k]).abs() < 1e-6 * scale_e + 1e-7 * de_fd.abs(), "{m} dpsi/d{}: {de_fd} vs {}", m.keys()[k], de[k]);
             for i in 0..3 {
                 for j in 0..3 {
                     let d = fd(h, |s| m.evaluate(&at(s), &f0, w, false).unwrap().1[(i, j)]);
                     let scale = dp[k].norm().max(d.abs()).max(1e-12);
                     // Rounding of the central difference itself: ε·|P|/h.
                     let noise = 1e-15 * p_scale / h;
-                    assert!(
-                        (d - dp[k][(i, j)]).abs() < 1e-6 * scale + noise,
-                        "{m} dP[{i}{j}]/d{}: {d} vs {}",
-                        m.keys()[k],
-                        dp[k][(i, j)]
-                    );
+                    assert!((d - dp[k][(i, j)]).abs() < 1e-6 * scale + noise, "{m} dP[{i}{j}]/d{}: {d} vs {}", m.keys()[k], dp[k][(i, j)]);
                 }
             }
         }
@@ -284,25 +267,13 @@ fn compressible_coupons_have_free_lateral_faces_and_small_strain_moduli() {
             let curve = coupon_curve(&m, &p, mode, &[1.05, 1.2, 1.4], false).unwrap();
             for pt in curve {
                 let f = match mode {
-                    CouponMode::Uniaxial => Matrix3::from_diagonal(&nalgebra::Vector3::new(
-                        pt.stretch,
-                        pt.lateral_stretch,
-                        pt.lateral_stretch,
-                    )),
-                    CouponMode::Equibiaxial => {
-                        Matrix3::from_diagonal(&nalgebra::Vector3::new(pt.stretch, pt.stretch, pt.lateral_stretch))
-                    }
-                    CouponMode::PureShear => {
-                        Matrix3::from_diagonal(&nalgebra::Vector3::new(pt.stretch, 1.0, pt.lateral_stretch))
-                    }
+                    CouponMode::Uniaxial => Matrix3::from_diagonal(&nalgebra::Vector3::new(pt.stretch, pt.lateral_stretch, pt.lateral_stretch)),
+                    CouponMode::Equibiaxial => Matrix3::from_diagonal(&nalgebra::Vector3::new(pt.stretch, pt.stretch, pt.lateral_stretch)),
+                    CouponMode::PureShear => Matrix3::from_diagonal(&nalgebra::Vector3::new(pt.stretch, 1.0, pt.lateral_stretch)),
                 };
                 let s = m.stress(&p, &f).unwrap();
                 let free = if mode == CouponMode::Uniaxial { 1 } else { 2 };
-                assert!(
-                    s[(free, free)].abs() < 1e-9 * m.shear_modulus_pa(&p),
-                    "{m} {mode}: lateral P = {}",
-                    s[(free, free)]
-                );
+                assert!(s[(free, free)].abs() < 1e-9 * m.shear_modulus_pa(&p), "{m} {mode}: lateral P = {}", s[(free, free)]);
                 assert!(pt.nominal_stress_pa > 0.0);
             }
         }
