@@ -6,8 +6,12 @@
 //! [`CliError`]; `main` prints the message as one line on stderr and exits with its code.
 
 mod bench;
+mod calibrate;
+mod discover;
 mod expr;
+mod measured;
 mod optimize;
+mod predict;
 mod problem_file;
 
 use clap::{Parser, Subcommand};
@@ -42,6 +46,14 @@ pub enum Command {
     /// Minimize a problem file's objective under its constraints (SQP), or fit its
     /// least-squares section (Levenberg-Marquardt); history and summary in --out.
     Optimize(optimize::OptimizeArgs),
+    /// Fit a material law to measured coupon data: parameters, 95% intervals, RMSE and the
+    /// parameter combinations the data cannot see (calibration.json, fit.svg in --out).
+    Calibrate(calibrate::CalibrateArgs),
+    /// What does the baseline get wrong, which extension explains it, and the held-out gain
+    /// (report.json, report.md and plots in --out).
+    Discover(discover::DiscoverArgs),
+    /// Evaluate a discovery report's model at new rows (CSV with a predicted column on stdout).
+    Predict(predict::PredictArgs),
 }
 
 /// Runs the chosen subcommand.
@@ -53,6 +65,9 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Command::Expr(args) => expr::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Optimize(args) => optimize::run(args),
+        Command::Calibrate(args) => calibrate::run(args),
+        Command::Discover(args) => discover::run(args),
+        Command::Predict(args) => predict::run(args),
     }
 }
 

@@ -14,11 +14,11 @@
 //!    of contiguous explanatory-variable blocks per stratum, so the end blocks extrapolate).
 //! 7. Supported: Holm-adjusted p below `alpha` and ΔAICc ≤ −10. None supported and no
 //!    diagnostic rejects: `none`; none supported but a diagnostic rejects: `unexplained`.
-//! 8. The best supported (lowest AICc) must pass the post-checks — its residuals pass the
+//! 8. The simplest supported candidate within 2 AICc units of the best must pass the post-checks — its residuals pass the
 //!    diagnostics, its new parameters are identifiable (finite standard errors, no poorly
 //!    determined combination, not at a bound), and it cross-validates better than the
-//!    baseline — or the verdict is `unexplained`. Other supported candidates within 2 of its
-//!    AICc that pass the post-checks too make the verdict `ambiguous`.
+//!    baseline — or the verdict is `unexplained`. Other supported candidates as simple, within 2
+//!    AICc units and passing the post-checks too, make the verdict `ambiguous`.
 
 use super::bending::BendingModel;
 use super::diagnostics::{Diagnostic, diagnose, rejects};
@@ -417,8 +417,19 @@ pub fn discover(
             (Verdict::None, vec![], None)
         }
     } else {
-        let best = supported[0];
+        // The simplest supported candidate within 2 AICc units of the best (an extra parameter
+        // that buys less than 2 units is not supported by the data, Burnham & Anderson).
+        let best_aicc = candidates[supported[0]].aicc;
+        let within: Vec<usize> = supported.iter().copied().filter(|&i| candidates[i].aicc - best_aicc < 2.0).collect();
+        let k_min = within.iter().map(|&i| candidates[i].fit.z.len()).min().unwrap_or(0);
+        let best = within.iter().copied().find(|&i| candidates[i].fit.z.len() == k_min).unwrap_or(supported[0]);
         let b = &candidates[best];
+        if best != supported[0] {
+            notes.push(format!(
+                "{} is chosen over {}: it has fewer parameters and its AICc is within 2 units",
+                b.extension, candidates[supported[0]].extension
+            ));
+        }
         if !b.post_check_failures.is_empty() {
             notes.push(format!(
                 "the best-supported extension, {}, fails its post-checks ({}), so the discrepancy stays unexplained",
@@ -427,10 +438,12 @@ pub fn discover(
             ));
             (Verdict::Unexplained, vec![], None)
         } else {
-            let alts: Vec<usize> = supported[1..]
+            let alts: Vec<usize> = within
                 .iter()
                 .copied()
-                .filter(|&i| candidates[i].aicc - b.aicc < 2.0 && candidates[i].post_check_failures.is_empty())
+                .filter(|&i| {
+                    i != best && candidates[i].fit.z.len() == k_min && candidates[i].post_check_failures.is_empty()
+                })
                 .collect();
             if alts.is_empty() {
                 (Verdict::Explained, vec![b.extension], Some(best))
@@ -438,7 +451,7 @@ pub fn discover(
                 let mut cause = vec![b.extension];
                 cause.extend(alts.iter().map(|&i| candidates[i].extension));
                 notes.push(format!(
-                    "{} fit within 2 AICc units of each other and pass the post-checks; the data cannot separate them",
+                    "{} fit within 2 AICc units of each other with as many parameters and pass the post-checks; the data cannot separate them",
                     cause.iter().map(|e| e.name()).collect::<Vec<_>>().join(" and ")
                 ));
                 (Verdict::Ambiguous, cause, Some(best))

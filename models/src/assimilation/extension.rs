@@ -63,7 +63,7 @@ const fn p(name: &'static str, lower: f64, upper: f64, null: f64, nuisance: bool
 }
 
 const GENT: &[ParamInfo] = &[p("kappa", 0.0, f64::INFINITY, 0.0, false)];
-const YEOH: &[ParamInfo] = &[p("c2", -0.4, 20.0, 0.0, false), p("c3", -0.25, 20.0, 0.0, false)];
+const YEOH: &[ParamInfo] = &[p("c2", -3.0, 30.0, 0.0, false), p("c3", -1.0, 30.0, 0.0, false)];
 const OGDEN: &[ParamInfo] = &[p("alpha_minus_2", -1.5, 10.0, 0.0, false)];
 const MOONEY_RIVLIN: &[ParamInfo] = &[p("c01_fraction", -0.6, 0.95, 0.0, false)];
 const MULLINS: &[ParamInfo] = &[p("inv_r", 0.0, 0.99, 0.0, false), p("ln_m", -7.0, 2.0, -1.5, true)];

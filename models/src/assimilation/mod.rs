@@ -41,6 +41,6 @@ pub use experiment::{Direction, Experiment, ExperimentKind, PA_PER_PSI, Response
 pub use extension::{Extension, ParamInfo};
 pub use fit::{Fit, fit};
 pub use model::{CouponResponse, LN_E, ModelSpec, Response, RowFailure, Scales, response_for, scales_for};
-pub use report::{predict_rows, report_json, report_markdown, write_plots};
+pub use report::{calibration_plot, predict_rows, report_json, report_markdown, write_plots};
 pub use screening::{Score, score_tests};
 pub use stats::{chi2_sf, f_sf, holm, normal_cdf, normal_sf, t_two_sided};

@@ -410,3 +410,39 @@ pub fn write_plots(
     }
     Ok(())
 }
+
+/// `fit.svg` of a calibration: the data and the calibrated law against the explanatory
+/// variable, one colour per coupon mode.
+pub fn calibration_plot(e: &Experiment, c: &super::calibrate::Calibration) -> String {
+    let u = e.response_unit.to_si;
+    let (xl, xs) = x_label(e);
+    let y = e.responses().unwrap_or_else(|_| vec![f64::NAN; e.n_rows()]);
+    let mut modes: Vec<String> =
+        e.rows.iter().map(|r| r.mode.map_or(String::new(), |m| m.name().to_string())).collect();
+    modes.sort();
+    modes.dedup();
+    let mut series = Vec::new();
+    for (k, m) in modes.iter().enumerate() {
+        let idx: Vec<usize> =
+            (0..e.n_rows()).filter(|&i| e.rows[i].mode.map_or(String::new(), |x| x.name().to_string()) == *m).collect();
+        series.push(Series {
+            name: format!("{m} data"),
+            points: idx.iter().map(|&i| (e.rows[i].x * xs, y[i] / u)).collect(),
+            style: Style::Points,
+            color: PALETTE[(2 * k) % 6],
+        });
+        series.push(Series {
+            name: format!("{m} {}", c.material),
+            points: idx.iter().map(|&i| (e.rows[i].x * xs, c.predictions[i] / u)).collect(),
+            style: Style::Line,
+            color: PALETTE[(2 * k + 1) % 6],
+        });
+    }
+    svg(
+        &format!("{}: {} calibration", e.file, c.material),
+        xl,
+        &format!("{} ({})", e.response_unit.column, e.response_unit.unit),
+        &series,
+        false,
+    )
+}

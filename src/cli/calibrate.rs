@@ -1,0 +1,99 @@
+//! `anguilla calibrate DATA.csv --material NAME [--fix KEY=VALUE,…] --out DIR`: fits a material
+//! law to coupon data (Levenberg–Marquardt, several starts) and writes `calibration.json`
+//! (parameters, 95% intervals, RMSE, identifiability) and `fit.svg`.
+
+use super::measured::{OutDir, key_values, leave_only_error, provenance, read_data};
+use super::{CliError, print_line};
+use anguilla::models::assimilation::{CalibrateOptions, calibrate};
+use clap::Args;
+use serde_json::{Map, Value, json};
+use std::path::PathBuf;
+
+/// Arguments of `anguilla calibrate`.
+#[derive(Debug, Args)]
+#[command(after_long_help = HELP)]
+pub struct CalibrateArgs {
+    /// Measured data (CSV with the columns of CLI.md).
+    #[arg(value_name = "DATA.csv")]
+    pub data: PathBuf,
+    /// The law: neo_hookean, gent, yeoh, mooney_rivlin, ogden or mullins.
+    #[arg(long, value_name = "NAME")]
+    pub material: String,
+    /// Base law of mullins.
+    #[arg(long, value_name = "NAME")]
+    pub base: Option<String>,
+    /// Parameters held fixed, KEY=VALUE,… (moduli in Pa).
+    #[arg(long, value_name = "KEY=VALUE,…")]
+    pub fix: Option<String>,
+    /// Design definitions for bending data (TOML).
+    #[arg(long, value_name = "F")]
+    pub designs: Option<PathBuf>,
+    /// Model coupons as compressible (the lateral stretch solved for a traction-free face)
+    /// instead of incompressible.
+    #[arg(long)]
+    pub compressible: bool,
+    /// Output directory: calibration.json and fit.svg (on error only error.txt).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+}
+
+const HELP: &str = "\
+calibration.json: {material, params {KEY: value}, ci95 {KEY: [lo, hi]} (null when not
+identifiable), rmse (in the unit of the data's response column, named by response_unit),
+identifiability {singular_values, poorly_determined: [{combination {KEY: weight},
+singular_value}]}, converged, provenance}. Positive parameters (E, Jm, C10, m) are fitted as
+logarithms; the identifiability weights refer to the column-scaled fit variables.
+Incompressible coupons depend on E and nu only through mu = E/(2(1+nu)): fix nu (e.g.
+--fix nu=0.499) or the pair is reported as poorly determined.";
+
+/// Runs the command.
+///
+/// # Errors
+/// Exit code 1 for bad data, options or a failed fit, leaving only `error.txt` in `--out`.
+pub fn run(args: CalibrateArgs) -> Result<(), CliError> {
+    execute(&args).map_err(|message| {
+        leave_only_error(&args.out, &message, &["calibration.json", "fit.svg"]);
+        CliError::error(message)
+    })
+}
+
+fn execute(args: &CalibrateArgs) -> Result<(), String> {
+    let experiment = read_data(&args.data)?;
+    if args.designs.is_some() {
+        return Err("--designs: bending experiments are calibrated through the module's finite-element model, which this build does not provide yet".into());
+    }
+    let fix = match &args.fix {
+        Some(t) => key_values("--fix", t)?,
+        None => vec![],
+    };
+    let options = CalibrateOptions {
+        material: args.material.clone(),
+        base: args.base.clone(),
+        fix,
+        incompressible: !args.compressible,
+        ..CalibrateOptions::default()
+    };
+    let c = calibrate(&experiment, &options).map_err(|e| e.to_string())?;
+    let u = experiment.response_unit.to_si;
+    let params: Map<String, Value> = c.params.iter().map(|(k, v)| (k.clone(), json!(v))).collect();
+    let ci: Map<String, Value> =
+        c.ci95.iter().map(|(k, v)| (k.clone(), v.map_or(Value::Null, |[a, b]| json!([a, b])))).collect();
+    let report = json!({
+        "material": c.material,
+        "params": params,
+        "ci95": ci,
+        "rmse": c.rmse / u,
+        "response_unit": experiment.response_unit.unit,
+        "identifiability": {
+            "singular_values": c.singular_values,
+            "poorly_determined": c.poorly_determined,
+        },
+        "converged": c.converged,
+        "provenance": provenance(0),
+    });
+    let mut out = OutDir::create(&args.out)?;
+    let text = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
+    out.write("calibration.json", &format!("{text}\n"))?;
+    out.write("fit.svg", &anguilla::models::assimilation::calibration_plot(&experiment, &c))?;
+    print_line(&serde_json::to_string(&report).map_err(|e| e.to_string())?).map_err(|e| e.message)
+}

@@ -1,0 +1,52 @@
+//! The hidden-effect suite of issue 7: 40 library trials, 20 null trials and 10 trials with an
+//! effect outside the library, on committed seeds; the stand-in pipelines "always gent",
+//! "always none" and "closest by RMSE" must fail it. `cargo test --test discovery -- --ignored`
+//! runs the audit variant on fresh seeds (printed; `DISCOVERY_SEED` reproduces a run).
+
+mod discovery_harness;
+
+use discovery_harness::{Hidden, make_trial, plan, print_table, real_answers, run_all, score, stand_in};
+
+fn suite(base_seed: u64, label: &str) {
+    let started = std::time::Instant::now();
+    let trials: Vec<_> = plan()
+        .into_iter()
+        .enumerate()
+        .map(|(k, h)| make_trial(k, base_seed.wrapping_add(1000 + k as u64), h))
+        .collect();
+    assert_eq!(trials.iter().filter(|t| matches!(t.hidden, Hidden::Library(_))).count(), 40);
+    let root = std::env::temp_dir().join(format!("anguilla-discovery-{label}-{}", std::process::id()));
+    let outcomes = run_all(&trials, &root);
+    print_table(&trials, &outcomes);
+    let (answers, gains) = real_answers(&outcomes);
+    let real = score(&trials, &answers, Some(&gains));
+    eprintln!("{}", real.line(&format!("pipeline ({label}, base seed {base_seed})")));
+    let mut stand_ins_fail = true;
+    for which in ["always gent", "always none", "closest by RMSE"] {
+        let s = score(&trials, &stand_in(&outcomes, which), None);
+        eprintln!("{}", s.line(which));
+        stand_ins_fail &= !s.passes();
+    }
+    let _ = std::fs::remove_dir_all(&root);
+    eprintln!("suite run time: {:.1} s", started.elapsed().as_secs_f64());
+    assert!(real.passes(), "the pipeline fails the suite: {}", real.line("pipeline"));
+    assert!(stand_ins_fail, "a stand-in pipeline passes the suite, so the suite cannot tell a pipeline from a guess");
+}
+
+#[test]
+fn hidden_effect_suite_on_committed_seeds() {
+    suite(0, "ci");
+}
+
+#[test]
+#[ignore = "audit: fresh seeds, run with --ignored"]
+fn hidden_effect_suite_audit_on_fresh_seeds() {
+    let seed = std::env::var("DISCOVERY_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or_else(|| {
+        use std::hash::{BuildHasher, Hasher};
+        let mut h = std::collections::hash_map::RandomState::new().build_hasher();
+        h.write_u64(std::process::id() as u64);
+        h.finish()
+    });
+    eprintln!("audit base seed: {seed} (DISCOVERY_SEED={seed} reproduces this run)");
+    suite(seed, "audit");
+}
