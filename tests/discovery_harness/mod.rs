@@ -47,15 +47,17 @@ fn gauss(rng: &mut ChaCha8Rng) -> f64 {
     (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
 }
 
-/// Three modes, four ascending sweeps of twenty levels each (240 rows, 60 held out).
+/// Three modes, four ascending sweeps of forty levels each (480 rows, 120 held out: enough for
+/// the held-out RMSE of a correct model to stay below 1.15σ with high probability — its sampling
+/// s.d. is about σ/√(2·120) ≈ 0.065σ).
 pub fn static_design() -> Vec<Point> {
     let mut out = Vec::new();
     for (mode, lmax) in [(Mode::Uniaxial, 3.5), (Mode::Equibiaxial, 2.0), (Mode::PureShear, 3.0)] {
         for _ in 0..4 {
-            for k in 1..=20 {
+            for k in 1..=40 {
                 out.push(Point {
                     mode,
-                    stretch: 1.0 + (lmax - 1.0) * k as f64 / 20.0,
+                    stretch: 1.0 + (lmax - 1.0) * k as f64 / 40.0,
                     cycle: 0,
                     unloading: false,
                     time_s: 0.0,
@@ -66,18 +68,18 @@ pub fn static_design() -> Vec<Point> {
     out
 }
 
-/// Uniaxial load–unload cycles with stepped maxima 1.75, 2.5, 3.25, 4.0 in steps of 0.0625
-/// (240 rows, 60 held out); one row per second.
+/// Uniaxial load–unload cycles with stepped maxima 1.75, 2.5, 3.25, 4.0 in steps of 0.03125
+/// (480 rows, 120 held out); one row per second.
 pub fn cyclic_design() -> Vec<Point> {
     let mut out = Vec::new();
     let mut t = 0.0;
     for (c, max) in [1.75, 2.5, 3.25, 4.0].into_iter().enumerate() {
-        let n = ((max - 1.0) / 0.0625_f64).round() as usize;
+        let n = ((max - 1.0) / 0.03125_f64).round() as usize;
         for k in 1..=n {
             t += 1.0;
             out.push(Point {
                 mode: Mode::Uniaxial,
-                stretch: 1.0 + 0.0625 * k as f64,
+                stretch: 1.0 + 0.03125 * k as f64,
                 cycle: c,
                 unloading: false,
                 time_s: t,
@@ -87,7 +89,7 @@ pub fn cyclic_design() -> Vec<Point> {
             t += 1.0;
             out.push(Point {
                 mode: Mode::Uniaxial,
-                stretch: 1.0 + 0.0625 * k as f64,
+                stretch: 1.0 + 0.03125 * k as f64,
                 cycle: c,
                 unloading: true,
                 time_s: t,

@@ -178,3 +178,123 @@ impl ModelSpec {
         (at.0, at.1, at.2)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::assimilation::discover::{DiscoverOptions, discover};
+    use crate::assimilation::error::AssimilationError;
+    use crate::assimilation::experiment::read_experiment;
+    use crate::assimilation::model::scales_for;
+
+    /// A closed-form stand-in for the module model: `θ = a·(P/μ) / (1 + b·P/μ)` with the
+    /// neo-Hookean or Gent shear modulus (Gent stiffens with `1/J_m`), failing above 60 kPa.
+    #[derive(Debug)]
+    struct Analytic;
+
+    impl BendingModel for Analytic {
+        fn describe(&self) -> String {
+            "analytic test model".into()
+        }
+        fn angles(
+            &self,
+            _: Option<&str>,
+            m: &Material,
+            p: &[f64],
+            pressures: &[f64],
+        ) -> Result<BendingAngles, (usize, String)> {
+            let (e, nu) = (p[0], p[1]);
+            let kappa = if m.law == crate::structure::Law::Gent { 1.0 / p[2] } else { 0.0 };
+            let mu = e / (2.0 * (1.0 + nu));
+            let n = pressures.len();
+            let np = p.len();
+            let mut out =
+                BendingAngles { angle_rad: vec![0.0; n], d_params: vec![0.0; n * np], d_pressure: vec![0.0; n] };
+            for (i, &q) in pressures.iter().enumerate() {
+                if q > 60e3 {
+                    return Err((i, format!("the structure cannot carry {q:.6e} Pa")));
+                }
+                let s = q / mu;
+                let den = 1.0 + 0.3 * s + 40.0 * kappa * s * s;
+                out.angle_rad[i] = 2.0 * s / den;
+                let dth_ds = 2.0 / den - 2.0 * s * (0.3 + 80.0 * kappa * s) / (den * den);
+                out.d_pressure[i] = dth_ds / mu;
+                out.d_params[i * np] = -dth_ds * s / e;
+                out.d_params[i * np + 1] = dth_ds * s / (1.0 + nu);
+                if np == 3 {
+                    // ∂/∂J_m = −κ² ∂/∂κ.
+                    out.d_params[i * np + 2] = kappa * kappa * 2.0 * s * 40.0 * s * s / (den * den);
+                }
+            }
+            Ok(out)
+        }
+    }
+
+    fn data(rows: &[(f64, f64)]) -> Experiment {
+        let text: String =
+            rows.iter().fold("pressure_kpa,angle_deg\n".to_string(), |a, (p, t)| a + &format!("{p},{t}\n"));
+        read_experiment("bend.csv", &text).unwrap()
+    }
+
+    #[test]
+    fn bending_jacobians_match_finite_differences() {
+        let e = data(&(0..16).map(|k| (3.0 * k as f64, 0.0)).collect::<Vec<_>>());
+        let model: Arc<dyn BendingModel> = Arc::new(Analytic);
+        for (ext, z) in [
+            (None, vec![0.22e6f64.ln()]),
+            (Some(Extension::Gent), vec![0.22e6f64.ln(), 0.05]),
+            (Some(Extension::Deadband), vec![0.22e6f64.ln(), 4e3]),
+            (Some(Extension::AngleBias), vec![0.22e6f64.ln(), 0.1, 0.05]),
+            (Some(Extension::PressureBias), vec![0.22e6f64.ln(), 0.1, 2e3]),
+        ] {
+            let spec =
+                ModelSpec { extension: ext, nu: 0.45, incompressible: true, scales: scales_for(&e, 0.22e6, 0.45) };
+            let r = BendingResponse::new(spec, &e, model.clone()).unwrap();
+            let n = r.n_rows();
+            let nz = z.len();
+            let (mut y, mut j) = (vec![0.0; n], vec![0.0; n * nz]);
+            r.evaluate(&z, &mut y, Some(&mut j)).unwrap();
+            for k in 0..nz {
+                let h = 1e-6 * z[k].abs().max(1.0);
+                let (mut zp, mut zm) = (z.clone(), z.clone());
+                zp[k] += h;
+                zm[k] -= h;
+                let (mut yp, mut ym) = (vec![0.0; n], vec![0.0; n]);
+                r.evaluate(&zp, &mut yp, None).unwrap();
+                r.evaluate(&zm, &mut ym, None).unwrap();
+                for i in 0..n {
+                    let fd = (yp[i] - ym[i]) / (2.0 * h);
+                    assert!(
+                        (j[i * nz + k] - fd).abs() <= 1e-5 * (fd.abs() + 1e-3),
+                        "{ext:?} col {k} row {i}: {} vs {fd}",
+                        j[i * nz + k]
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_hidden_angle_offset_is_found_and_a_pressure_beyond_the_model_names_its_line() {
+        let model: Arc<dyn BendingModel> = Arc::new(Analytic);
+        let mu = 0.22e6 / (2.0 * 1.499);
+        let mut rows = Vec::new();
+        for rep in 0..3 {
+            for k in 0..16 {
+                let p = 3e3 * k as f64;
+                let s = p / mu;
+                let noise = 0.05 * (((rep * 16 + k) * 7919 % 17) as f64 / 8.0 - 1.0);
+                rows.push((p / 1e3, (2.0 * s / (1.0 + 0.3 * s)).to_degrees() + 3.0 + noise));
+            }
+        }
+        let e = data(&rows);
+        let d = discover(&e, Some(&model), &DiscoverOptions { nu: 0.499, ..DiscoverOptions::default() }).unwrap();
+        assert_eq!(d.cause, vec![Extension::AngleBias], "{:?} {:?}", d.verdict, d.notes);
+        let c = &d.candidates[d.extended.unwrap()];
+        assert!((c.fit.z[2].to_degrees() - 3.0).abs() < 0.1, "offset {}", c.fit.z[2].to_degrees());
+        rows.push((75.0, 10.0));
+        let err = discover(&data(&rows), Some(&model), &DiscoverOptions::default()).unwrap_err();
+        assert!(matches!(&err, AssimilationError::Row { line: 50, .. }), "{err}");
+        assert!(err.to_string().starts_with("bend.csv:50: neo_hookean: the structure cannot carry"), "{err}");
+    }
+}

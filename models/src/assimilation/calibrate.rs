@@ -142,6 +142,18 @@ pub fn calibrate(experiment: &Experiment, options: &CalibrateOptions) -> Result<
             message: "every parameter is fixed: nothing to calibrate".into(),
         });
     }
+    if experiment.n_rows() <= free.len() {
+        return Err(AssimilationError::File {
+            file: experiment.file.clone(),
+            message: format!(
+                "{} data row{}; calibrating {} free parameter{} needs more rows than that",
+                experiment.n_rows(),
+                if experiment.n_rows() == 1 { "" } else { "s" },
+                free.len(),
+                if free.len() == 1 { "" } else { "s" }
+            ),
+        });
+    }
     let log: Vec<bool> = free.iter().map(|&j| positive_key(&law, keys[j])).collect();
     let mut lower = Vec::new();
     let mut upper = Vec::new();

@@ -496,16 +496,26 @@ fn post_checks(c: &Candidate, baseline_cv: f64, alpha: f64) -> Vec<String> {
     match c.fit.std_errors() {
         None => out.push("its parameters are not identifiable (rank-deficient Jacobian)".into()),
         Some(se) => {
-            for k in 1..params.len() {
-                if params[k].nuisance {
-                    continue;
-                }
+            // Every tested parameter inside its box with a finite standard error, and at least
+            // one of them at least two standard errors from its null.
+            let tested: Vec<usize> = (1..params.len()).filter(|&k| !params[k].nuisance).collect();
+            let mut away = false;
+            for &k in &tested {
                 let z = c.fit.z[k];
                 if z <= lo[k] || z >= hi[k] {
                     out.push(format!("{} ends at its bound", params[k].name));
-                } else if !(se[k].is_finite() && se[k] > 0.0) || (z - params[k].null).abs() < 2.0 * se[k] {
-                    out.push(format!("{} is not determined (|estimate − null| < 2 standard errors)", params[k].name));
+                } else if !(se[k].is_finite() && se[k] > 0.0) {
+                    out.push(format!("{} has no finite standard error", params[k].name));
+                } else if (z - params[k].null).abs() >= 2.0 * se[k] {
+                    away = true;
                 }
+            }
+            if !away && out.is_empty() {
+                let names: Vec<&str> = tested.iter().map(|&k| params[k].name).collect();
+                out.push(format!(
+                    "{} not determined (every estimate within 2 standard errors of its null)",
+                    names.join(", ")
+                ));
             }
         }
     }
