@@ -281,3 +281,25 @@ fn predict_recomputes_the_reported_heldout_error() {
     assert_eq!(strip(&report), strip(&json(&out2.join("report.json"))));
     assert_eq!(std::fs::read(out.join("fit.svg")).unwrap(), std::fs::read(out2.join("fit.svg")).unwrap());
 }
+
+/// The README's table of what `discover` says about the shipped data sets.
+#[test]
+fn shipped_data_sets_give_the_documented_verdicts() {
+    let d = tmp("shipped");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("data");
+    for (file, cause, key, want, rel) in [
+        ("coupon_stiffening.csv", "gent", "Jm", 34.6, 0.01),
+        ("coupon_cyclic_mullins.csv", "mullins", "r", 1.80, 0.01),
+        ("treloar_1944_uniaxial.csv", "gent", "Jm", 80.3, 0.01),
+    ] {
+        let out = d.join(file);
+        let o = run(bin().arg("discover").arg(root.join(file)).arg("--out").arg(&out));
+        assert!(o.status.success(), "{file}: {}", String::from_utf8_lossy(&o.stderr));
+        let r = json(&out.join("report.json"));
+        assert_eq!(r["verdict"], "explained", "{file}");
+        assert_eq!(r["cause"], serde_json::json!([cause]), "{file}");
+        let got = r["extended"]["params"][key].as_f64().unwrap();
+        assert!((got - want).abs() <= rel * want, "{file}: {key} = {got}, README says {want}");
+        assert!(r["gain"].as_f64().unwrap() > 0.8, "{file}: gain {}", r["gain"]);
+    }
+}

@@ -63,7 +63,7 @@ pub fn run(args: DiscoverArgs) -> Result<(), CliError> {
 }
 
 fn execute(args: &DiscoverArgs) -> Result<(), String> {
-    if args.baseline.replace('-', "_").to_ascii_lowercase() != "neo_hookean" {
+    if !args.baseline.replace('-', "_").eq_ignore_ascii_case("neo_hookean") {
         return Err(format!(
             "--baseline: '{}': only neo_hookean (the paper's law) is a discovery baseline",
             args.baseline

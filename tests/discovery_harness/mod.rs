@@ -220,7 +220,7 @@ pub fn make_trial(id: usize, seed: u64, hidden: Hidden) -> Trial {
         truth_with(hidden, &points, mu, strength, shape)
     };
     let y_obs: Vec<f64> = y.iter().map(|v| v + sigma * gauss(&mut rng)).collect();
-    Trial { id, seed, hidden, points, y_obs, sigma, snr, strength, give_noise: id % 3 == 0, cyclic }
+    Trial { id, seed, hidden, points, y_obs, sigma, snr, strength, give_noise: id.is_multiple_of(3), cyclic }
 }
 
 /// The CSV of a trial (stress in kPa at full precision).

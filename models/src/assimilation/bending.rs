@@ -153,10 +153,7 @@ impl Response for BendingResponse {
                 if let Some(jac) = jac.as_deref_mut() {
                     let row = &mut jac[i * nz..(i + 1) * nz];
                     for (c, v) in row.iter_mut().enumerate() {
-                        let mut d = 0.0;
-                        for j in 0..np {
-                            d += out.d_params[at * np + j] * dp[j][c];
-                        }
+                        let mut d: f64 = dp.iter().enumerate().map(|(j, dpj)| out.d_params[at * np + j] * dpj[c]).sum();
                         d += out.d_pressure[at] * dpe[i][c];
                         *v = k * d;
                     }

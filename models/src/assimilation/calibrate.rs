@@ -178,7 +178,7 @@ pub fn calibrate(experiment: &Experiment, options: &CalibrateOptions) -> Result<
     let response = CouponResponse::direct(direct.clone(), options.incompressible, experiment);
     let z0 = direct.z_of(&values);
     let center = z0.clone();
-    let width: Vec<f64> = log.iter().map(|&l| if l { 1.0 } else { 1.0 }).collect();
+    let width = vec![1.0; log.len()];
     let lo_s: Vec<f64> = z0.iter().zip(&direct.lower).map(|(z, l)| (z - 1.0).max(*l)).collect();
     let hi_s: Vec<f64> = z0.iter().zip(&direct.upper).map(|(z, u)| (z + 1.0).min(*u)).collect();
     let mut starts = vec![z0.clone()];

@@ -316,7 +316,7 @@ pub fn discover(
     let baseline = ctx.fit_rows(base_resp.as_ref(), &train, &[vec![ln_e0]], &y)?;
     spec.scales = scales_for(experiment, baseline.z[0].exp(), options.nu);
     let base_resp = ctx.response(spec.clone())?;
-    let baseline = ctx.fit_rows(base_resp.as_ref(), &train, &[baseline.z.clone()], &y)?;
+    let baseline = ctx.fit_rows(base_resp.as_ref(), &train, std::slice::from_ref(&baseline.z), &y)?;
     let nt = train.len();
     let sigma2 = sigma2_known.unwrap_or(baseline.rss / (nt - 1) as f64);
     let r0 = baseline.residuals(&y, &train);
@@ -551,7 +551,7 @@ fn bootstrap_p(
         for &i in train {
             ys[i] += sd * normal(rng);
         }
-        let Ok(f0) = fit(base_resp, &ys, train, &[baseline.z.clone()]) else { continue };
+        let Ok(f0) = fit(base_resp, &ys, train, std::slice::from_ref(&baseline.z)) else { continue };
         let Ok(f1) = fit(resp, &ys, train, &ctx.starts_for(spec, f0.z[0])) else { continue };
         stats.push(lr_stat(f0.rss, f1.rss.min(f0.rss), train.len(), sigma2_known));
     }

@@ -52,11 +52,14 @@ impl Fit {
     }
 }
 
+/// The last evaluation: fit variables, predictions, Jacobian.
+type Cached = (Vec<f64>, Vec<f64>, Vec<f64>);
+
 struct Adapter<'a> {
     response: &'a dyn Response,
     y: &'a [f64],
     rows: &'a [usize],
-    cache: RefCell<Option<(Vec<f64>, Vec<f64>, Vec<f64>)>>,
+    cache: RefCell<Option<Cached>>,
     failure: RefCell<Option<RowFailure>>,
 }
 

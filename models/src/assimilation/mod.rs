@@ -18,6 +18,9 @@
 //! - `report`: `report.json`, `report.md` and SVG plots.
 //! - `error`: [`AssimilationError`].
 
+// Comparisons written `!(x > 0.0)` reject NaN on purpose.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 mod bending;
 mod calibrate;
 mod diagnostics;

@@ -447,8 +447,8 @@ impl CouponResponse {
         let mut w_max = 0.0_f64;
         let mut dw_max = vec![0.0; nz];
         let np = at.p.len();
-        let mut dpm = vec![Matrix3::zeros(); crate::structure::MAX_PARAMS];
-        let mut dem = vec![0.0; crate::structure::MAX_PARAMS];
+        let mut dpm = [Matrix3::zeros(); crate::structure::MAX_PARAMS];
+        let mut dem = [0.0; crate::structure::MAX_PARAMS];
         let mut dpb = vec![Matrix3::zeros(); n_base];
         let mut deb = vec![0.0; n_base];
         let mut dpz = vec![Matrix3::<f64>::zeros(); nz];
