@@ -24,7 +24,11 @@ pub use least_squares::{
     LmOptions, LmReport, LmStop, MultiStartRun, RecordingResiduals, Residuals, fit_statistics, levenberg_marquardt,
     lm_iteration_json, lm_summary_json, multi_start, spread_starts,
 };
-
+pub use linear::{DENSE_FILL_MAX_N, DENSE_THRESHOLD, FaerLinearSolver, linear_solver};
+pub use nonlinear::{
+    BlockOptions, BoundEnforcement, Bracket, BracketOptions, BracketedSearch, GaussSeidel, Jacobi, LineSearch, Newton,
+    NewtonOptions,
+};
 pub use optimize::{
     ConstraintSpec, Control, EvaluationKind, EvaluationRecord, Functions, Gradients, GraphFunctions, History,
     Iteration, Observer, OptimizeError, Outcome, Problem, ProblemSpec, ScaledGradients, ScaledValues, SqpOptions,

@@ -393,3 +393,110 @@ fn resuming_a_finished_run_evaluates_nothing() {
     assert_eq!(again.status, Status::Converged);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn graph_problem_with_a_vector_variable_scaling_and_a_vector_constraint() {
+    // min Σ (x − c)²  s.t.  Σ x = 1 (scaled by 10),  x ≤ 0.4 elementwise (a vector constraint),
+    // x ∈ [0, 1] with scaler 2 and adder −0.5. With c = (0.9, 0.2, −0.1) the solution, the
+    // projection of c onto that set, is (0.4, 0.4, 0.2): two caps active.
+    let mut g = Graph::new();
+    let x = g.input_with("x", Array::vector(vec![0.5, 0.5, 0.5]));
+    let c = g.constant(Array::vector(vec![0.9, 0.2, -0.1]));
+    let d = anguilla_ops::sub(&mut g, x, c).unwrap();
+    let d2 = anguilla_ops::square(&mut g, d).unwrap();
+    let f = anguilla_ops::sum_all(&mut g, d2).unwrap();
+    let s = anguilla_ops::sum_all(&mut g, x).unwrap();
+    let cap = anguilla_ops::shift(&mut g, x, 0.0).unwrap();
+    g.set_name(s, "total");
+    g.set_name(cap, "cap");
+    g.mark_design_variable(x, Bounds::new().lower(0.0).upper(1.0).scaler(2.0).adder(-0.5)).unwrap();
+    g.mark_objective(f, 1.0, 0.0).unwrap();
+    g.mark_constraint(s, Bounds::new().equals(1.0).scaler(10.0)).unwrap();
+    g.mark_constraint(cap, Bounds::new().upper(0.4)).unwrap();
+    let mut p = Problem::from_graph(&g).unwrap();
+    assert_eq!((p.n(), p.m()), (3, 4));
+    let r = sqp(&mut p, &SqpOptions::default(), &mut ());
+    assert_eq!(r.status, Status::Converged, "{}", r.message);
+    for (a, b) in r.x.iter().zip([0.4, 0.4, 0.2]) {
+        assert!((a - b).abs() < 1e-8, "{:?}", r.x);
+    }
+    let json = anguilla_solvers::variables_json(&p, &r.x);
+    assert_eq!(json["x"].as_array().map(Vec::len), Some(3));
+    let cons = anguilla_solvers::constraints_json(&p, &r.constraints);
+    assert!(cons["total"].is_number() && cons["cap"].as_array().is_some_and(|a| a.len() == 3), "{cons}");
+}
+
+/// y solves y² = p (Newton, from y = 1): no real root for p < 0, where the solve fails with a
+/// typed error. f = (y − 1)² + 2p pushes p down: from p = 1 the first full step (B = I) lands
+/// at p = −1. The optimum is √p = 1/3, p = 1/9, f = 2/3.
+fn implicit_root_graph() -> Graph {
+    use anguilla_graph::{ImplicitOptions, LinearKind, implicit};
+    use anguilla_solvers::{Newton, NewtonOptions, linear_solver};
+    use std::sync::Arc;
+    let mut g = Graph::new();
+    let p = g.input_with("p", Array::scalar(1.0));
+    let solver = Arc::new(Newton::new(NewtonOptions { max_iterations: 40, ..Default::default() }));
+    let options = ImplicitOptions::new("root", solver, linear_solver(LinearKind::DenseLu));
+    let y = implicit(
+        &mut g,
+        &[p],
+        &[Array::scalar(1.0)],
+        |s, y, q| {
+            let y2 = anguilla_ops::square(s, y[0])?;
+            anguilla_ops::sub(s, y2, q[0]).map(|r| vec![r])
+        },
+        options,
+    )
+    .unwrap()[0];
+    let d = anguilla_ops::shift(&mut g, y, -1.0).unwrap();
+    let d2 = anguilla_ops::square(&mut g, d).unwrap();
+    let two_p = anguilla_graph::scale(&mut g, p, 2.0).unwrap();
+    let f = anguilla_ops::add(&mut g, d2, two_p).unwrap();
+    g.mark_design_variable(p, Bounds::new().lower(-2.0).upper(2.0)).unwrap();
+    g.mark_objective(f, 1.0, 0.0).unwrap();
+    g
+}
+
+#[test]
+fn implicit_solve_failing_in_part_of_the_domain() {
+    let g = implicit_root_graph();
+    let mut p = Problem::from_graph(&g).unwrap();
+    let mut solve_failures = 0;
+    let mut obs = |_: &Problem, it: &Iteration| {
+        solve_failures += it
+            .evaluations
+            .iter()
+            .filter(|e| matches!(&e.outcome, anguilla_solvers::Outcome::Failed(err) if err.solve_failure().is_some()))
+            .count();
+        Control::Continue
+    };
+    let r = sqp(&mut p, &SqpOptions::default(), &mut obs);
+    assert!(solve_failures >= 1, "the first trial point has no root");
+    assert_eq!(r.status, Status::Converged, "{}", r.message);
+    assert!((r.x[0] - 1.0 / 9.0).abs() < 1e-6 && (r.f - 2.0 / 3.0).abs() < 1e-9, "{:?} {}", r.x, r.f);
+}
+
+#[test]
+fn resumed_implicit_run_without_warm_starts_ends_bitwise_where_the_uninterrupted_one_does() {
+    let g = implicit_root_graph();
+    let options = SqpOptions::default();
+    let mut p = Problem::from_graph_without_warm_starts(&g).unwrap();
+    let reference = sqp(&mut p, &options, &mut ());
+    let dir = std::env::temp_dir().join(format!("anguilla-sqp-implicit-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("history.jsonl");
+    let mut p = Problem::from_graph_without_warm_starts(&g).unwrap();
+    let mut rec = Recorder { history: History::create(&path, provenance()).unwrap(), stop_after: Some(4) };
+    sqp(&mut p, &options, &mut rec);
+    rec.history.finish().unwrap();
+    let mut p = Problem::from_graph_without_warm_starts(&g).unwrap();
+    let (history, records) = History::resume(&path, &p, provenance()).unwrap();
+    p.set_replay(records);
+    let mut rec = Recorder { history, stop_after: None };
+    let resumed = sqp(&mut p, &options, &mut rec);
+    rec.history.finish().unwrap();
+    assert!(!p.replay_diverged());
+    assert_eq!(resumed.x, reference.x);
+    assert_eq!((resumed.n_fev, resumed.n_gev), (reference.n_fev, reference.n_gev));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -1,270 +1,20 @@
-//! Optimization problems: design variables, objective and constraints with bounds and affine
-//! scaling, evaluated through a graph's compiled programs or plain closures, with caching by
-//! design point, evaluation counts, and hot-start replay of recorded evaluations.
+//! Optimization problems: a model with its bounds and affine scaling, and the bookkeeping every
+//! optimizer needs — caching by design point (bitwise), evaluation counts, the records a
+//! history stores, and hot-start replay of recorded evaluations.
 //!
 //! Scaling follows the graph marks: `x_s = (x + adder) · scaler`, likewise `f_s` and `c_s`.
 //! Optimizers see only scaled quantities; bounds, the start and reported results are in model
 //! units. A negative scaler swaps the roles of the lower and upper bound.
 
 use super::error::OptimizeError;
-use anguilla_graph::{
-    EvalError, EvalErrorKind, FailureReason, Graph, JacobianProgram, Mode, Program, SolveFailure, VarId,
+use super::functions::{ClosureFunctions, Functions, GraphFunctions};
+use super::spec::{
+    ConstraintSpec, EvaluationKind, EvaluationRecord, Gradients, Outcome, ProblemSpec, ScaledGradients, ScaledValues,
+    Values, VariableSpec,
 };
+use anguilla_graph::{EvalError, Graph, VarId};
 use std::collections::VecDeque;
 use std::ops::Range;
-
-/// Objective and constraint values at one point, in model units.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Values {
-    /// The objective.
-    pub f: f64,
-    /// The constraints, flattened in the order they were declared.
-    pub c: Vec<f64>,
-}
-
-/// The objective gradient and constraint Jacobian at one point, in model units.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Gradients {
-    /// ∂f/∂x, one entry per design-variable element.
-    pub g: Vec<f64>,
-    /// ∂c/∂x, row-major: `n_constraints × n_variables`.
-    pub jac: Vec<f64>,
-}
-
-/// The model behind a [`Problem`]: objective and constraints as functions of the flattened
-/// design variables, in model units.
-///
-/// Failures are values: an [`EvalError`] (a domain error, a non-finite result, an implicit
-/// solve that did not converge) tells the optimizer to back off, not to abort.
-pub trait Functions {
-    /// Evaluates the objective and the constraints at `x`.
-    ///
-    /// # Errors
-    /// The model's evaluation error at `x`.
-    fn values(&mut self, x: &[f64]) -> Result<Values, EvalError>;
-
-    /// Evaluates the objective gradient and the constraint Jacobian at `x`, with the values at
-    /// `x` when they come free with the derivatives (graph programs compute both).
-    ///
-    /// # Errors
-    /// The model's evaluation error at `x`.
-    fn gradients(&mut self, x: &[f64]) -> Result<(Gradients, Option<Values>), EvalError>;
-}
-
-/// A named block of design variables (one graph variable, or one scalar of a problem file).
-#[derive(Clone, Debug, PartialEq)]
-pub struct VariableSpec {
-    /// Name, used in histories and summaries.
-    pub name: String,
-    /// Shape of the block (`[]` for a scalar); its size is the number of elements.
-    pub shape: Vec<usize>,
-    /// Starting values (model units).
-    pub start: Vec<f64>,
-    /// Lower bounds (`-inf` = none).
-    pub lower: Vec<f64>,
-    /// Upper bounds (`+inf` = none).
-    pub upper: Vec<f64>,
-    /// Multiplier of the scaled variable.
-    pub scaler: Vec<f64>,
-    /// Shift of the scaled variable.
-    pub adder: Vec<f64>,
-}
-
-impl VariableSpec {
-    /// An unbounded, unscaled scalar variable starting at `start`.
-    pub fn scalar(name: &str, start: f64) -> Self {
-        Self::vector(name, vec![start]).with_shape(Vec::new())
-    }
-
-    /// An unbounded, unscaled 1-d block starting at `start`.
-    pub fn vector(name: &str, start: Vec<f64>) -> Self {
-        let n = start.len();
-        VariableSpec {
-            name: name.to_string(),
-            shape: vec![n],
-            start,
-            lower: vec![f64::NEG_INFINITY; n],
-            upper: vec![f64::INFINITY; n],
-            scaler: vec![1.0; n],
-            adder: vec![0.0; n],
-        }
-    }
-
-    fn with_shape(mut self, shape: Vec<usize>) -> Self {
-        self.shape = shape;
-        self
-    }
-
-    /// The same lower bound on every element.
-    pub fn lower(mut self, v: f64) -> Self {
-        self.lower.fill(v);
-        self
-    }
-
-    /// The same upper bound on every element.
-    pub fn upper(mut self, v: f64) -> Self {
-        self.upper.fill(v);
-        self
-    }
-
-    /// The same scaler on every element.
-    pub fn scaler(mut self, v: f64) -> Self {
-        self.scaler.fill(v);
-        self
-    }
-
-    /// Number of elements.
-    pub fn len(&self) -> usize {
-        self.start.len()
-    }
-
-    /// Whether the block has no elements.
-    pub fn is_empty(&self) -> bool {
-        self.start.is_empty()
-    }
-}
-
-/// A named block of constraints; `lower == upper` makes an element an equality.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ConstraintSpec {
-    /// Name, used in histories and summaries.
-    pub name: String,
-    /// Lower bounds (`-inf` = none).
-    pub lower: Vec<f64>,
-    /// Upper bounds (`+inf` = none).
-    pub upper: Vec<f64>,
-    /// Multiplier of the scaled constraint.
-    pub scaler: Vec<f64>,
-    /// Shift of the scaled constraint.
-    pub adder: Vec<f64>,
-}
-
-impl ConstraintSpec {
-    /// A scalar equality `c = value`.
-    pub fn equals(name: &str, value: f64) -> Self {
-        Self::between(name, value, value)
-    }
-
-    /// A scalar inequality `c ≥ lower`.
-    pub fn at_least(name: &str, lower: f64) -> Self {
-        Self::between(name, lower, f64::INFINITY)
-    }
-
-    /// A scalar inequality `c ≤ upper`.
-    pub fn at_most(name: &str, upper: f64) -> Self {
-        Self::between(name, f64::NEG_INFINITY, upper)
-    }
-
-    /// A scalar range `lower ≤ c ≤ upper`.
-    pub fn between(name: &str, lower: f64, upper: f64) -> Self {
-        ConstraintSpec {
-            name: name.to_string(),
-            lower: vec![lower],
-            upper: vec![upper],
-            scaler: vec![1.0],
-            adder: vec![0.0],
-        }
-    }
-
-    /// The same scaler on every element.
-    pub fn scaler(mut self, v: f64) -> Self {
-        self.scaler.fill(v);
-        self
-    }
-
-    /// Number of elements.
-    pub fn len(&self) -> usize {
-        self.lower.len()
-    }
-
-    /// Whether the block has no elements.
-    pub fn is_empty(&self) -> bool {
-        self.lower.is_empty()
-    }
-}
-
-/// What a [`Problem`] optimizes: variable blocks, objective scaling and constraint blocks.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ProblemSpec {
-    /// The design-variable blocks, flattened in this order.
-    pub variables: Vec<VariableSpec>,
-    /// Objective name (for messages).
-    pub objective: String,
-    /// Multiplier of the scaled objective.
-    pub objective_scaler: f64,
-    /// Shift of the scaled objective.
-    pub objective_adder: f64,
-    /// The constraint blocks, flattened in this order.
-    pub constraints: Vec<ConstraintSpec>,
-}
-
-impl ProblemSpec {
-    /// An unconstrained problem in `variables` with an unscaled objective.
-    pub fn new(variables: Vec<VariableSpec>) -> Self {
-        ProblemSpec {
-            variables,
-            objective: "objective".to_string(),
-            objective_scaler: 1.0,
-            objective_adder: 0.0,
-            constraints: Vec::new(),
-        }
-    }
-
-    /// With constraint blocks.
-    pub fn with_constraints(mut self, constraints: Vec<ConstraintSpec>) -> Self {
-        self.constraints = constraints;
-        self
-    }
-}
-
-/// Which derivative level an evaluation record holds.
-#[derive(Copy, Clone, Debug, PartialEq, Eq)]
-pub enum EvaluationKind {
-    /// Objective and constraint values.
-    Values,
-    /// Objective gradient and constraint Jacobian.
-    Gradients,
-}
-
-/// What one evaluation returned.
-#[derive(Clone, Debug, PartialEq)]
-pub enum Outcome {
-    /// Values of a [`EvaluationKind::Values`] evaluation.
-    Values(Values),
-    /// Derivatives (and values, when they came with them) of a gradient evaluation.
-    Gradients(Gradients, Option<Values>),
-    /// The model failed at this point.
-    Failed(EvalError),
-}
-
-/// One model evaluation as a history records it, in model units.
-#[derive(Clone, Debug, PartialEq)]
-pub struct EvaluationRecord {
-    /// Values or gradients.
-    pub kind: EvaluationKind,
-    /// The design point, flattened.
-    pub x: Vec<f64>,
-    /// What the model returned.
-    pub outcome: Outcome,
-}
-
-/// Scaled objective and constraint values.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ScaledValues {
-    /// `(f + adder) · scaler`.
-    pub f: f64,
-    /// `(c + adder) · scaler`, elementwise.
-    pub c: Vec<f64>,
-}
-
-/// Scaled derivatives: `g_s = g · s_f / s_x`, `J_s = J ⊙ (s_c ⊗ 1/s_x)`.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ScaledGradients {
-    /// Gradient of the scaled objective in scaled variables.
-    pub g: Vec<f64>,
-    /// Jacobian of the scaled constraints in scaled variables, row-major `m × n`.
-    pub jac: Vec<f64>,
-}
 
 struct CacheEntry {
     bits: Vec<u64>,
@@ -447,8 +197,13 @@ impl Problem {
 
     /// A problem from a graph's marks: its design variables (bounds, scaler, adder; starting
     /// from their input defaults), its objective and its constraints. Values run through one
-    /// compiled [`Program`]; the objective gradient and constraint Jacobian through one
-    /// [`JacobianProgram`] in whichever direction needs fewer runs.
+    /// compiled [`Program`](anguilla_graph::Program); the objective gradient and constraint
+    /// Jacobian through one [`JacobianProgram`](anguilla_graph::JacobianProgram) in whichever
+    /// direction needs fewer runs.
+    ///
+    /// Implicit operations keep their warm starts between evaluations. A resumed run starts
+    /// them afresh, so it then matches an uninterrupted run to the solvers' tolerances; for
+    /// bitwise agreement use [`from_graph_without_warm_starts`](Self::from_graph_without_warm_starts).
     ///
     /// # Errors
     /// [`OptimizeError::InvalidProblem`] when no objective or design variable is marked, a
@@ -456,6 +211,20 @@ impl Problem {
     /// is neither a design variable nor has a default; [`OptimizeError::Graph`] when compiling
     /// or differentiating fails.
     pub fn from_graph(g: &Graph) -> Result<Problem, OptimizeError> {
+        Self::from_graph_with(g, false)
+    }
+
+    /// As [`from_graph`](Self::from_graph), with the programs' run state (warm starts of
+    /// implicit operations) reset before every evaluation, so each evaluation depends on its
+    /// point alone: resumed runs then end bitwise where uninterrupted ones do.
+    ///
+    /// # Errors
+    /// As [`from_graph`](Self::from_graph).
+    pub fn from_graph_without_warm_starts(g: &Graph) -> Result<Problem, OptimizeError> {
+        Self::from_graph_with(g, true)
+    }
+
+    fn from_graph_with(g: &Graph, reset_state: bool) -> Result<Problem, OptimizeError> {
         let objective =
             g.objective().ok_or_else(|| OptimizeError::InvalidProblem("the graph has no marked objective".into()))?;
         let mut variables = Vec::new();
@@ -495,7 +264,8 @@ impl Problem {
         let dvs: Vec<VarId> = g.design_variables().iter().map(|d| d.var).collect();
         let mut outputs = vec![objective.var];
         outputs.extend(g.constraints().iter().map(|c| c.var));
-        let functions = GraphFunctions::new(g, &dvs, &outputs)?;
+        let mut functions = GraphFunctions::new(g, &dvs, &outputs)?;
+        functions.reset_state_each_evaluation(reset_state);
         Self::new(spec, Box::new(functions))
     }
 
@@ -834,137 +604,5 @@ impl Problem {
     /// Gradient evaluations answered from a replayed history.
     pub fn n_gev_replayed(&self) -> usize {
         self.n_gev_replayed
-    }
-}
-
-/// Rebuilds an evaluation error from its recorded kind and message (the operation context is
-/// part of the message; a solve failure keeps its reason and residual history).
-pub fn rebuild_error(kind: &str, message: String, failure: Option<SolveFailure>) -> EvalError {
-    let kind = match (kind, failure) {
-        ("solve", Some(f)) => EvalErrorKind::Solve(Box::new(f)),
-        ("solve", None) => EvalErrorKind::Solve(Box::new(SolveFailure {
-            operation: String::new(),
-            reason: FailureReason::NotConverged,
-            iterations: 0,
-            residual_history: Vec::new(),
-            worst_entries: Vec::new(),
-            detail: String::new(),
-        })),
-        ("non_finite", _) => EvalErrorKind::NonFinite,
-        ("input", _) => EvalErrorKind::Input,
-        _ => EvalErrorKind::Domain,
-    };
-    EvalError { kind, message, context: None }
-}
-
-/// The recorded name of an evaluation error's kind (`domain`, `non_finite`, `solve`, `input`).
-pub fn error_kind_name(e: &EvalError) -> &'static str {
-    match e.kind {
-        EvalErrorKind::Domain => "domain",
-        EvalErrorKind::NonFinite => "non_finite",
-        EvalErrorKind::Solve(_) => "solve",
-        EvalErrorKind::Input => "input",
-    }
-}
-
-struct ClosureFunctions<F, G> {
-    values: F,
-    gradients: G,
-}
-
-impl<F, G> Functions for ClosureFunctions<F, G>
-where
-    F: FnMut(&[f64]) -> Result<Values, EvalError>,
-    G: FnMut(&[f64]) -> Result<Gradients, EvalError>,
-{
-    fn values(&mut self, x: &[f64]) -> Result<Values, EvalError> {
-        (self.values)(x)
-    }
-    fn gradients(&mut self, x: &[f64]) -> Result<(Gradients, Option<Values>), EvalError> {
-        Ok(((self.gradients)(x)?, None))
-    }
-}
-
-/// The functions of a graph: one primal program for the objective and constraints, one
-/// Jacobian program for their derivatives with respect to the design variables.
-pub struct GraphFunctions {
-    primal: Program,
-    jacobian: JacobianProgram,
-    inputs: Vec<(VarId, Range<usize>)>,
-    outputs: Vec<(VarId, usize)>,
-}
-
-impl std::fmt::Debug for GraphFunctions {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("GraphFunctions").field("inputs", &self.inputs).field("outputs", &self.outputs).finish()
-    }
-}
-
-impl GraphFunctions {
-    /// Compiles the programs for `outputs` (the first is the objective) as functions of the
-    /// inputs `inputs`, flattened in order.
-    ///
-    /// # Errors
-    /// As [`Problem::from_graph`].
-    pub fn new(g: &Graph, inputs: &[VarId], outputs: &[VarId]) -> Result<GraphFunctions, OptimizeError> {
-        let primal = Program::compile(g, outputs)?;
-        for &v in primal.inputs() {
-            if !inputs.contains(&v) && g.input_default(v).is_none() {
-                return Err(OptimizeError::InvalidProblem(format!(
-                    "input {} is needed by the objective or a constraint but is neither a design variable nor has a default value",
-                    g.label(v)
-                )));
-            }
-        }
-        let jacobian = JacobianProgram::new(g, outputs, inputs, Mode::Auto)?;
-        let mut at = 0;
-        let inputs = inputs
-            .iter()
-            .map(|&v| {
-                let n = g.shape(v).size();
-                at += n;
-                (v, at - n..at)
-            })
-            .collect();
-        let outputs = outputs.iter().map(|&v| (v, g.shape(v).size())).collect();
-        Ok(GraphFunctions { primal, jacobian, inputs, outputs })
-    }
-
-    fn read_values(
-        outputs: &[(VarId, usize)],
-        get: impl Fn(usize) -> Result<Vec<f64>, EvalError>,
-    ) -> Result<Values, EvalError> {
-        let f = get(0)?[0];
-        let mut c = Vec::new();
-        for k in 1..outputs.len() {
-            c.extend(get(k)?);
-        }
-        Ok(Values { f, c })
-    }
-}
-
-impl Functions for GraphFunctions {
-    fn values(&mut self, x: &[f64]) -> Result<Values, EvalError> {
-        for (v, r) in &self.inputs {
-            if self.primal.has_input(*v) {
-                self.primal.set(*v, &x[r.clone()])?;
-            }
-        }
-        self.primal.run()?;
-        let (primal, outputs) = (&self.primal, &self.outputs);
-        Self::read_values(outputs, |k| primal.get(outputs[k].0).map(<[f64]>::to_vec))
-    }
-
-    fn gradients(&mut self, x: &[f64]) -> Result<(Gradients, Option<Values>), EvalError> {
-        for (v, r) in &self.inputs {
-            self.jacobian.set(*v, &x[r.clone()])?;
-        }
-        let jac = self.jacobian.evaluate()?;
-        let n = jac.cols;
-        let g = jac.row(0).to_vec();
-        let jac_c = jac.data[n..].to_vec();
-        let jp = &self.jacobian;
-        let values = Self::read_values(&self.outputs, |k| jp.value(k).map(<[f64]>::to_vec))?;
-        Ok((Gradients { g, jac: jac_c }, Some(values)))
     }
 }
