@@ -13,12 +13,6 @@ mod linear;
 mod nonlinear;
 mod optimize;
 
-pub use linear::{DENSE_FILL_MAX_N, DENSE_THRESHOLD, FaerLinearSolver, linear_solver};
-pub use nonlinear::{
-    BlockOptions, BoundEnforcement, Bracket, BracketOptions, BracketedSearch, GaussSeidel, Jacobi, LineSearch, Newton,
-    NewtonOptions,
-};
-
 pub use least_squares::{
     ClosureResiduals, EvaluationLog, FitStatistics, GraphResiduals, Identifiability, LmIteration, LmObserver,
     LmOptions, LmReport, LmStop, MultiStartRun, RecordingResiduals, Residuals, fit_statistics, levenberg_marquardt,
