@@ -6,11 +6,12 @@
 use super::error::AssimilationError;
 use super::experiment::{Experiment, ExperimentKind};
 use super::fit::fit;
-use super::model::{CouponResponse, DirectLaw};
+use super::model::{CouponResponse, DirectLaw, Response};
 use crate::structure::{Law, Material};
 use anguilla_solvers::spread_starts;
 use serde::Serialize;
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 /// Options of [`calibrate`].
 #[derive(Clone, Debug)]
@@ -175,7 +176,8 @@ pub fn calibrate(experiment: &Experiment, options: &CalibrateOptions) -> Result<
     }
     let direct =
         DirectLaw { material: law, values: values.clone(), free: free.clone(), log: log.clone(), lower, upper };
-    let response = CouponResponse::direct(direct.clone(), options.incompressible, experiment);
+    let response: Arc<dyn Response> =
+        Arc::new(CouponResponse::direct(direct.clone(), options.incompressible, experiment));
     let z0 = direct.z_of(&values);
     let center = z0.clone();
     let width = vec![1.0; log.len()];

@@ -228,7 +228,7 @@ struct Ctx<'a> {
 }
 
 impl Ctx<'_> {
-    fn response(&self, spec: ModelSpec) -> Result<Box<dyn Response>, AssimilationError> {
+    fn response(&self, spec: ModelSpec) -> Result<Arc<dyn Response>, AssimilationError> {
         let name = spec.name();
         response_for(spec, self.experiment, self.bending).map_err(|f| row_error(self.experiment, name, f))
     }
@@ -255,7 +255,7 @@ impl Ctx<'_> {
 
     fn fit_rows(
         &self,
-        response: &dyn Response,
+        response: &Arc<dyn Response>,
         rows: &[usize],
         starts: &[Vec<f64>],
         y: &[f64],
@@ -264,7 +264,7 @@ impl Ctx<'_> {
         fit(response, y, rows, starts).map_err(|e| fit_error(self.experiment, &name, e))
     }
 
-    fn cv_rmse(&self, response: &dyn Response, folds: &[Vec<usize>], train: &[usize], start: &[f64]) -> f64 {
+    fn cv_rmse(&self, response: &Arc<dyn Response>, folds: &[Vec<usize>], train: &[usize], start: &[f64]) -> f64 {
         let mut sse = 0.0;
         let mut count = 0usize;
         for fold in folds {
@@ -313,17 +313,17 @@ pub fn discover(
         ModelSpec { extension: None, nu: options.nu, incompressible: options.incompressible, scales: provisional };
     let ln_e0 = initial_ln_e(&ctx, &spec, &train, options)?;
     let base_resp = ctx.response(spec.clone())?;
-    let baseline = ctx.fit_rows(base_resp.as_ref(), &train, &[vec![ln_e0]], &y)?;
+    let baseline = ctx.fit_rows(&base_resp, &train, &[vec![ln_e0]], &y)?;
     spec.scales = scales_for(experiment, baseline.z[0].exp(), options.nu);
     let base_resp = ctx.response(spec.clone())?;
-    let baseline = ctx.fit_rows(base_resp.as_ref(), &train, std::slice::from_ref(&baseline.z), &y)?;
+    let baseline = ctx.fit_rows(&base_resp, &train, std::slice::from_ref(&baseline.z), &y)?;
     let nt = train.len();
     let sigma2 = sigma2_known.unwrap_or(baseline.rss / (nt - 1) as f64);
     let r0 = baseline.residuals(&y, &train);
     let p0: Vec<f64> = train.iter().map(|&i| baseline.predictions[i]).collect();
     let diagnostics = diagnose(experiment, &train, &r0, &p0, 1, options.noise_sd);
     let folds = folds(experiment, &train, 5);
-    let baseline_cv_rmse = ctx.cv_rmse(base_resp.as_ref(), &folds, &train, &baseline.z);
+    let baseline_cv_rmse = ctx.cv_rmse(&base_resp, &folds, &train, &baseline.z);
     let baseline_aicc = aicc(baseline.rss, nt, 1, sigma2_known);
     let mut notes = Vec::new();
     let mut skipped = Vec::new();
@@ -337,10 +337,10 @@ pub fn discover(
         }
         let cspec = spec.with(Some(ext));
         let resp = ctx.response(cspec.clone())?;
-        if let Some(s) = score_test(ext, &baseline, resp.as_ref(), &y, &train, sigma2) {
+        if let Some(s) = score_test(ext, &baseline, &resp, &y, &train, sigma2) {
             scores.push(s);
         }
-        let fit = match ctx.fit_rows(resp.as_ref(), &train, &ctx.starts_for(&cspec, baseline.z[0]), &y) {
+        let fit = match ctx.fit_rows(&resp, &train, &ctx.starts_for(&cspec, baseline.z[0]), &y) {
             Ok(f) => f,
             Err(e) => {
                 skipped.push((ext, format!("refit failed: {e}")));
@@ -365,8 +365,8 @@ pub fn discover(
                 p = bootstrap_p(
                     &ctx,
                     &baseline,
-                    base_resp.as_ref(),
-                    resp.as_ref(),
+                    &base_resp,
+                    &resp,
                     &cspec,
                     &train,
                     lr,
@@ -381,7 +381,7 @@ pub fn discover(
         let rr = fit.residuals(&y, &train);
         let pr: Vec<f64> = train.iter().map(|&i| fit.predictions[i]).collect();
         let diags = diagnose(experiment, &train, &rr, &pr, k, options.noise_sd);
-        let cv = ctx.cv_rmse(resp.as_ref(), &folds, &train, &fit.z);
+        let cv = ctx.cv_rmse(&resp, &folds, &train, &fit.z);
         candidates.push(Candidate {
             extension: ext,
             fit,
@@ -534,8 +534,8 @@ fn post_checks(c: &Candidate, baseline_cv: f64, alpha: f64) -> Vec<String> {
 fn bootstrap_p(
     ctx: &Ctx<'_>,
     baseline: &Fit,
-    base_resp: &dyn Response,
-    resp: &dyn Response,
+    base_resp: &Arc<dyn Response>,
+    resp: &Arc<dyn Response>,
     spec: &ModelSpec,
     train: &[usize],
     lr: f64,

@@ -1,13 +1,13 @@
 //! Fitting a model to the training rows: Levenberg–Marquardt (the solvers crate's, with bounds
-//! and scaled-Jacobian statistics) from several starts, on the residuals `ŷ(z) − y` whose
-//! Jacobian is the model's `∂ŷ/∂z`.
+//! and scaled-Jacobian statistics) from several starts, on the graph of the residuals
+//! `ŷ(z) − y`, whose Jacobian is the graph's forward derivative.
 
 use super::error::AssimilationError;
 use super::model::{ModelSpec, Response, RowFailure};
 
-use anguilla_graph::EvalError;
-use anguilla_solvers::{FitStatistics, LmOptions, Residuals, Status, levenberg_marquardt, spread_starts};
-use std::cell::RefCell;
+use super::op::{ResidualGraph, SharedResponse, graph_jacobian};
+use anguilla_solvers::{FitStatistics, GraphResiduals, LmOptions, Status, levenberg_marquardt, spread_starts};
+use std::sync::Arc;
 
 /// A fitted model.
 #[derive(Clone, Debug)]
@@ -52,70 +52,6 @@ impl Fit {
     }
 }
 
-/// The last evaluation: fit variables, predictions, Jacobian.
-type Cached = (Vec<f64>, Vec<f64>, Vec<f64>);
-
-struct Adapter<'a> {
-    response: &'a dyn Response,
-    y: &'a [f64],
-    rows: &'a [usize],
-    cache: RefCell<Option<Cached>>,
-    failure: RefCell<Option<RowFailure>>,
-}
-
-impl Adapter<'_> {
-    fn ensure(&self, z: &[f64]) -> Result<(), EvalError> {
-        if let Some((cz, _, _)) = &*self.cache.borrow()
-            && cz.iter().zip(z).all(|(a, b)| a.to_bits() == b.to_bits())
-        {
-            return Ok(());
-        }
-        let n = self.response.n_rows();
-        let nz = z.len();
-        let mut y = vec![0.0; n];
-        let mut j = vec![0.0; n * nz];
-        match self.response.evaluate(z, &mut y, Some(&mut j)) {
-            Ok(()) => {
-                *self.cache.borrow_mut() = Some((z.to_vec(), y, j));
-                Ok(())
-            }
-            Err(f) => {
-                let message = f.message.clone();
-                *self.failure.borrow_mut() = Some(f);
-                Err(EvalError::domain(message))
-            }
-        }
-    }
-}
-
-impl Residuals for Adapter<'_> {
-    fn n_params(&self) -> usize {
-        self.response.n_params()
-    }
-    fn n_residuals(&self) -> usize {
-        self.rows.len()
-    }
-    fn residuals(&mut self, x: &[f64], r: &mut [f64]) -> Result<(), EvalError> {
-        self.ensure(x)?;
-        let c = self.cache.borrow();
-        let (_, y, _) = c.as_ref().expect("cached");
-        for (k, &i) in self.rows.iter().enumerate() {
-            r[k] = y[i] - self.y[i];
-        }
-        Ok(())
-    }
-    fn jacobian(&mut self, x: &[f64], jac: &mut [f64]) -> Result<(), EvalError> {
-        self.ensure(x)?;
-        let c = self.cache.borrow();
-        let (_, _, j) = c.as_ref().expect("cached");
-        let nz = x.len();
-        for (k, &i) in self.rows.iter().enumerate() {
-            jac[k * nz..(k + 1) * nz].copy_from_slice(&j[i * nz..(i + 1) * nz]);
-        }
-        Ok(())
-    }
-}
-
 /// Bounds of the fit variables of `spec`.
 pub fn bounds(spec: &ModelSpec) -> (Vec<f64>, Vec<f64>) {
     super::model::spec_bounds(spec)
@@ -144,13 +80,15 @@ pub fn starts(spec: &ModelSpec, ln_e: f64, extra: usize) -> Vec<Vec<f64>> {
     out
 }
 
-/// Fits `response` to `y` at `rows` from each start; keeps the best run.
+/// Fits `response` to `y` at `rows` from each start, through the graph of
+/// [`ResidualGraph`](super::op::ResidualGraph) (residuals from a compiled program, their
+/// Jacobian from a forward-mode Jacobian program); keeps the best run.
 ///
 /// # Errors
-/// [`AssimilationError::Fit`] when no start can be evaluated (the message names the first
-/// failing row's index in `RowFailure`), or fewer rows than parameters.
+/// `Ok(AssimilationError::Fit)` for fewer rows than parameters or a graph that cannot be built;
+/// `Err(RowFailure)` naming the first failing row when no start can be evaluated.
 pub fn fit(
-    response: &dyn Response,
+    response: &Arc<dyn Response>,
     y: &[f64],
     rows: &[usize],
     starts: &[Vec<f64>],
@@ -167,15 +105,20 @@ pub fn fit(
     }
     let (lower, upper) = response.bounds();
     let options = LmOptions { max_iterations: 300, ftol: 1e-14, xtol: 1e-12, gtol: 1e-12, ..LmOptions::default() };
+    let shared = SharedResponse::new(response.clone());
+    let z0 = starts.first().cloned().unwrap_or_else(|| vec![0.0; nz]);
+    let graph_error = |e: &dyn std::fmt::Display| Ok(AssimilationError::Fit(format!("{name}: {e}")));
+    let rg = ResidualGraph::new(&shared, y, rows, &z0).map_err(|e| graph_error(&e))?;
+    let mut residuals = GraphResiduals::new(&rg.graph, rg.residual, &[rg.z]).map_err(|e| graph_error(&e))?;
     let mut best: Option<(f64, Vec<f64>, bool, Option<FitStatistics>)> = None;
     let mut first_failure = None;
     for s in starts {
-        let mut adapter = Adapter { response, y, rows, cache: RefCell::new(None), failure: RefCell::new(None) };
-        let report = levenberg_marquardt(&mut adapter, s, &lower, &upper, &options, &mut ())
+        let report = levenberg_marquardt(&mut residuals, s, &lower, &upper, &options, &mut ())
             .map_err(|e| Ok(AssimilationError::Fit(e.to_string())))?;
+        let failure = shared.take_failure();
         if report.status == Status::ModelFailure {
             if first_failure.is_none() {
-                first_failure = adapter.failure.borrow().clone();
+                first_failure = failure;
             }
             continue;
         }
@@ -189,9 +132,9 @@ pub fn fit(
             first_failure.unwrap_or(RowFailure { row: 0, message: "the model failed at every start".into() })
         ));
     };
-    let n = response.n_rows();
-    let mut predictions = vec![0.0; n];
-    let mut jacobian = vec![0.0; n * nz];
-    response.evaluate(&z, &mut predictions, Some(&mut jacobian)).map_err(Err)?;
+    let (predictions, jacobian) = graph_jacobian(&shared, &z).map_err(|e| match shared.take_failure() {
+        Some(f) => Err(f),
+        None => graph_error(&e),
+    })?;
     Ok(Fit { spec, name, z, predictions, jacobian, rss, n_train: rows.len(), statistics, converged })
 }

@@ -8,7 +8,8 @@
 //! - `extension`: the extension library with its nulls.
 //! - `model`: models in fit coordinates, coupon predictions through the material laws.
 //! - `bending`: the [`BendingModel`] adapter trait and bending predictions.
-//! - `fit`: multi-start Levenberg–Marquardt fits.
+//! - `op`: a model's predictions as a graph model operation, and the residual graph of a fit.
+//! - `fit`: multi-start Levenberg–Marquardt fits through that graph.
 //! - `calibrate`: calibration of a named material with confidence intervals and
 //!   identifiability.
 //! - `stats`: normal, χ², t and F tails; Holm's adjustment.
@@ -30,6 +31,7 @@ mod experiment;
 mod extension;
 mod fit;
 mod model;
+mod op;
 mod plot;
 mod report;
 mod screening;
@@ -44,6 +46,7 @@ pub use experiment::{Direction, Experiment, ExperimentKind, PA_PER_PSI, Response
 pub use extension::{Extension, ParamInfo};
 pub use fit::{Fit, fit};
 pub use model::{CouponResponse, LN_E, ModelSpec, Response, RowFailure, Scales, response_for, scales_for};
+pub use op::{ModelResponse, ModelResponseJacobian, ResidualGraph, SharedResponse, graph_jacobian, model_response};
 pub use report::{calibration_plot, predict_rows, report_json, report_markdown, write_plots};
 pub use screening::{Score, score_tests};
 pub use stats::{chi2_sf, f_sf, holm, normal_cdf, normal_sf, t_two_sided};

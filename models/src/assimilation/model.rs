@@ -250,7 +250,7 @@ pub struct RowFailure {
 }
 
 /// The predictions of a model at an experiment's rows.
-pub trait Response {
+pub trait Response: Send + Sync {
     /// Number of rows.
     fn n_rows(&self) -> usize;
     /// Number of fit variables.
@@ -644,14 +644,14 @@ pub fn response_for(
     spec: ModelSpec,
     experiment: &Experiment,
     bending: Option<&Arc<dyn BendingModel>>,
-) -> Result<Box<dyn Response>, RowFailure> {
+) -> Result<Arc<dyn Response>, RowFailure> {
     match experiment.kind {
-        ExperimentKind::Coupon => Ok(Box::new(CouponResponse::new(spec, experiment)?)),
+        ExperimentKind::Coupon => Ok(Arc::new(CouponResponse::new(spec, experiment)?)),
         ExperimentKind::Bending => {
             let Some(model) = bending else {
                 return Err(RowFailure { row: 0, message: "bending experiments need a bending model".into() });
             };
-            Ok(Box::new(super::bending::BendingResponse::new(spec, experiment, model.clone())?))
+            Ok(Arc::new(super::bending::BendingResponse::new(spec, experiment, model.clone())?))
         }
     }
 }

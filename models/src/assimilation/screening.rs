@@ -10,9 +10,11 @@
 use super::extension::Extension;
 use super::fit::Fit;
 use super::model::{ModelSpec, Response};
+use super::op::{SharedResponse, graph_jacobian};
 use super::stats::chi2_sf;
 use faer::Mat;
 use serde::Serialize;
+use std::sync::Arc;
 
 /// The score test of one extension.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -56,7 +58,7 @@ fn project_out(j: &[f64], n: usize, k: usize, v: &[f64]) -> Vec<f64> {
 pub fn score_test(
     extension: Extension,
     base: &Fit,
-    response: &dyn Response,
+    response: &Arc<dyn Response>,
     y: &[f64],
     rows: &[usize],
     sigma2: f64,
@@ -83,12 +85,8 @@ pub fn score_test(
         if let (Some(c), Some(v)) = (nuisance, g) {
             z[c] = v;
         }
-        let total = response.n_rows();
-        let mut pred = vec![0.0; total];
-        let mut jac = vec![0.0; total * nz];
-        if response.evaluate(&z, &mut pred, Some(&mut jac)).is_err() {
-            continue;
-        }
+        // The sensitivities at the null are the graph's forward derivative of the predictions.
+        let Ok((_, jac)) = graph_jacobian(&SharedResponse::new(response.clone()), &z) else { continue };
         let cols: Vec<Vec<f64>> = tested
             .iter()
             .map(|&c| project_out(&jb, n, kb, &rows.iter().map(|&i| jac[i * nz + c]).collect::<Vec<_>>()))
@@ -135,10 +133,10 @@ pub fn score_test(
 /// Score tests of every extension in `responses` (one response per extension).
 pub fn score_tests(
     base: &Fit,
-    responses: &[(Extension, Box<dyn Response>)],
+    responses: &[(Extension, Arc<dyn Response>)],
     y: &[f64],
     rows: &[usize],
     sigma2: f64,
 ) -> Vec<Score> {
-    responses.iter().filter_map(|(e, r)| score_test(*e, base, r.as_ref(), y, rows, sigma2)).collect()
+    responses.iter().filter_map(|(e, r)| score_test(*e, base, r, y, rows, sigma2)).collect()
 }
