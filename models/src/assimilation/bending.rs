@@ -289,6 +289,14 @@ mod tests {
         assert_eq!(d.cause, vec![Extension::AngleBias], "{:?} {:?}", d.verdict, d.notes);
         let c = &d.candidates[d.extended.unwrap()];
         assert!((c.fit.z[2].to_degrees() - 3.0).abs() < 0.1, "offset {}", c.fit.z[2].to_degrees());
+        // Screening ranks the cause among the first two, with a pressure offset that this model
+        // cannot tell from an angle offset at the score level (its pressure gain is the modulus,
+        // so the refit's post-checks reject it): refitting only those two finds the cause.
+        let two = DiscoverOptions { nu: 0.499, max_refits: Some(2), ..DiscoverOptions::default() };
+        let one = discover(&e, Some(&model), &two).unwrap();
+        assert_eq!(one.cause, vec![Extension::AngleBias], "{:?} {:?} {:?}", one.scores, one.skipped, one.notes);
+        assert_eq!(one.candidates.len(), 2);
+        assert!(one.skipped.iter().any(|(_, why)| why.starts_with("not refitted")), "{:?}", one.skipped);
         rows.push((75.0, 10.0));
         let err = discover(&data(&rows), Some(&model), &DiscoverOptions::default()).unwrap_err();
         assert!(matches!(&err, AssimilationError::Row { line: 50, .. }), "{err}");

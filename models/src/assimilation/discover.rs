@@ -6,8 +6,9 @@
 //! 2. Fit the baseline (multi-start Levenberg–Marquardt) on the training rows.
 //! 3. Diagnostics on its residuals (Holm family at `alpha`).
 //! 4. Score tests of every applicable extension at its null.
-//! 5. Refit every applicable extension (the library is small; each from its null and spread
-//!    starts, nuisance parameters from their grid).
+//! 5. Refit the applicable extensions in the order of their score tests — all of them by
+//!    default (the library is small), or the best `max_refits` — each from its null and spread
+//!    starts, nuisance parameters from their grid.
 //! 6. For each: AICc, the likelihood ratio against the baseline with its reference
 //!    (`χ²(k)`; `½χ²₀ + ½χ²₁` on a boundary; with a nuisance parameter, a parametric bootstrap
 //!    of the fitted baseline calibrating a scaled `χ²`), blocked cross-validation (five folds
@@ -52,6 +53,9 @@ pub struct DiscoverOptions {
     pub library: Vec<Extension>,
     /// Modulus (Pa) to start bending fits from.
     pub start_e_pa: f64,
+    /// Refit only this many candidates, the best by their score tests (`None`: every
+    /// applicable one — cheap for coupons; a structural model may want 3).
+    pub max_refits: Option<usize>,
 }
 
 impl Default for DiscoverOptions {
@@ -65,6 +69,7 @@ impl Default for DiscoverOptions {
             bootstrap: 40,
             library: Extension::ALL.to_vec(),
             start_e_pa: 0.22e6,
+            max_refits: None,
         }
     }
 }
@@ -330,6 +335,8 @@ pub fn discover(
     let mut scores = Vec::new();
     let mut candidates = Vec::new();
     let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
+    // Screening: a score test of every applicable extension at its null.
+    let mut screened = Vec::new();
     for &ext in &options.library {
         if let Err(why) = ext.applicability(experiment) {
             skipped.push((ext, why.to_string()));
@@ -337,9 +344,25 @@ pub fn discover(
         }
         let cspec = spec.with(Some(ext));
         let resp = ctx.response(cspec.clone())?;
-        if let Some(s) = score_test(ext, &baseline, &resp, &y, &train, sigma2) {
-            scores.push(s);
-        }
+        let (p, stat) = match score_test(ext, &baseline, &resp, &y, &train, sigma2) {
+            Some(s) => {
+                let ps = (s.p_value, s.statistic);
+                scores.push(s);
+                ps
+            }
+            None => (1.0, 0.0),
+        };
+        screened.push((ext, cspec, resp, p, stat));
+    }
+    // Refits of the best-scored candidates (all of them unless `max_refits` limits it).
+    // Ties in p (tails below the smallest double) go to the larger statistic.
+    screened.sort_by(|a, b| a.3.total_cmp(&b.3).then(b.4.total_cmp(&a.4)).then(a.0.cmp(&b.0)));
+    let keep = options.max_refits.unwrap_or(screened.len()).min(screened.len());
+    for (ext, _, _, p, _) in &screened[keep..] {
+        skipped.push((*ext, format!("not refitted: its score test (p = {p:.2e}) ranks below the {keep} refitted")));
+    }
+    screened.truncate(keep);
+    for (ext, cspec, resp, _, _) in screened {
         let fit = match ctx.fit_rows(&resp, &train, &ctx.starts_for(&cspec, baseline.z[0]), &y) {
             Ok(f) => f,
             Err(e) => {
