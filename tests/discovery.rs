@@ -5,7 +5,7 @@
 
 mod discovery_harness;
 
-use discovery_harness::{Hidden, make_trial, plan, print_table, real_answers, run_all, score, stand_in};
+use discovery_harness::{Hidden, make_trial, plan, print_table, real_answers, recovery, run_all, score, stand_in};
 
 fn suite(base_seed: u64, label: &str) {
     let started = std::time::Instant::now();
@@ -21,6 +21,10 @@ fn suite(base_seed: u64, label: &str) {
     let (answers, gains) = real_answers(&outcomes);
     let real = score(&trials, &answers, Some(&gains));
     eprintln!("{}", real.line(&format!("pipeline ({label}, base seed {base_seed})")));
+    let (n, median, covered) = recovery(&trials, &outcomes);
+    eprintln!(
+        "parameter recovery (diagnostic): median relative error {median:.3} over {n} trials, 95% intervals cover the truth in {covered}/{n}"
+    );
     let mut stand_ins_fail = true;
     for which in ["always gent", "always none", "closest by RMSE"] {
         let s = score(&trials, &stand_in(&outcomes, which), None);

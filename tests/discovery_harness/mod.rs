@@ -36,6 +36,8 @@ pub struct Trial {
     pub strength: f64,
     pub give_noise: bool,
     pub cyclic: bool,
+    /// The hidden effect's main fit variable and its true value (for parameter recovery).
+    pub truth_param: Option<(&'static str, f64)>,
 }
 
 fn uniform(rng: &mut ChaCha8Rng) -> f64 {
@@ -220,7 +222,28 @@ pub fn make_trial(id: usize, seed: u64, hidden: Hidden) -> Trial {
         truth_with(hidden, &points, mu, strength, shape)
     };
     let y_obs: Vec<f64> = y.iter().map(|v| v + sigma * gauss(&mut rng)).collect();
-    Trial { id, seed, hidden, points, y_obs, sigma, snr, strength, give_noise: id.is_multiple_of(3), cyclic }
+    let truth_param = match hidden {
+        Hidden::Library("gent") => Some(("kappa", strength)),
+        Hidden::Library("yeoh") => Some(("c3", strength)),
+        Hidden::Library("ogden") => Some(("alpha_minus_2", if shape > 0.5 { strength } else { -strength })),
+        Hidden::Library("mooney_rivlin") => Some(("c01_fraction", strength)),
+        Hidden::Library("mullins") => Some(("inv_r", strength)),
+        Hidden::Library("viscoelastic") => Some(("g", strength)),
+        _ => None,
+    };
+    Trial {
+        id,
+        seed,
+        hidden,
+        points,
+        y_obs,
+        sigma,
+        snr,
+        strength,
+        give_noise: id.is_multiple_of(3),
+        cyclic,
+        truth_param,
+    }
 }
 
 /// The CSV of a trial (stress in kPa at full precision).
@@ -261,6 +284,8 @@ pub struct Outcome {
     /// Each candidate: name, training RMSE as reported (kPa), held-out RMSE (Pa) via predict.
     pub candidates: Vec<(String, f64, f64)>,
     pub seconds: f64,
+    /// The extended model's estimate and 95% interval of the trial's main parameter.
+    pub estimate: Option<(f64, [f64; 2])>,
 }
 
 pub fn binary() -> PathBuf {
@@ -322,7 +347,14 @@ pub fn run_trial(trial: &Trial, dir: &Path) -> Outcome {
             (name, c["rmse_train"].as_f64().unwrap(), heldout_rmse(trial, &p))
         })
         .collect();
+    let estimate = trial.truth_param.and_then(|(name, _)| {
+        let e = &report["extended"];
+        let v = e["params"][name].as_f64()?;
+        let ci = e["ci95"][name].as_array()?;
+        Some((v, [ci[0].as_f64()?, ci[1].as_f64()?]))
+    });
     Outcome {
+        estimate,
         verdict,
         cause,
         reported_gain: report["gain"].as_f64().unwrap(),
@@ -522,4 +554,27 @@ pub fn print_table(trials: &[Trial], outcomes: &[Outcome]) {
             o.seconds
         );
     }
+}
+
+/// Parameter recovery over the correctly explained library trials: the median relative error of
+/// the main parameter and how often its 95% interval covers the truth.
+pub fn recovery(trials: &[Trial], outcomes: &[Outcome]) -> (usize, f64, usize) {
+    let mut errors = Vec::new();
+    let mut covered = 0;
+    for (t, o) in trials.iter().zip(outcomes) {
+        let (Hidden::Library(name), Some((_, truth)), Some((v, [lo, hi]))) = (t.hidden, t.truth_param, o.estimate)
+        else {
+            continue;
+        };
+        if o.verdict != "explained" || o.cause != [name] {
+            continue;
+        }
+        errors.push(((v - truth) / truth).abs());
+        if lo <= truth && truth <= hi {
+            covered += 1;
+        }
+    }
+    errors.sort_by(f64::total_cmp);
+    let median = if errors.is_empty() { f64::NAN } else { errors[errors.len() / 2] };
+    (errors.len(), median, covered)
 }
