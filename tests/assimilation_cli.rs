@@ -303,3 +303,35 @@ fn shipped_data_sets_give_the_documented_verdicts() {
         assert!(r["gain"].as_f64().unwrap() > 0.8, "{file}: gain {}", r["gain"]);
     }
 }
+
+#[test]
+fn calibrate_recovers_ogden_roxburgh_softening_from_noise_free_cycles() {
+    let d = tmp("mullins");
+    let points = discovery_harness::cyclic_design();
+    let (mu, r, m) = (0.25e6, 1.7, 6.0e4);
+    let y = truth::mullins_stresses(mu, r, m, &points);
+    let mut s = String::from("mode,stretch,cycle,direction,time_s,nominal_stress_pa\n");
+    for (p, v) in points.iter().zip(&y) {
+        s.push_str(&format!(
+            "uniaxial,{},{},{},{},{v}\n",
+            p.stretch,
+            p.cycle,
+            if p.unloading { "unload" } else { "load" },
+            p.time_s
+        ));
+    }
+    let data = d.join("cycles.csv");
+    std::fs::write(&data, s).unwrap();
+    let out = d.join("out");
+    let o = run(bin()
+        .arg("calibrate")
+        .arg(&data)
+        .args(["--material", "mullins", "--fix", "nu=0.499,beta=0", "--out"])
+        .arg(&out));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let c = json(&out.join("calibration.json"));
+    for (key, want) in [("E", 2.0 * 1.499 * mu), ("r", r), ("m", m)] {
+        let got = c["params"][key].as_f64().unwrap();
+        assert!((got - want).abs() <= 1e-6 * want, "{key}: {got} vs {want}");
+    }
+}

@@ -19,7 +19,7 @@ pub struct CalibrateArgs {
     /// The law: neo_hookean, gent, yeoh, mooney_rivlin, ogden or mullins.
     #[arg(long, value_name = "NAME")]
     pub material: String,
-    /// Base law of mullins.
+    /// Base law of mullins [default: neo_hookean].
     #[arg(long, value_name = "NAME")]
     pub base: Option<String>,
     /// Parameters held fixed, KEY=VALUE,… (moduli in Pa).

@@ -18,7 +18,7 @@ use std::sync::Arc;
 pub struct CalibrateOptions {
     /// `CLI.md` material name.
     pub material: String,
-    /// Base law of `mullins`.
+    /// Base law of `mullins` (default `neo_hookean`).
     pub base: Option<String>,
     /// Parameters held fixed, by key.
     pub fix: Vec<(String, f64)>,
@@ -107,7 +107,9 @@ pub fn calibrate(experiment: &Experiment, options: &CalibrateOptions) -> Result<
     }
     let y = experiment.responses()?;
     let name = options.material.replace('-', "_").to_ascii_lowercase();
-    let law = keys_of(&name, options.base.as_deref())?.0;
+    // Mullins softening sits on the paper's law unless another base is named.
+    let base = options.base.as_deref().or((name == "mullins").then_some("neo_hookean"));
+    let law = keys_of(&name, base)?.0;
     let keys = law.keys();
     for (k, _) in &options.fix {
         if !keys.contains(&k.as_str()) {
