@@ -45,7 +45,7 @@ pub use error::AssimilationError;
 pub use experiment::{Direction, Experiment, ExperimentKind, PA_PER_PSI, ResponseUnit, Row, read_experiment};
 pub use extension::{Extension, ParamInfo};
 pub use fit::{Fit, fit};
-pub use model::{CouponResponse, LN_E, ModelSpec, Response, RowFailure, Scales, response_for, scales_for};
+pub use model::{CouponResponse, DirectLaw, LN_E, ModelSpec, Response, RowFailure, Scales, response_for, scales_for};
 pub use op::{ModelResponse, ModelResponseJacobian, ResidualGraph, SharedResponse, graph_jacobian, model_response};
 pub use report::{calibration_plot, predict_rows, report_json, report_markdown, write_plots};
 pub use screening::{Score, score_tests};
