@@ -1,6 +1,7 @@
 //! The models of Anguilla, built on its graph: fixed benchmark workloads, geometry, and later
 //! structure, fluid, the eel co-design and measured-data assimilation.
 //!
+//! - `assimilation`: measured data, calibration and discrepancy discovery.
 //! - `bench`: the fixed workloads of BENCHMARKS.md, shared by `anguilla bench` and `benches/`.
 //! - `error`: [`ModelError`].
 //! - [`geometry`]: B-spline volumes, FFD, sectional parametrization, the nested solve, the eel
@@ -11,6 +12,7 @@
 //! - `structure`: hyperelastic finite elements of the actuator module, materials, coupons.
 #![warn(missing_docs)]
 
+pub mod assimilation;
 pub mod bench;
 mod error;
 pub mod geometry;

@@ -6,9 +6,13 @@
 //! [`CliError`]; `main` prints the message as one line on stderr and exits with its code.
 
 mod bench;
+mod calibrate;
+mod discover;
 mod expr;
 mod geometry;
+mod measured;
 mod optimize;
+mod predict;
 mod problem_file;
 mod simulate;
 
@@ -49,6 +53,14 @@ pub enum Command {
     Optimize(optimize::OptimizeArgs),
     /// Run a virtual experiment: the module's bending curve or a coupon stress–stretch curve.
     Simulate(simulate::SimulateArgs),
+    /// Fit a material law to measured coupon data: parameters, 95% intervals, RMSE and the
+    /// parameter combinations the data cannot see (calibration.json, fit.svg in --out).
+    Calibrate(calibrate::CalibrateArgs),
+    /// What does the baseline get wrong, which extension explains it, and the held-out gain
+    /// (report.json, report.md and plots in --out).
+    Discover(discover::DiscoverArgs),
+    /// Evaluate a discovery report's model at new rows (CSV with a predicted column on stdout).
+    Predict(predict::PredictArgs),
 }
 
 /// Runs the chosen subcommand.
@@ -62,6 +74,9 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Command::Geometry(args) => geometry::run(args),
         Command::Optimize(args) => optimize::run(args),
         Command::Simulate(args) => simulate::run(args),
+        Command::Calibrate(args) => calibrate::run(args),
+        Command::Discover(args) => discover::run(args),
+        Command::Predict(args) => predict::run(args),
     }
 }
 
