@@ -1,6 +1,7 @@
 //! Evaluation plans for einsum: labels sorted into batch, left-free, right-free and contracted
 //! groups once, then tight loops per batch (packed small products, or faer for large ones).
 
+use super::einsum_blocked::Blocked;
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 
@@ -24,11 +25,11 @@ pub(crate) fn label_stride(labels: &[u8], dims: &[usize], label: u8) -> usize {
 
 /// One label of a plan: its size and its stride in the left, right and output arrays.
 #[derive(Clone, Copy, Debug)]
-struct Axis {
-    size: usize,
-    a: usize,
-    b: usize,
-    c: usize,
+pub(super) struct Axis {
+    pub(super) size: usize,
+    pub(super) a: usize,
+    pub(super) b: usize,
+    pub(super) c: usize,
 }
 
 /// Reads one array's stride off an axis.
@@ -36,11 +37,11 @@ type StrideFn = fn(&Axis) -> usize;
 
 /// An odometer over axes (outermost first) reading up to three arrays with their own strides.
 #[derive(Clone, Debug, Default)]
-struct Walk {
-    dims: Vec<usize>,
-    a: Vec<usize>,
-    b: Vec<usize>,
-    c: Vec<usize>,
+pub(super) struct Walk {
+    pub(super) dims: Vec<usize>,
+    pub(super) a: Vec<usize>,
+    pub(super) b: Vec<usize>,
+    pub(super) c: Vec<usize>,
 }
 
 impl Walk {
@@ -54,7 +55,7 @@ impl Walk {
     }
 
     /// Merges neighbouring axes that are contiguous in all three arrays (fewer odometer steps).
-    fn merged(axes: &[Axis]) -> Self {
+    pub(super) fn merged(axes: &[Axis]) -> Self {
         let mut out: Vec<Axis> = Vec::with_capacity(axes.len());
         for &x in axes {
             if let Some(last) = out.last_mut()
@@ -72,7 +73,7 @@ impl Walk {
 
     /// Calls `f(offset_a, offset_b, offset_c)` for every position, last axis fastest.
     #[inline(always)]
-    fn run(&self, mut f: impl FnMut(usize, usize, usize)) {
+    pub(super) fn run(&self, mut f: impl FnMut(usize, usize, usize)) {
         let rank = self.dims.len();
         if rank == 0 {
             f(0, 0, 0);
@@ -201,6 +202,8 @@ enum Kind {
     Unary(Walk),
     /// Two operands: a batched product.
     Binary(Box<Binary>),
+    /// Two operands whose blocks are already row-major: the fast path of `einsum_blocked`.
+    Blocked(Box<Blocked>),
 }
 
 /// A precomputed way to evaluate one einsum at fixed label sizes.
@@ -216,6 +219,22 @@ impl Plan {
     /// Builds the plan for operands labelled `operands` (one or two), output labels `output`,
     /// and label sizes from `size`.
     pub(crate) fn new(operands: &[Vec<u8>], output: &[u8], size: impl Fn(u8) -> usize) -> Plan {
+        Self::build(operands, output, &size, true)
+    }
+
+    /// The plan without the blocked fast path (tests compare the two).
+    #[cfg(test)]
+    pub(crate) fn general(operands: &[Vec<u8>], output: &[u8], size: impl Fn(u8) -> usize) -> Plan {
+        Self::build(operands, output, &size, false)
+    }
+
+    /// Whether the plan runs the blocked fast path.
+    #[cfg(test)]
+    pub(crate) fn is_blocked(&self) -> bool {
+        matches!(self.kind, Kind::Blocked(_))
+    }
+
+    fn build(operands: &[Vec<u8>], output: &[u8], size: &dyn Fn(u8) -> usize, fast: bool) -> Plan {
         let dims = |labels: &[u8]| labels.iter().map(|&l| size(l)).collect::<Vec<_>>();
         let mut labels: Vec<u8> = Vec::new();
         for &l in output.iter().chain(operands.iter().flatten()) {
@@ -274,6 +293,11 @@ impl Plan {
                 zero_out,
                 scratch,
             };
+        }
+
+        // Tiny row-major blocks need no gather tables at all.
+        if fast && let Some(blocked) = Blocked::new(operands, output, size) {
+            return Plan { kind: Kind::Blocked(Box::new(blocked)), zero_out: false, scratch: 0 };
         }
 
         // Small products: choose the loop order (and which input is the left one) that copies
@@ -341,6 +365,7 @@ impl Plan {
             Kind::Unary(walk) => {
                 walk.run(|oa, _, oc| c[oc] += a[oa]);
             }
+            Kind::Blocked(p) => p.run(a, b, c),
             Kind::Binary(p) => {
                 let (a, b) = if p.swap { (b, a) } else { (a, b) };
                 match &p.path {
@@ -445,7 +470,7 @@ fn small_product(
 
 /// `Σ x[i]·y[i]` with four partial sums (fixed order, so results are reproducible).
 #[inline(always)]
-fn dot_product(x: &[f64], y: &[f64]) -> f64 {
+pub(super) fn dot_product(x: &[f64], y: &[f64]) -> f64 {
     let mut s = [0.0f64; 4];
     let (xc, yc) = (x.chunks_exact(4), y.chunks_exact(4));
     let (xr, yr) = (xc.remainder(), yc.remainder());

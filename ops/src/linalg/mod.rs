@@ -3,12 +3,15 @@
 //!
 //! - `einsum`: [`Einsum`], one- and two-operand Einstein summation with einsum rules.
 //! - `einsum_kernel`: the evaluation plan (label groups, gather tables, loop order) and loops.
+//! - `einsum_blocked`: the plan's fast path for tiny row-major blocks (batched 3×3 algebra,
+//!   element kernels, batched elementwise products and dots).
 //! - `products`: `matmul`, `mat_vec`, `dot`, `outer` as einsum builders.
 //! - `sparse`: [`SparseMatrix`] (constant, from triplets) and `sparse_mat_vec`.
 //! - `solve`: [`LinearSolve`], dense `solve` and `solve_transposed` by LU.
 //! - `small`: batched 3×3 `det3`, `cofactor3`, `inv3` and `cross`.
 
 mod einsum;
+mod einsum_blocked;
 mod einsum_kernel;
 mod products;
 mod small;
