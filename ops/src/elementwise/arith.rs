@@ -248,12 +248,7 @@ impl Op for TiledAdd {
         Ok(vec![a.clone()])
     }
     fn evaluate(&self, x: &[ArrayRef<'_>], y: &mut [ArrayMut<'_>], _: &mut EvalCtx<'_>) -> Result<(), EvalError> {
-        let b = x[1].data;
-        for (o, a) in y[0].data.chunks_exact_mut(b.len()).zip(x[0].data.chunks_exact(b.len())) {
-            for ((o, a), b) in o.iter_mut().zip(a).zip(b) {
-                *o = a + b;
-            }
-        }
+        tiled_add(x[0].data, x[1].data, y[0].data);
         Ok(())
     }
     fn jvp(&self, g: &mut Graph, at: &Site, x_dot: &[Tangent]) -> Result<Vec<Tangent>, GraphError> {
@@ -292,6 +287,41 @@ impl Op for TiledAdd {
     ) -> Option<Result<(), EvalError>> {
         values.fill(1.0);
         Some(Ok(()))
+    }
+}
+
+/// Tile length (in `f64`s) up to which a short bias is repeated into a longer one on the
+/// stack, so the inner loop is long enough to vectorise (a 3×3 bias has 9 elements).
+const TILE: usize = 64;
+
+/// `y[i·n + k] = a[i·n + k] + b[k]` with `n = b.len()`, `a.len()` a multiple of `n`.
+fn tiled_add(a: &[f64], b: &[f64], y: &mut [f64]) {
+    let n = b.len();
+    if n >= TILE {
+        for (o, a) in y.chunks_exact_mut(n).zip(a.chunks_exact(n)) {
+            for ((o, a), b) in o.iter_mut().zip(a).zip(b) {
+                *o = a + b;
+            }
+        }
+        return;
+    }
+    // The bias repeated to the longest whole number of copies that fits a tile.
+    let mut tile = [0.0; TILE];
+    let len = n * (TILE / n);
+    for (t, &v) in tile[..len].iter_mut().zip(b.iter().cycle()) {
+        *t = v;
+    }
+    let tile = &tile[..len];
+    let (ys, as_) = (y.chunks_exact_mut(len), a.chunks_exact(len));
+    let split = ys.len() * len;
+    for (o, a) in ys.zip(as_) {
+        for ((o, a), b) in o.iter_mut().zip(a).zip(tile) {
+            *o = a + b;
+        }
+    }
+    // What is left is a whole number of copies of `b`, fewer than fit a tile.
+    for ((o, a), b) in y[split..].iter_mut().zip(&a[split..]).zip(tile) {
+        *o = a + b;
     }
 }
 

@@ -296,7 +296,14 @@ impl Op for PowI {
         if let Some(k) = x[0].data.iter().position(|&v| n < 0 && v == 0.0) {
             return Err(EvalError::domain(format!("x[{k}] = 0 raised to the negative power {n}")));
         }
+        // Small exponents as the products `powi` itself forms (binary powering from 1:
+        // x⁻¹ = 1/x, x¹ = x, x⁰ = 1, x² = x·x, x³ = x·x²), so results are identical, but the
+        // loops vectorise instead of calling the runtime's powi for every element.
         match n {
+            -2 => map_unary(x[0].data, y[0].data, |v| 1.0 / (v * v)),
+            -1 => map_unary(x[0].data, y[0].data, |v| 1.0 / v),
+            0 => y[0].data.fill(1.0),
+            1 => y[0].data.copy_from_slice(x[0].data),
             2 => map_unary(x[0].data, y[0].data, |v| v * v),
             3 => map_unary(x[0].data, y[0].data, |v| v * v * v),
             _ => map_unary(x[0].data, y[0].data, |v| v.powi(n)),

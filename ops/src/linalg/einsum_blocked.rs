@@ -18,6 +18,8 @@
 //! a longer contraction four ways (`"eqij,eqaj->eai"`), results agree with it to rounding only.
 //! No fused multiply-add is used anywhere: results do not depend on the CPU's features.
 
+#[cfg(target_arch = "x86_64")]
+use super::einsum_avx2;
 use super::einsum_kernel::{Axis, Walk, dot_product, label_stride};
 
 /// Most output elements of one block (the accumulators live on the stack).
@@ -179,7 +181,7 @@ impl Blocked {
                                     k,
                                     l_t,
                                     r_t,
-                                    driver: pick(m, n, k, l_t, r_t, has_avx2()),
+                                    driver: pick(m, n, k, l_t, r_t, reduce, has_avx2()),
                                     lens: if swap { [lens[1], lens[0], lens[2]] } else { lens },
                                 };
                                 p.flat = p.is_flat();
@@ -232,32 +234,32 @@ impl Blocked {
         let ext_r = (red.n - 1) * red.r + mr;
         if self.flat {
             if self.walk.dims.is_empty() {
-                kernel.block(&l[..ext_l], &r[..ext_r], &mut c[..mc]);
+                kernel.block_once(&l[..ext_l], &r[..ext_r], &mut c[..mc]);
                 return;
             }
             // Four loops, so every one is a zip of chunk iterators (no index checks).
             match (self.walk.a[0] == 0, self.walk.b[0] == 0) {
                 (false, false) => {
                     for ((cb, lb), rb) in c.chunks_exact_mut(mc).zip(l.chunks_exact(ml)).zip(r.chunks_exact(mr)) {
-                        kernel.block(lb, rb, cb);
+                        kernel.block_once(lb, rb, cb);
                     }
                 }
                 (true, false) => {
                     let lb = &l[..ml];
                     for (cb, rb) in c.chunks_exact_mut(mc).zip(r.chunks_exact(mr)) {
-                        kernel.block(lb, rb, cb);
+                        kernel.block_once(lb, rb, cb);
                     }
                 }
                 (false, true) => {
                     let rb = &r[..mr];
                     for (cb, lb) in c.chunks_exact_mut(mc).zip(l.chunks_exact(ml)) {
-                        kernel.block(lb, rb, cb);
+                        kernel.block_once(lb, rb, cb);
                     }
                 }
                 (true, true) => {
                     let (lb, rb) = (&l[..ml], &r[..mr]);
                     for cb in c.chunks_exact_mut(mc) {
-                        kernel.block(lb, rb, cb);
+                        kernel.block_once(lb, rb, cb);
                     }
                 }
             }
@@ -287,6 +289,11 @@ fn has_avx2() -> bool {
 /// closure so that `#[inline(always)]` carries the body into the AVX2 drivers.
 trait BlockKernel: Copy {
     fn block(self, l: &[f64], r: &[f64], c: &mut [f64]);
+    /// [`block`](Self::block) when there is no contracted axis outside the blocks.
+    #[inline(always)]
+    fn block_once(self, l: &[f64], r: &[f64], c: &mut [f64]) {
+        self.block(l, r, c)
+    }
 }
 
 /// Defines a driver twice: `$name` for any CPU and `$avx2` compiled with AVX2 enabled (wider
@@ -319,6 +326,63 @@ versioned!(drive_any, drive_any_avx2, <>,
     |p| AnySize { m: p.m, n: p.n, k: p.k, l_t: p.l_t, r_t: p.r_t, red: p.reduce });
 versioned!(drive_dot, drive_dot_avx2, <const K: usize>, |p| Dot::<K>);
 versioned!(drive_dot_any, drive_dot_any_avx2, <>, |p| DotAny);
+
+/// The hand-vectorised kernel of [`einsum_avx2::gradient_block`] (3×3 = 8×3ᵀ · 8×3).
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+struct GradientAvx2;
+
+#[cfg(target_arch = "x86_64")]
+impl BlockKernel for GradientAvx2 {
+    #[inline(always)]
+    fn block(self, l: &[f64], r: &[f64], c: &mut [f64]) {
+        // SAFETY: `pick` chooses this kernel only with AVX2 present and without an outer
+        // contraction, so the blocks are exactly 24, 24 and 9 long.
+        unsafe { einsum_avx2::gradient_block(l, r, c) }
+    }
+}
+
+/// The hand-vectorised kernel of [`einsum_avx2::reverse_block`] (8×3 = Σ 8×3 · 3×3ᵀ).
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+struct ReverseAvx2 {
+    red: Reduce,
+}
+
+#[cfg(target_arch = "x86_64")]
+impl BlockKernel for ReverseAvx2 {
+    #[inline(always)]
+    fn block(self, l: &[f64], r: &[f64], c: &mut [f64]) {
+        // SAFETY: `pick` chooses this kernel only with AVX2 present; `for_each_block` passes
+        // blocks extending over the outer contraction, the lengths `reverse_block` needs.
+        unsafe { einsum_avx2::reverse_block(l, r, c, self.red.n, self.red.l, self.red.r) }
+    }
+    #[inline(always)]
+    fn block_once(self, l: &[f64], r: &[f64], c: &mut [f64]) {
+        // SAFETY: as above, for one term.
+        unsafe { einsum_avx2::reverse_block(l, r, c, 1, 0, 0) }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+fn drive_gradient_avx2(p: &Blocked, l: &[f64], r: &[f64], c: &mut [f64]) {
+    #[target_feature(enable = "avx2")]
+    fn run(p: &Blocked, l: &[f64], r: &[f64], c: &mut [f64]) {
+        p.for_each_block(l, r, c, GradientAvx2)
+    }
+    // SAFETY: `pick` hands out this driver only where `has_avx2()` holds.
+    unsafe { run(p, l, r, c) }
+}
+
+#[cfg(target_arch = "x86_64")]
+fn drive_reverse_avx2(p: &Blocked, l: &[f64], r: &[f64], c: &mut [f64]) {
+    #[target_feature(enable = "avx2")]
+    fn run(p: &Blocked, l: &[f64], r: &[f64], c: &mut [f64]) {
+        p.for_each_block(l, r, c, ReverseAvx2 { red: p.reduce })
+    }
+    // SAFETY: `pick` hands out this driver only where `has_avx2()` holds.
+    unsafe { run(p, l, r, c) }
+}
 
 /// Most outer axes (a walk over more is not blocked).
 const MAX_OUTER: usize = 16;
@@ -372,7 +436,15 @@ impl Iterator for Positions<'_> {
 
 /// The driver for a block shape: specialised loops for the shapes batched 3×3 algebra and
 /// hexahedral elements produce, general loops otherwise; AVX2 versions where the CPU has it.
-fn pick(m: usize, n: usize, k: usize, l_t: bool, r_t: bool, avx2: bool) -> Driver {
+fn pick(m: usize, n: usize, k: usize, l_t: bool, r_t: bool, reduce: Reduce, avx2: bool) -> Driver {
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        match (m, n, k, l_t, r_t) {
+            (3, 3, 8, true, false) if reduce.n == 1 => return drive_gradient_avx2,
+            (8, 3, 3, false, true) => return drive_reverse_avx2,
+            _ => {}
+        }
+    }
     macro_rules! either {
         ($portable:expr, $avx2:expr) => {
             if avx2 { $avx2 } else { $portable }
@@ -433,19 +505,35 @@ impl<const M: usize, const N: usize, const K: usize, const LT: bool, const RT: b
         let red = self.red;
         let mut acc = [[0.0f64; N]; M];
         for t in 0..red.n {
-            let lb = &l[t * red.l..t * red.l + M * K];
-            let rb = &r[t * red.r..t * red.r + K * N];
-            for kk in 0..K {
-                for (mi, row) in acc.iter_mut().enumerate() {
-                    let av = if LT { lb[kk * M + mi] } else { lb[mi * K + kk] };
-                    for (ni, s) in row.iter_mut().enumerate() {
-                        let bv = if RT { rb[ni * K + kk] } else { rb[kk * N + ni] };
-                        *s += av * bv;
-                    }
+            Self::accumulate(&mut acc, &l[t * red.l..], &r[t * red.r..]);
+        }
+        Self::store(&acc, c);
+    }
+    #[inline(always)]
+    fn block_once(self, l: &[f64], r: &[f64], c: &mut [f64]) {
+        let mut acc = [[0.0f64; N]; M];
+        Self::accumulate(&mut acc, l, r);
+        Self::store(&acc, c);
+    }
+}
+
+impl<const M: usize, const N: usize, const K: usize, const LT: bool, const RT: bool> Fixed<M, N, K, LT, RT> {
+    #[inline(always)]
+    fn accumulate(acc: &mut [[f64; N]; M], l: &[f64], r: &[f64]) {
+        let (lb, rb) = (&l[..M * K], &r[..K * N]);
+        for kk in 0..K {
+            for (mi, row) in acc.iter_mut().enumerate() {
+                let av = if LT { lb[kk * M + mi] } else { lb[mi * K + kk] };
+                for (ni, s) in row.iter_mut().enumerate() {
+                    let bv = if RT { rb[ni * K + kk] } else { rb[kk * N + ni] };
+                    *s += av * bv;
                 }
             }
         }
-        for (crow, row) in c[..M * N].chunks_exact_mut(N).zip(&acc) {
+    }
+    #[inline(always)]
+    fn store(acc: &[[f64; N]; M], c: &mut [f64]) {
+        for (crow, row) in c[..M * N].chunks_exact_mut(N).zip(acc) {
             crow.copy_from_slice(row);
         }
     }
@@ -659,7 +747,7 @@ mod tests {
             let (a, b) = inputs(shapes, 7 + t as u64);
             let p = Blocked::new(&operands, &output, &size).unwrap();
             let mut portable = p.clone();
-            portable.driver = pick(p.m, p.n, p.k, p.l_t, p.r_t, false);
+            portable.driver = pick(p.m, p.n, p.k, p.l_t, p.r_t, p.reduce, false);
             let n_out: usize = output.iter().map(|&l| size(l)).product();
             let (mut x, mut y) = (vec![f64::NAN; n_out], vec![f64::NAN; n_out]);
             p.run(&a, &b, &mut x);

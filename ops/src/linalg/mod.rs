@@ -5,12 +5,14 @@
 //! - `einsum_kernel`: the evaluation plan (label groups, gather tables, loop order) and loops.
 //! - `einsum_blocked`: the plan's fast path for tiny row-major blocks (batched 3×3 algebra,
 //!   element kernels, batched elementwise products and dots).
+//! - `einsum_avx2`: hand-vectorised AVX2 kernels for the hexahedral element contractions.
 //! - `products`: `matmul`, `mat_vec`, `dot`, `outer` as einsum builders.
 //! - `sparse`: [`SparseMatrix`] (constant, from triplets) and `sparse_mat_vec`.
 //! - `solve`: [`LinearSolve`], dense `solve` and `solve_transposed` by LU.
 //! - `small`: batched 3×3 `det3`, `cofactor3`, `inv3` and `cross`.
 
 mod einsum;
+mod einsum_avx2;
 mod einsum_blocked;
 mod einsum_kernel;
 mod products;

@@ -37,8 +37,8 @@ fn block_pattern(n_out: usize, per_out: usize, per_in: usize) -> Dependence {
     Dependence::Pattern { row_starts, cols }
 }
 
-#[inline]
-fn det(m: &[f64]) -> f64 {
+#[inline(always)]
+fn det(m: &[f64; 9]) -> f64 {
     m[0] * (m[4] * m[8] - m[5] * m[7]) - m[1] * (m[3] * m[8] - m[5] * m[6]) + m[2] * (m[3] * m[7] - m[4] * m[6])
 }
 
@@ -50,8 +50,8 @@ fn cross3(a: &[f64], b: &[f64], out: &mut [f64]) {
 }
 
 /// Cofactor matrix, row `i` = row `i+1` × row `i+2` (indices mod 3).
-#[inline]
-fn cofactor(m: &[f64], out: &mut [f64]) {
+#[inline(always)]
+fn cofactor(m: &[f64; 9], out: &mut [f64; 9]) {
     out[0] = m[4] * m[8] - m[5] * m[7];
     out[1] = m[5] * m[6] - m[3] * m[8];
     out[2] = m[3] * m[7] - m[4] * m[6];
@@ -81,7 +81,7 @@ impl Op for Det3 {
         Ok(vec![check_mats(f)?])
     }
     fn evaluate(&self, x: &[ArrayRef<'_>], y: &mut [ArrayMut<'_>], _: &mut EvalCtx<'_>) -> Result<(), EvalError> {
-        for (o, m) in y[0].data.iter_mut().zip(x[0].data.chunks_exact(9)) {
+        for (o, m) in y[0].data.iter_mut().zip(x[0].data.as_chunks::<9>().0) {
             *o = det(m);
         }
         Ok(())
@@ -107,7 +107,7 @@ impl Op for Det3 {
         _: &[ArrayRef<'_>],
         values: &mut [f64],
     ) -> Option<Result<(), EvalError>> {
-        for (v, m) in values.chunks_exact_mut(9).zip(x[0].data.chunks_exact(9)) {
+        for (v, m) in values.as_chunks_mut::<9>().0.iter_mut().zip(x[0].data.as_chunks::<9>().0) {
             cofactor(m, v);
         }
         Some(Ok(()))
@@ -134,7 +134,7 @@ impl Op for Cofactor3 {
         Ok(vec![f.clone()])
     }
     fn evaluate(&self, x: &[ArrayRef<'_>], y: &mut [ArrayMut<'_>], _: &mut EvalCtx<'_>) -> Result<(), EvalError> {
-        for (o, m) in y[0].data.chunks_exact_mut(9).zip(x[0].data.chunks_exact(9)) {
+        for (o, m) in y[0].data.as_chunks_mut::<9>().0.iter_mut().zip(x[0].data.as_chunks::<9>().0) {
             cofactor(m, o);
         }
         Ok(())
@@ -175,10 +175,13 @@ impl Op for ScaledCofactor3 {
         Ok(vec![f.clone()])
     }
     fn evaluate(&self, x: &[ArrayRef<'_>], y: &mut [ArrayMut<'_>], _: &mut EvalCtx<'_>) -> Result<(), EvalError> {
-        for ((o, m), &s) in y[0].data.chunks_exact_mut(9).zip(x[0].data.chunks_exact(9)).zip(x[1].data) {
-            cofactor(m, o);
-            for v in o.iter_mut() {
-                *v *= s;
+        // One pass; fixed-size blocks so the loop carries no index checks.
+        for ((o, m), &s) in y[0].data.as_chunks_mut::<9>().0.iter_mut().zip(x[0].data.as_chunks::<9>().0).zip(x[1].data)
+        {
+            let mut c = [0.0; 9];
+            cofactor(m, &mut c);
+            for (o, c) in o.iter_mut().zip(c) {
+                *o = c * s;
             }
         }
         Ok(())
@@ -300,7 +303,7 @@ impl Op for Inv3 {
     fn evaluate(&self, x: &[ArrayRef<'_>], y: &mut [ArrayMut<'_>], _: &mut EvalCtx<'_>) -> Result<(), EvalError> {
         let n = x[0].data.len() / 9;
         let mut c = [0.0; 9];
-        for (k, (o, m)) in y[0].data.chunks_exact_mut(9).zip(x[0].data.chunks_exact(9)).enumerate() {
+        for (k, (o, m)) in y[0].data.as_chunks_mut::<9>().0.iter_mut().zip(x[0].data.as_chunks::<9>().0).enumerate() {
             cofactor(m, &mut c);
             let d = m[0] * c[0] + m[1] * c[1] + m[2] * c[2];
             let row =
