@@ -436,6 +436,21 @@ mod tests {
     }
 
     #[test]
+    fn tiled_add_matches_the_plain_loop_for_every_bias_length() {
+        for n in [1, 2, 3, 7, 9, 21, 63, 64, 65, 130] {
+            for rows in [1, 2, 5, 8, 13, 100] {
+                let a = random_values(n * rows, (n * 1000 + rows) as u64);
+                let b = random_values(n, n as u64);
+                let mut y = vec![f64::NAN; a.len()];
+                tiled_add(&a, &b, &mut y);
+                for (k, (got, a)) in y.iter().zip(&a).enumerate() {
+                    assert_eq!(got.to_bits(), (a + b[k % n]).to_bits(), "bias {n}, rows {rows}, element {k}");
+                }
+            }
+        }
+    }
+
+    #[test]
     fn division_by_zero_is_a_domain_error() {
         let mut g = Graph::new();
         let a = g.input_with("a", Array::vector(vec![1.0, 2.0]));

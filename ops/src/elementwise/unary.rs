@@ -41,12 +41,21 @@ macro_rules! unary_op {
                 Ok(vec![x.clone()])
             }
             fn evaluate(&self, x: &[ArrayRef<'_>], y: &mut [ArrayMut<'_>], _: &mut EvalCtx<'_>) -> Result<(), EvalError> {
-                // Written as a negation so that NaN inputs count as outside the domain.
-                #[allow(clippy::neg_cmp_op_on_partial_ord)]
-                if let Some(k) = x[0].data.iter().position(|&$dx| !($domain)) {
+                // One pass: evaluate everywhere while noting whether every input is inside the
+                // domain (NaN is not: the test is written so that it fails), and look for the
+                // first one outside only to report it.
+                let mut inside = true;
+                for (o, &v) in y[0].data.iter_mut().zip(x[0].data) {
+                    let $dx = v;
+                    inside &= $domain;
+                    let $x = v;
+                    *o = $eval;
+                }
+                if !inside {
+                    #[allow(clippy::neg_cmp_op_on_partial_ord)]
+                    let k = x[0].data.iter().position(|&$dx| !($domain)).expect("some input is outside the domain");
                     return Err(EvalError::domain(format!("x[{k}] = {} is outside the domain ({})", x[0].data[k], $why)));
                 }
-                map_unary(x[0].data, y[0].data, |$x| $eval);
                 Ok(())
             }
             fn jvp(&self, g: &mut Graph, at: &Site, x_dot: &[Tangent]) -> Result<Vec<Tangent>, GraphError> {
@@ -479,6 +488,25 @@ mod tests {
         let mut p = anguilla_graph::Program::compile(&g, &[y]).unwrap();
         let e = p.run().unwrap_err().to_string();
         assert!(e.contains("log (op0") && e.contains("x[1] = -2 is outside the domain (x > 0)"), "{e}");
+    }
+
+    #[test]
+    fn small_integer_powers_are_bitwise_the_runtime_powi() {
+        let mut x = random_values(64, 3).into_iter().map(|v| 40.0 * v).collect::<Vec<f64>>();
+        x.extend([-0.0, 1.0, -1.0, f64::MIN_POSITIVE / 8.0, 1e300, -1e-300, f64::INFINITY, f64::NEG_INFINITY]);
+        for exponent in -2..=3 {
+            let values: Vec<f64> = x.iter().copied().filter(|&v| exponent >= 0 || v != 0.0).collect();
+            let mut y = vec![f64::NAN; values.len()];
+            let settings = anguilla_graph::RunSettings::default();
+            let shape = Shape::from(&[values.len()][..]);
+            let xs = [ArrayRef { data: &values, shape: &shape }];
+            let mut ys = [ArrayMut { data: &mut y, shape: &shape }];
+            PowI { exponent }.evaluate(&xs, &mut ys, &mut EvalCtx::detached(&settings, &mut [])).unwrap();
+            let n = std::hint::black_box(exponent);
+            for (v, got) in values.iter().zip(&y) {
+                assert_eq!(got.to_bits(), v.powi(n).to_bits(), "{v}^{exponent}: {got} vs {}", v.powi(n));
+            }
+        }
     }
 
     #[test]

@@ -63,6 +63,31 @@ fn cofactor(m: &[f64; 9], out: &mut [f64; 9]) {
     out[8] = m[0] * m[4] - m[1] * m[3];
 }
 
+/// `y[k] = det(F_k)` over fixed-size blocks (no index checks in the loop).
+fn dets(f: &[f64], y: &mut [f64]) {
+    for (o, m) in y.iter_mut().zip(f.as_chunks::<9>().0) {
+        *o = det(m);
+    }
+}
+
+/// `Y_k = cof(F_k)`.
+fn cofactors(f: &[f64], y: &mut [f64]) {
+    for (o, m) in y.as_chunks_mut::<9>().0.iter_mut().zip(f.as_chunks::<9>().0) {
+        cofactor(m, o);
+    }
+}
+
+/// `Y_k = s_k · cof(F_k)` in one pass.
+fn scaled_cofactors(f: &[f64], s: &[f64], y: &mut [f64]) {
+    for ((o, m), &s) in y.as_chunks_mut::<9>().0.iter_mut().zip(f.as_chunks::<9>().0).zip(s) {
+        let mut c = [0.0; 9];
+        cofactor(m, &mut c);
+        for (o, c) in o.iter_mut().zip(c) {
+            *o = c * s;
+        }
+    }
+}
+
 /// Determinant of each 3×3 matrix over the last two axes: (…, 3, 3) → (…).
 ///
 /// # Rules
@@ -81,9 +106,7 @@ impl Op for Det3 {
         Ok(vec![check_mats(f)?])
     }
     fn evaluate(&self, x: &[ArrayRef<'_>], y: &mut [ArrayMut<'_>], _: &mut EvalCtx<'_>) -> Result<(), EvalError> {
-        for (o, m) in y[0].data.iter_mut().zip(x[0].data.as_chunks::<9>().0) {
-            *o = det(m);
-        }
+        dets(x[0].data, y[0].data);
         Ok(())
     }
     fn jvp(&self, g: &mut Graph, at: &Site, x_dot: &[Tangent]) -> Result<Vec<Tangent>, GraphError> {
@@ -134,9 +157,7 @@ impl Op for Cofactor3 {
         Ok(vec![f.clone()])
     }
     fn evaluate(&self, x: &[ArrayRef<'_>], y: &mut [ArrayMut<'_>], _: &mut EvalCtx<'_>) -> Result<(), EvalError> {
-        for (o, m) in y[0].data.as_chunks_mut::<9>().0.iter_mut().zip(x[0].data.as_chunks::<9>().0) {
-            cofactor(m, o);
-        }
+        cofactors(x[0].data, y[0].data);
         Ok(())
     }
     fn jvp(&self, g: &mut Graph, at: &Site, x_dot: &[Tangent]) -> Result<Vec<Tangent>, GraphError> {
@@ -175,15 +196,7 @@ impl Op for ScaledCofactor3 {
         Ok(vec![f.clone()])
     }
     fn evaluate(&self, x: &[ArrayRef<'_>], y: &mut [ArrayMut<'_>], _: &mut EvalCtx<'_>) -> Result<(), EvalError> {
-        // One pass; fixed-size blocks so the loop carries no index checks.
-        for ((o, m), &s) in y[0].data.as_chunks_mut::<9>().0.iter_mut().zip(x[0].data.as_chunks::<9>().0).zip(x[1].data)
-        {
-            let mut c = [0.0; 9];
-            cofactor(m, &mut c);
-            for (o, c) in o.iter_mut().zip(c) {
-                *o = c * s;
-            }
-        }
+        scaled_cofactors(x[0].data, x[1].data, y[0].data);
         Ok(())
     }
     fn jvp(&self, g: &mut Graph, at: &Site, x_dot: &[Tangent]) -> Result<Vec<Tangent>, GraphError> {
