@@ -96,7 +96,8 @@ impl Blocked {
         // Size-1 labels move no offsets; blocks are judged on the others.
         let keep = |l: &[u8]| l.iter().copied().filter(|&x| size(x) > 1).collect::<Vec<u8>>();
         let (a, b, c) = (keep(la), keep(lb), keep(output));
-        if a.iter().chain(&b).any(|l| !c.contains(l) && !(a.contains(l) && b.contains(l)))
+        // Every label is in the output or in both operands, and every output label is in one.
+        if a.iter().chain(&b).any(|l| !(c.contains(l) || a.contains(l) && b.contains(l)))
             || c.iter().any(|l| !a.contains(l) && !b.contains(l))
         {
             return None;
@@ -657,7 +658,8 @@ mod tests {
 
     /// Cases the blocked path takes, with the block shape it should choose (m, n, k, outer
     /// contracted count).
-    const BLOCKED: &[(&str, &[&[usize]], [usize; 4])] = &[
+    type Case = (&'static str, &'static [&'static [usize]], [usize; 4]);
+    const BLOCKED: &[Case] = &[
         // B1: the F contraction, its reverse, I₁ and its reverse, the energy sum.
         ("eai,eqaj->eqij", &[&[5, 8, 3], &[5, 8, 8, 3]], [3, 3, 8, 1]),
         ("eqij,eqaj->eai", &[&[5, 8, 3, 3], &[5, 8, 8, 3]], [8, 3, 3, 8]),

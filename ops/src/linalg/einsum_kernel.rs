@@ -1,5 +1,8 @@
 //! Evaluation plans for einsum: labels sorted into batch, left-free, right-free and contracted
 //! groups once, then tight loops per batch (packed small products, or faer for large ones).
+//! Small products whose blocks are already row-major in memory (batched 3×3 algebra, element
+//! kernels, batched elementwise products and dots) take the gather-free path of
+//! `einsum_blocked` instead.
 
 use super::einsum_blocked::Blocked;
 use faer::linalg::matmul::matmul;
