@@ -45,8 +45,8 @@ pub(crate) struct Blocked {
     swap: bool,
     /// Output blocks, outermost first (strides in left, right, output).
     walk: Walk,
-    /// The walk is one axis (or none) with each operand's stride either 0 or its block length,
-    /// so blocks can be visited as plain chunks.
+    /// The walk is one axis, there is no outer contraction, and each operand's stride is either
+    /// 0 or its block length, so blocks can be visited as plain chunks.
     flat: bool,
     reduce: Reduce,
     m: usize,
@@ -57,6 +57,8 @@ pub(crate) struct Blocked {
     /// The right block is stored N×K (otherwise K×N).
     r_t: bool,
     driver: Driver,
+    /// The driver is specialised to the block shape (not the run-time-size loops).
+    specialised: bool,
     /// Operand lengths the plan was built for: left, right, output.
     lens: [usize; 3],
 }
@@ -172,6 +174,7 @@ impl Blocked {
                             }
                             let score = m * n * k;
                             if best.as_ref().is_none_or(|(s, _)| score > *s) {
+                                let (driver, specialised) = pick(m, n, k, l_t, r_t, reduce, has_avx2());
                                 let mut p = Blocked {
                                     swap,
                                     walk,
@@ -182,7 +185,8 @@ impl Blocked {
                                     k,
                                     l_t,
                                     r_t,
-                                    driver: pick(m, n, k, l_t, r_t, reduce, has_avx2()),
+                                    driver,
+                                    specialised,
                                     lens: if swap { [lens[1], lens[0], lens[2]] } else { lens },
                                 };
                                 p.flat = p.is_flat();
@@ -198,16 +202,17 @@ impl Blocked {
 
     fn is_flat(&self) -> bool {
         let (ml, mr, mc) = (self.m * self.k, self.k * self.n, self.m * self.n);
-        match self.walk.dims.len() {
-            0 => true,
-            1 => {
-                self.reduce.n == 1
-                    && (self.walk.a[0] == 0 || self.walk.a[0] == ml)
-                    && (self.walk.b[0] == 0 || self.walk.b[0] == mr)
-                    && self.walk.c[0] == mc
-            }
-            _ => false,
-        }
+        self.walk.dims.len() == 1
+            && self.reduce.n == 1
+            && (self.walk.a[0] == 0 || self.walk.a[0] == ml)
+            && (self.walk.b[0] == 0 || self.walk.b[0] == mr)
+            && self.walk.c[0] == mc
+    }
+
+    /// Whether the kernel is specialised to the block shape. Otherwise it runs loops at sizes
+    /// known only at run time, which only pay where the general path would copy blocks.
+    pub(crate) fn specialised(&self) -> bool {
+        self.specialised
     }
 
     /// Evaluates into `c` (every element is written). `a` and `b` are the einsum's operands in
@@ -233,11 +238,11 @@ impl Blocked {
         let (ml, mr, mc) = (self.m * self.k, self.k * self.n, self.m * self.n);
         let ext_l = (red.n - 1) * red.l + ml;
         let ext_r = (red.n - 1) * red.r + mr;
+        if self.walk.dims.is_empty() {
+            kernel.block(&l[..ext_l], &r[..ext_r], &mut c[..mc]);
+            return;
+        }
         if self.flat {
-            if self.walk.dims.is_empty() {
-                kernel.block_once(&l[..ext_l], &r[..ext_r], &mut c[..mc]);
-                return;
-            }
             // Four loops, so every one is a zip of chunk iterators (no index checks).
             match (self.walk.a[0] == 0, self.walk.b[0] == 0) {
                 (false, false) => {
@@ -437,12 +442,13 @@ impl Iterator for Positions<'_> {
 
 /// The driver for a block shape: specialised loops for the shapes batched 3×3 algebra and
 /// hexahedral elements produce, general loops otherwise; AVX2 versions where the CPU has it.
-fn pick(m: usize, n: usize, k: usize, l_t: bool, r_t: bool, reduce: Reduce, avx2: bool) -> Driver {
+/// Also says whether the driver is specialised.
+fn pick(m: usize, n: usize, k: usize, l_t: bool, r_t: bool, reduce: Reduce, avx2: bool) -> (Driver, bool) {
     #[cfg(target_arch = "x86_64")]
     if avx2 {
         match (m, n, k, l_t, r_t) {
-            (3, 3, 8, true, false) if reduce.n == 1 => return drive_gradient_avx2,
-            (8, 3, 3, false, true) => return drive_reverse_avx2,
+            (3, 3, 8, true, false) if reduce.n == 1 => return (drive_gradient_avx2, true),
+            (8, 3, 3, false, true) => return (drive_reverse_avx2, true),
             _ => {}
         }
     }
@@ -453,19 +459,19 @@ fn pick(m: usize, n: usize, k: usize, l_t: bool, r_t: bool, reduce: Reduce, avx2
     }
     if m == 1 && n == 1 && k > 1 {
         return match k {
-            3 => either!(drive_dot::<3>, drive_dot_avx2::<3>),
-            4 => either!(drive_dot::<4>, drive_dot_avx2::<4>),
-            6 => either!(drive_dot::<6>, drive_dot_avx2::<6>),
-            8 => either!(drive_dot::<8>, drive_dot_avx2::<8>),
-            9 => either!(drive_dot::<9>, drive_dot_avx2::<9>),
-            _ => either!(drive_dot_any, drive_dot_any_avx2),
+            3 => (either!(drive_dot::<3>, drive_dot_avx2::<3>), true),
+            4 => (either!(drive_dot::<4>, drive_dot_avx2::<4>), true),
+            6 => (either!(drive_dot::<6>, drive_dot_avx2::<6>), true),
+            8 => (either!(drive_dot::<8>, drive_dot_avx2::<8>), true),
+            9 => (either!(drive_dot::<9>, drive_dot_avx2::<9>), true),
+            _ => (either!(drive_dot_any, drive_dot_any_avx2), false),
         };
     }
     macro_rules! specialised {
         ($(($m:literal, $n:literal, $k:literal, $lt:literal, $rt:literal)),* $(,)?) => {
             match (m, n, k, l_t, r_t) {
                 $(($m, $n, $k, $lt, $rt) => {
-                    return either!(drive::<$m, $n, $k, $lt, $rt>, drive_avx2::<$m, $n, $k, $lt, $rt>)
+                    return (either!(drive::<$m, $n, $k, $lt, $rt>, drive_avx2::<$m, $n, $k, $lt, $rt>), true)
                 })*
                 _ => {}
             }
@@ -488,7 +494,7 @@ fn pick(m: usize, n: usize, k: usize, l_t: bool, r_t: bool, reduce: Reduce, avx2
         (3, 3, 3, false, true),
         (3, 3, 3, true, true),
     );
-    either!(drive_any, drive_any_avx2)
+    (either!(drive_any, drive_any_avx2), false)
 }
 
 /// One block at sizes fixed at compile time: `acc[mi][ni] = Σ_t Σ_kk L_t[mi, kk] · R_t[kk, ni]`
@@ -600,6 +606,7 @@ mod tests {
     use super::super::einsum_kernel::Plan;
     use super::*;
     use anguilla_graph::testing::random_values;
+    use proptest::prelude::*;
 
     /// Label sizes of a spec from the operand shapes.
     fn sizes_of(operands: &[Vec<u8>], shapes: &[&[usize]]) -> Vec<(u8, usize)> {
@@ -623,7 +630,9 @@ mod tests {
     /// row-major order in the first operand: the order the blocked path promises.
     fn sequential(operands: &[Vec<u8>], output: &[u8], sizes: &[(u8, usize)], a: &[f64], b: &[f64]) -> Vec<f64> {
         let size = |l: u8| sizes.iter().find(|p| p.0 == l).unwrap().1;
-        let contracted: Vec<u8> = operands[0].iter().copied().filter(|l| !output.contains(l)).collect();
+        // (Contracted labels of the second operand alone have size 1 and only pad the list.)
+        let mut contracted: Vec<u8> = operands[0].iter().copied().filter(|l| !output.contains(l)).collect();
+        contracted.extend(operands[1].iter().filter(|l| !output.contains(l) && !operands[0].contains(l)));
         let offset = |labels: &[u8], at: &dyn Fn(u8) -> usize| labels.iter().fold(0, |o, &l| o * size(l) + at(l));
         let n_out: usize = output.iter().map(|&l| size(l)).product();
         let n_k: usize = contracted.iter().map(|&l| size(l)).product();
@@ -688,6 +697,10 @@ mod tests {
         ("xeai,eqaj->eqij", &[&[1, 3, 4, 2], &[3, 2, 4, 2]], [2, 2, 4, 1]),
         ("qeij,qej->ei", &[&[4, 3, 2, 5], &[4, 3, 5]], [2, 1, 5, 4]),
         ("eqij,eqj->ei", &[&[3, 4, 2, 5], &[3, 4, 5]], [2, 1, 5, 4]),
+        // One block with an outer contraction and no walk (a single element).
+        ("qij,qaj->ai", &[&[4, 3, 3], &[4, 8, 3]], [8, 3, 3, 4]),
+        ("eqij,eqaj->eai", &[&[1, 2, 3, 3], &[1, 2, 8, 3]], [8, 3, 3, 2]),
+        ("qij,qj->i", &[&[4, 3, 5], &[4, 5]], [3, 1, 5, 4]),
     ];
 
     fn inputs(shapes: &[&[usize]], seed: u64) -> (Vec<f64>, Vec<f64>) {
@@ -695,7 +708,9 @@ mod tests {
         let mut a = random_values(n(shapes[0]), seed);
         let b = random_values(n(shapes[1]), seed + 1);
         // Signed zeros and exact cancellations exercise the +0.0 start of every sum.
-        a[0] = -0.0;
+        if let Some(first) = a.first_mut() {
+            *first = -0.0;
+        }
         (a, b)
     }
 
@@ -707,7 +722,20 @@ mod tests {
             let size = |l: u8| sizes.iter().find(|p| p.0 == l).map_or(1, |p| p.1);
             let p = Blocked::new(&operands, &output, &size).unwrap_or_else(|| panic!("{spec}: not blocked"));
             assert_eq!([p.m, p.n, p.k, p.reduce.n], [m, n, k, red], "{spec}");
-            assert!(Plan::new(&operands, &output, size).is_blocked(), "{spec}: the plan should take the blocked path");
+            if p.specialised() {
+                assert!(
+                    Plan::new(&operands, &output, size).is_blocked(),
+                    "{spec}: the plan should take the blocked path"
+                );
+            }
+        }
+        // Every batched einsum of the B1 gradient runs a specialised kernel (its final sum is
+        // one long dot, which the general path hands to faer).
+        for &(spec, shapes, _) in &BLOCKED[..5] {
+            let (operands, output) = parse(spec);
+            let sizes = sizes_of(&operands, shapes);
+            let size = |l: u8| sizes.iter().find(|p| p.0 == l).map_or(1, |p| p.1);
+            assert!(Blocked::new(&operands, &output, &size).unwrap().specialised(), "{spec}");
         }
     }
 
@@ -725,8 +753,9 @@ mod tests {
                 plan.run(a, b, &mut c, &mut scratch);
                 c
             };
-            let (fast, general) = (Plan::new(&operands, &output, size), Plan::general(&operands, &output, size));
-            let got = run(&fast, &a, &b);
+            let general = Plan::general(&operands, &output, size);
+            let mut got = vec![f64::NAN; n_out];
+            Blocked::new(&operands, &output, &size).unwrap().run(&a, &b, &mut got);
             let want = if m * n == 1 { run(&general, &a, &b) } else { sequential(&operands, &output, &sizes, &a, &b) };
             assert_eq!(bits(&got), bits(&want), "{spec}");
             // Against the general path (whatever its order): within the rounding bound of two
@@ -749,12 +778,95 @@ mod tests {
             let (a, b) = inputs(shapes, 7 + t as u64);
             let p = Blocked::new(&operands, &output, &size).unwrap();
             let mut portable = p.clone();
-            portable.driver = pick(p.m, p.n, p.k, p.l_t, p.r_t, p.reduce, false);
+            portable.driver = pick(p.m, p.n, p.k, p.l_t, p.r_t, p.reduce, false).0;
             let n_out: usize = output.iter().map(|&l| size(l)).product();
             let (mut x, mut y) = (vec![f64::NAN; n_out], vec![f64::NAN; n_out]);
             p.run(&a, &b, &mut x);
             portable.run(&a, &b, &mut y);
             assert_eq!(bits(&x), bits(&y), "{spec}");
+        }
+    }
+
+    #[test]
+    fn specialised_shapes_pass_check_op() {
+        use super::super::Einsum;
+        use anguilla_graph::testing::{Tol, check_op};
+        use anguilla_graph::{Array, Shape};
+        for (t, (spec, shapes)) in [
+            ("eai,eqaj->eqij", &[&[1, 8, 3][..], &[1, 2, 8, 3]][..]),
+            ("eqij,eqaj->eai", &[&[1, 2, 3, 3], &[1, 2, 8, 3]]),
+            ("eqij,eqij->eq", &[&[2, 2, 3, 3], &[2, 2, 3, 3]]),
+            ("eq,eqij->eqij", &[&[2, 2], &[2, 2, 3, 3]]),
+            ("eqij,eq->eqij", &[&[2, 2, 3, 3], &[2, 2]]),
+            ("pij,pjk->pik", &[&[2, 3, 3], &[2, 3, 3]]),
+            ("pji,pkj->pik", &[&[2, 3, 3], &[2, 3, 3]]),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let shapes: Vec<Shape> = shapes.iter().map(|s| Shape::from(*s)).collect();
+            let e = Einsum::new(spec, &shapes).unwrap();
+            let inputs: Vec<Array> = shapes
+                .iter()
+                .enumerate()
+                .map(|(k, s)| Array::new(s.clone(), random_values(s.size(), 40 + 2 * t as u64 + k as u64)))
+                .collect();
+            check_op(e, &inputs, Tol::default()).unwrap_or_else(|m| panic!("{spec}: {m}"));
+        }
+    }
+
+    /// A random two-operand einsum over six labels of sizes 1 to 3 (distinct labels per
+    /// operand; the output keeps some of them, in random order).
+    fn random_case() -> impl Strategy<Value = (String, Vec<Vec<usize>>, u64)> {
+        (
+            prop::collection::vec(1usize..4, 6),
+            Just((0..6).collect::<Vec<usize>>()).prop_shuffle(),
+            Just((0..6).collect::<Vec<usize>>()).prop_shuffle(),
+            0usize..5,
+            0usize..5,
+            prop::collection::vec(any::<bool>(), 6),
+            Just((0..6).collect::<Vec<usize>>()).prop_shuffle(),
+            any::<u64>(),
+        )
+            .prop_map(|(sizes, pa, pb, na, nb, keep, po, seed)| {
+                let name = |i: usize| (b'a' + i as u8) as char;
+                let (la, lb) = (&pa[..na.max(1)], &pb[..nb.max(1)]);
+                let out: Vec<usize> =
+                    po.iter().copied().filter(|&l| keep[l] && (la.contains(&l) || lb.contains(&l))).collect();
+                let spec = format!(
+                    "{},{}->{}",
+                    la.iter().map(|&i| name(i)).collect::<String>(),
+                    lb.iter().map(|&i| name(i)).collect::<String>(),
+                    out.iter().map(|&i| name(i)).collect::<String>()
+                );
+                let shapes = vec![la.iter().map(|&i| sizes[i]).collect(), lb.iter().map(|&i| sizes[i]).collect()];
+                (spec, shapes, seed)
+            })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 512, rng_seed: proptest::test_runner::RngSeed::Fixed(7), ..ProptestConfig::default() })]
+        #[test]
+        fn random_blocked_plans_are_bitwise_the_promised_order((spec, shapes, seed) in random_case()) {
+            let (operands, output) = parse(&spec);
+            let refs: Vec<&[usize]> = shapes.iter().map(|s| &s[..]).collect();
+            let sizes = sizes_of(&operands, &refs);
+            let size = |l: u8| sizes.iter().find(|p| p.0 == l).map_or(1, |p| p.1);
+            if let Some(p) = Blocked::new(&operands, &output, &size) {
+                let (a, b) = inputs(&refs, seed % 1000);
+                let n_out: usize = output.iter().map(|&l| size(l)).product();
+                let mut got = vec![f64::NAN; n_out];
+                p.run(&a, &b, &mut got);
+                let want = if p.m * p.n == 1 {
+                    let general = Plan::general(&operands, &output, size);
+                    let mut c = vec![f64::NAN; n_out];
+                    general.run(&a, &b, &mut c, &mut vec![0.0; general.scratch_len()]);
+                    c
+                } else {
+                    sequential(&operands, &output, &sizes, &a, &b)
+                };
+                prop_assert_eq!(bits(&got), bits(&want), "{}", spec);
+            }
         }
     }
 

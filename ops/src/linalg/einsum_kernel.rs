@@ -298,11 +298,6 @@ impl Plan {
             };
         }
 
-        // Tiny row-major blocks need no gather tables at all.
-        if fast && let Some(blocked) = Blocked::new(operands, output, size) {
-            return Plan { kind: Kind::Blocked(Box::new(blocked)), zero_out: false, scratch: 0 };
-        }
-
         // Small products: choose the loop order (and which input is the left one) that copies
         // least and keeps the inner loop long.
         let mut best: Option<(f64, bool, bool)> = None;
@@ -342,6 +337,14 @@ impl Plan {
         };
         let out: Vec<Axis> = ma.iter().chain(&na).copied().collect();
         let (a, b, c) = (table(&left, sl), table(&right, sr), table(&out, |x| x.c));
+        // Blocks already row-major in memory need no gather tables: take the blocked path where
+        // it has a kernel specialised to the block shape, or where these loops would copy.
+        if fast
+            && let Some(blocked) = Blocked::new(operands, output, size)
+            && (blocked.specialised() || a.is_some() || b.is_some() || c.is_some())
+        {
+            return Plan { kind: Kind::Blocked(Box::new(blocked)), zero_out: false, scratch: 0 };
+        }
         let scratch =
             a.as_ref().map_or(0, |_| mm * k) + b.as_ref().map_or(0, |_| k * nn) + c.as_ref().map_or(0, |_| mm * nn);
         let mut batch = batch;
