@@ -1,6 +1,10 @@
 //! Evaluation plans for einsum: labels sorted into batch, left-free, right-free and contracted
 //! groups once, then tight loops per batch (packed small products, or faer for large ones).
+//! Small products whose blocks are already row-major in memory (batched 3×3 algebra, element
+//! kernels, batched elementwise products and dots) take the gather-free path of
+//! `einsum_blocked` instead.
 
+use super::einsum_blocked::Blocked;
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 
@@ -24,11 +28,11 @@ pub(crate) fn label_stride(labels: &[u8], dims: &[usize], label: u8) -> usize {
 
 /// One label of a plan: its size and its stride in the left, right and output arrays.
 #[derive(Clone, Copy, Debug)]
-struct Axis {
-    size: usize,
-    a: usize,
-    b: usize,
-    c: usize,
+pub(super) struct Axis {
+    pub(super) size: usize,
+    pub(super) a: usize,
+    pub(super) b: usize,
+    pub(super) c: usize,
 }
 
 /// Reads one array's stride off an axis.
@@ -36,11 +40,11 @@ type StrideFn = fn(&Axis) -> usize;
 
 /// An odometer over axes (outermost first) reading up to three arrays with their own strides.
 #[derive(Clone, Debug, Default)]
-struct Walk {
-    dims: Vec<usize>,
-    a: Vec<usize>,
-    b: Vec<usize>,
-    c: Vec<usize>,
+pub(super) struct Walk {
+    pub(super) dims: Vec<usize>,
+    pub(super) a: Vec<usize>,
+    pub(super) b: Vec<usize>,
+    pub(super) c: Vec<usize>,
 }
 
 impl Walk {
@@ -54,7 +58,7 @@ impl Walk {
     }
 
     /// Merges neighbouring axes that are contiguous in all three arrays (fewer odometer steps).
-    fn merged(axes: &[Axis]) -> Self {
+    pub(super) fn merged(axes: &[Axis]) -> Self {
         let mut out: Vec<Axis> = Vec::with_capacity(axes.len());
         for &x in axes {
             if let Some(last) = out.last_mut()
@@ -72,7 +76,7 @@ impl Walk {
 
     /// Calls `f(offset_a, offset_b, offset_c)` for every position, last axis fastest.
     #[inline(always)]
-    fn run(&self, mut f: impl FnMut(usize, usize, usize)) {
+    pub(super) fn run(&self, mut f: impl FnMut(usize, usize, usize)) {
         let rank = self.dims.len();
         if rank == 0 {
             f(0, 0, 0);
@@ -201,6 +205,8 @@ enum Kind {
     Unary(Walk),
     /// Two operands: a batched product.
     Binary(Box<Binary>),
+    /// Two operands whose blocks are already row-major: the fast path of `einsum_blocked`.
+    Blocked(Box<Blocked>),
 }
 
 /// A precomputed way to evaluate one einsum at fixed label sizes.
@@ -216,6 +222,22 @@ impl Plan {
     /// Builds the plan for operands labelled `operands` (one or two), output labels `output`,
     /// and label sizes from `size`.
     pub(crate) fn new(operands: &[Vec<u8>], output: &[u8], size: impl Fn(u8) -> usize) -> Plan {
+        Self::build(operands, output, &size, true)
+    }
+
+    /// The plan without the blocked fast path (tests compare the two).
+    #[cfg(test)]
+    pub(crate) fn general(operands: &[Vec<u8>], output: &[u8], size: impl Fn(u8) -> usize) -> Plan {
+        Self::build(operands, output, &size, false)
+    }
+
+    /// Whether the plan runs the blocked fast path.
+    #[cfg(test)]
+    pub(crate) fn is_blocked(&self) -> bool {
+        matches!(self.kind, Kind::Blocked(_))
+    }
+
+    fn build(operands: &[Vec<u8>], output: &[u8], size: &dyn Fn(u8) -> usize, fast: bool) -> Plan {
         let dims = |labels: &[u8]| labels.iter().map(|&l| size(l)).collect::<Vec<_>>();
         let mut labels: Vec<u8> = Vec::new();
         for &l in output.iter().chain(operands.iter().flatten()) {
@@ -315,6 +337,14 @@ impl Plan {
         };
         let out: Vec<Axis> = ma.iter().chain(&na).copied().collect();
         let (a, b, c) = (table(&left, sl), table(&right, sr), table(&out, |x| x.c));
+        // Blocks already row-major in memory need no gather tables: take the blocked path where
+        // it has a kernel specialised to the block shape, or where these loops would copy.
+        if fast
+            && let Some(blocked) = Blocked::new(operands, output, size)
+            && (blocked.specialised() || a.is_some() || b.is_some() || c.is_some())
+        {
+            return Plan { kind: Kind::Blocked(Box::new(blocked)), zero_out: false, scratch: 0 };
+        }
         let scratch =
             a.as_ref().map_or(0, |_| mm * k) + b.as_ref().map_or(0, |_| k * nn) + c.as_ref().map_or(0, |_| mm * nn);
         let mut batch = batch;
@@ -341,6 +371,7 @@ impl Plan {
             Kind::Unary(walk) => {
                 walk.run(|oa, _, oc| c[oc] += a[oa]);
             }
+            Kind::Blocked(p) => p.run(a, b, c),
             Kind::Binary(p) => {
                 let (a, b) = if p.swap { (b, a) } else { (a, b) };
                 match &p.path {
@@ -445,7 +476,7 @@ fn small_product(
 
 /// `Σ x[i]·y[i]` with four partial sums (fixed order, so results are reproducible).
 #[inline(always)]
-fn dot_product(x: &[f64], y: &[f64]) -> f64 {
+pub(super) fn dot_product(x: &[f64], y: &[f64]) -> f64 {
     let mut s = [0.0f64; 4];
     let (xc, yc) = (x.chunks_exact(4), y.chunks_exact(4));
     let (xr, yr) = (xc.remainder(), yc.remainder());
