@@ -17,6 +17,7 @@
 //!   operations), principal stretch, reactions, strain energy.
 //! - `module`: the structured PneuNet-like stand-in of the actuator module and the bending
 //!   experiment.
+//! - `sphere`: the octant of a thick-walled sphere under cavity pressure (verification).
 //! - `vtu`: solution output as VTK unstructured grid.
 // Comparisons are written `!(x > 0.0)` on purpose so NaN fails them, and index loops follow
 // the tensor index notation of the formulas they implement.
@@ -32,6 +33,7 @@ mod module;
 mod newton;
 mod op;
 mod outputs;
+mod sphere;
 mod stepping;
 mod vtu;
 
@@ -50,9 +52,12 @@ pub use outputs::{
     OutputKind, StructureOutput, StructureOutputJvp, StructureOutputVjp, max_principal_stretch, reaction_forces,
     strain_energy, structure_output,
 };
+pub use sphere::{sphere_layer_nodes, sphere_octant_problem};
 pub use stepping::{SolveOptions, StepOptions, StepReport, StructureGraph, step_to, structure_solve};
 pub use vtu::solution_vtu;
 
+#[cfg(test)]
+mod sphere_tests;
 #[cfg(test)]
 mod tests;
 pub use mesh::{FemMesh, PressureLoad, StructureProblem, box_mesh};

@@ -106,7 +106,9 @@ pub fn coupon_curve(
 ) -> Result<Vec<CouponPoint>, StructureError> {
     material.validate(p)?;
     let mut w_max = 0.0_f64;
-    let mut lateral_guess = 1.0;
+    // The first point starts from the incompressible lateral stretch, later ones from the
+    // previous point's (a zero guess selects the former).
+    let mut lateral_guess = 0.0;
     let mut out = Vec::with_capacity(stretches.len());
     let (set, free) = lateral(mode);
     for &stretch in stretches {
@@ -136,8 +138,18 @@ pub fn coupon_curve(
     Ok(out)
 }
 
-/// Newton on the lateral stretch `a` for `P_free(a) = 0`, with step halving that keeps
-/// `a > 0` and inside the law's domain.
+/// The lateral stretch `a` with `P_free(a) = 0`: safeguarded Newton in `ln a` on the Kirchhoff
+/// stress `τ_free = a·P_free` inside a sign-change bracket.
+///
+/// The nominal stress itself is a poor residual: for the compressible forms
+/// `a·P_free = dev + λ ln J`, so `P_free` carries `λ ln J / a`, which falls with `a` wherever
+/// `ln J > 1`. An equibiaxial stretch of 2 from the guess `a = 1` has `J = 4`: `∂P_free/∂a < 0`
+/// there (for λ ≫ μ), Newton walks away from the root (`a ≈ λ⁻²`) and the descent on `|P_free|`
+/// stalls at the local minimum of `P_free > 0` beyond it. `τ_free` is increasing in `a` for
+/// the neo-Hookean (`2μa² + λ` per unit `ln a`) and the other laws near it; for any law the
+/// bracket, found by doubling or halving `a` from the guess, keeps the iteration on a sign
+/// change, with bisection (in `ln a`) whenever the Newton step leaves it. A state outside
+/// the law's domain above the guess (Gent chain locking, where `τ → +∞`) counts as `τ > 0`.
 #[allow(clippy::too_many_arguments)]
 fn solve_lateral(
     material: &Material,
@@ -150,46 +162,79 @@ fn solve_lateral(
     free: usize,
 ) -> Result<f64, StructureError> {
     let mu = material.shear_modulus_pa(p);
+    // (τ_free, dτ_free/d ln a) at a.
     let residual = |a: f64| -> Result<(f64, f64), StructureError> {
         let f = kinematics(mode, stretch, a);
         let (_, pk, t) = material.evaluate(p, &f, w_max, true)?;
         let t = t.expect("requested");
         let row = 4 * free;
         let slope: f64 = set.iter().map(|&d| t[(row, 4 * d)]).sum();
-        Ok((pk[(free, free)], slope))
+        let pf = pk[(free, free)];
+        Ok((a * pf, a * (pf + a * slope)))
     };
-    let mut a = if guess > 0.0 { guess } else { 1.0 };
-    let (mut r, mut slope) = residual(a)?;
-    for _ in 0..100 {
-        // Stress resolution is set by the stiffest (volumetric) modulus, |slope|·a.
-        if r.abs() <= 1e-13 * mu.max(slope.abs() * a) {
-            return Ok(a);
+    let stalled = |a: f64, r: f64| {
+        StructureError::NotConverged(format!(
+            "{mode} at stretch {stretch}: no traction-free lateral stretch found (last a = {a}, τ = {r:.3e} Pa)"
+        ))
+    };
+    let a0 = if guess > 0.0 && guess.is_finite() { guess } else { incompressible_lateral(mode, stretch) };
+    let (r0, d0) = residual(a0)?;
+    // Bracket [lo, hi] in ln a with τ(lo) < 0 < τ(hi) (hi may be a domain error above).
+    let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+    let (mut x, mut r, mut d) = (a0.ln(), r0, d0);
+    if r < 0.0 {
+        lo = x;
+    } else {
+        hi = x;
+    }
+    let mut probe = x;
+    for _ in 0..60 {
+        if lo.is_finite() && hi.is_finite() {
+            break;
         }
-        let step = -r / slope;
-        if step.abs() <= 4.0 * f64::EPSILON * a {
-            return Ok(a);
-        }
-        let mut t = 1.0;
-        loop {
-            let trial = a + t * step;
-            if trial > 0.0
-                && let Ok((rt, st)) = residual(trial)
-                && rt.abs() < r.abs()
-            {
-                a = trial;
-                r = rt;
-                slope = st;
-                break;
+        probe += if lo.is_finite() { std::f64::consts::LN_2 } else { -std::f64::consts::LN_2 };
+        match residual(probe.exp()) {
+            Ok((rp, dp)) => {
+                if rp < 0.0 {
+                    lo = probe;
+                } else {
+                    hi = probe;
+                }
+                if rp.abs() < r.abs() {
+                    (x, r, d) = (probe, rp, dp);
+                }
             }
-            t *= 0.5;
-            if t < 1e-12 {
-                return Err(StructureError::NotConverged(format!(
-                    "{mode} at stretch {stretch}: the lateral stretch search stalled at a = {a} with P = {r:.3e} Pa"
-                )));
-            }
+            // Only stretching the free direction can leave the domain (det F > 0 for a > 0).
+            Err(StructureError::Domain(_)) if lo.is_finite() => hi = probe,
+            Err(e) => return Err(e),
         }
     }
-    Err(StructureError::NotConverged(format!(
-        "{mode} at stretch {stretch}: lateral stretch not converged (P = {r:.3e} Pa)"
-    )))
+    if !(lo.is_finite() && hi.is_finite()) {
+        return Err(stalled(x.exp(), r));
+    }
+    for _ in 0..200 {
+        let a = x.exp();
+        // Stress resolution is set by the stiffest (volumetric) modulus, |dτ/d ln a|.
+        if r.abs() <= 1e-13 * (mu * a).max(d.abs()) || hi - lo <= 4.0 * f64::EPSILON * x.abs().max(1.0) {
+            return Ok(a);
+        }
+        let newton = x - r / d;
+        let next = if d > 0.0 && newton > lo && newton < hi { newton } else { 0.5 * (lo + hi) };
+        if (next - x).abs() <= 4.0 * f64::EPSILON * x.abs().max(1.0) {
+            return Ok(a);
+        }
+        match residual(next.exp()) {
+            Ok((rn, dn)) => {
+                if rn < 0.0 {
+                    lo = next;
+                } else {
+                    hi = next;
+                }
+                (x, r, d) = (next, rn, dn);
+            }
+            Err(StructureError::Domain(_)) => hi = next,
+            Err(e) => return Err(e),
+        }
+    }
+    Err(stalled(x.exp(), r))
 }

@@ -525,4 +525,6 @@ impl Material {
 }
 
 #[cfg(test)]
+mod coupon_tests;
+#[cfg(test)]
 pub(crate) mod tests;
