@@ -195,42 +195,77 @@ fn the_closed_form_sphere_relation_matches_the_equilibrium_quadrature_and_the_ra
     }
 }
 
-/// Relative error of the FEM inner stretch against the closed form and the 1-D radial solution
-/// at the CI mesh (4 × 4 cells per patch, 4 layers). The tolerance comes from the convergence
-/// study of `sphere_mesh_convergence` (see the comments there).
+/// Tolerance on the inner stretch `λ_a` (relative) at the CI mesh, 4 × 4 cells per patch and
+/// 4 layers. `sphere_mesh_convergence` (ν = 0.499, errors at P = 0.287, 0.480, 0.611, 0.755 μ)
+/// against the 1-D radial solution of the same law:
+///
+/// | mesh | cells | λ_a error | `λ_a − 1` error |
+/// |---|---|---|---|
+/// | 2×2, 2 layers | 24 | −0.53, −1.02, −1.53, −2.89 % | −5.8, −6.1, −6.6, −8.7 % |
+/// | 4×4, 4 layers | 192 | −0.13, −0.26, −0.39, −0.75 % | −1.5, −1.6, −1.7, −2.3 % |
+/// | 8×8, 8 layers | 1536 | −0.03, −0.07, −0.10, −0.19 % | −0.4, −0.4, −0.4, −0.6 % |
+/// | 16×16, 16 layers | 12288 | −0.01, −0.02, −0.03, −0.05 % | −0.1, −0.1, −0.1, −0.1 % |
+///
+/// The error falls by 3.9–4.0× per halving of the cell size (second order, always too stiff).
+/// Against the incompressible closed form the finest mesh is within 0.011 %, the ν = 0.499
+/// radial solution lying 0.004–0.037 % above the closed form. The bounds below are 1.35× the
+/// CI mesh's worst errors; the 2 × 2 mesh and full integration (locking) exceed them.
+const TOLERANCE_STRETCH: f64 = 0.01;
+/// Tolerance on `λ_a − 1` (relative) at the CI mesh (see [`TOLERANCE_STRETCH`]).
+const TOLERANCE_DISPLACEMENT: f64 = 0.03;
+
+/// `(λ_fem/λ_ref − 1, (λ_fem − 1)/(λ_ref − 1) − 1)`.
+fn errors(fem: f64, reference: f64) -> (f64, f64) {
+    (fem / reference - 1.0, (fem - 1.0) / (reference - 1.0) - 1.0)
+}
+
+/// The FEM inner stretch at the CI mesh against the closed form and the 1-D radial solution,
+/// with the convergence from the 2 × 2 mesh and the locking of full integration as evidence
+/// that the comparison discriminates.
 #[test]
 fn inflated_sphere_matches_the_closed_form_pressure_stretch_relation() {
     let nu = 0.499;
     let pressures = target_pressures();
     let radial = Radial::new(nu);
     let fem = fem_stretches(4, 4, ElementKind::Hex8MeanDilatation, nu, &pressures);
-    for ((&p, &target), &(l_fem, spread)) in pressures.iter().zip(&TARGET_STRETCHES).zip(&fem) {
+    let coarse = fem_stretches(2, 2, ElementKind::Hex8MeanDilatation, nu, &pressures);
+    for (k, (&p, &(l_fem, spread))) in pressures.iter().zip(&fem).enumerate() {
         let l_1d = radial.inner_stretch(p, 400);
         let la = closed_form_stretch(p / MU_PA);
-        assert!((la - target).abs() < 1e-12);
-        let e_closed = l_fem / la - 1.0;
-        let e_1d = l_fem / l_1d - 1.0;
+        assert!((la - TARGET_STRETCHES[k]).abs() < 1e-12);
+        let (e_closed, d_closed) = errors(l_fem, la);
+        let (e_1d, d_1d) = errors(l_fem, l_1d);
+        let (e_coarse, _) = errors(coarse[k].0, l_1d);
         eprintln!(
-            "P = {:.4} μ: FEM λ_a = {l_fem:.5} (spread {spread:.1e}), closed form {la:.5} ({:+.3}%), radial ν = {nu} {l_1d:.5} ({:+.3}%)",
+            "P = {:.4} μ: FEM λ_a = {l_fem:.5} (spread {spread:.1e}); closed form {la:.5}: {:+.3}% (λ−1: {:+.2}%); \
+             radial ν = {nu} {l_1d:.5}: {:+.3}% (λ−1: {:+.2}%); 2×2 mesh {:+.3}%",
             p / MU_PA,
             100.0 * e_closed,
-            100.0 * e_1d
+            100.0 * d_closed,
+            100.0 * e_1d,
+            100.0 * d_1d,
+            100.0 * e_coarse
         );
-        assert!(e_1d.abs() < TOLERANCE, "P = {p} Pa: FEM {l_fem} vs radial {l_1d}");
-        assert!(e_closed.abs() < TOLERANCE, "P = {p} Pa: FEM {l_fem} vs closed form {la}");
+        for (name, e, d, reference) in [("closed form", e_closed, d_closed, la), ("radial", e_1d, d_1d, l_1d)] {
+            assert!(
+                e.abs() < TOLERANCE_STRETCH && d.abs() < TOLERANCE_DISPLACEMENT,
+                "P = {p} Pa: FEM λ_a = {l_fem} vs {name} {reference}"
+            );
+        }
+        // Second order: halving the cells cuts the error by about 4 (at least 3 asked).
+        assert!(e_coarse.abs() > 3.0 * e_1d.abs(), "no convergence at P = {p} Pa: 2×2 {e_coarse}, 4×4 {e_1d}");
     }
-    // Full integration locks at ν = 0.499: the same mesh is far too stiff, so the comparison
-    // above does discriminate.
+    assert!(errors(coarse[3].0, TARGET_STRETCHES[3]).0.abs() > TOLERANCE_STRETCH);
+    // Full integration locks at ν = 0.499: the same mesh is far too stiff.
     let locked = fem_stretches(4, 4, ElementKind::Hex8Full, nu, &pressures[..1]);
-    let e = locked[0].0 / TARGET_STRETCHES[0] - 1.0;
+    let (e, _) = errors(locked[0].0, TARGET_STRETCHES[0]);
     eprintln!("full integration at P = {:.4} μ: λ_a = {:.5} ({:+.3}%)", pressures[0] / MU_PA, locked[0].0, 100.0 * e);
-    assert!(e < -TOLERANCE, "full integration should lock: {}", locked[0].0);
+    assert!(e < -TOLERANCE_STRETCH, "full integration should lock: {}", locked[0].0);
 }
 
-const TOLERANCE: f64 = 0.02;
-
-/// Mesh convergence of the inner stretch (release: `cargo test --release -p anguilla-models
-/// sphere_mesh_convergence -- --ignored --nocapture`).
+/// Mesh convergence of the inner stretch, printed as a table (release: `cargo test --release
+/// -p anguilla-models sphere_mesh_convergence -- --ignored --nocapture`; the 16 × 16 mesh takes
+/// about 15 minutes in the dev profile on a loaded machine).
 #[test]
 #[ignore]
 fn sphere_mesh_convergence() {
@@ -238,19 +273,22 @@ fn sphere_mesh_convergence() {
     let pressures = target_pressures();
     let radial = Radial::new(nu);
     let refs: Vec<f64> = pressures.iter().map(|&p| radial.inner_stretch(p, 400)).collect();
-    eprintln!("| mesh | P/μ | FEM λ_a | closed form λ_a | err vs closed | radial ν={nu} λ_a | err vs radial |");
-    eprintln!("|---|---|---|---|---|---|---|");
+    eprintln!(
+        "| mesh | P/μ | FEM λ_a | closed form λ_a | err vs closed | radial ν={nu} λ_a | err vs radial | λ−1 err vs radial |"
+    );
+    eprintln!("|---|---|---|---|---|---|---|---|");
     for (n_arc, n_radial) in [(2, 2), (4, 4), (8, 8), (16, 16)] {
         let started = std::time::Instant::now();
         let fem = fem_stretches(n_arc, n_radial, ElementKind::Hex8MeanDilatation, nu, &pressures);
         for (k, &(l_fem, _)) in fem.iter().enumerate() {
             eprintln!(
-                "| {n_arc}×{n_arc}×3, {n_radial} layers | {:.4} | {l_fem:.5} | {:.5} | {:+.3}% | {:.5} | {:+.3}% |",
+                "| {n_arc}×{n_arc}×3, {n_radial} layers | {:.4} | {l_fem:.5} | {:.5} | {:+.3}% | {:.5} | {:+.3}% | {:+.2}% |",
                 pressures[k] / MU_PA,
                 TARGET_STRETCHES[k],
-                100.0 * (l_fem / TARGET_STRETCHES[k] - 1.0),
+                100.0 * errors(l_fem, TARGET_STRETCHES[k]).0,
                 refs[k],
-                100.0 * (l_fem / refs[k] - 1.0)
+                100.0 * errors(l_fem, refs[k]).0,
+                100.0 * errors(l_fem, refs[k]).1
             );
         }
         eprintln!("({n_arc}x{n_radial}: {:.1} s)", started.elapsed().as_secs_f64());
