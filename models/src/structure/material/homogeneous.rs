@@ -142,11 +142,12 @@ pub fn coupon_curve(
 /// stress `τ_free = a·P_free` inside a sign-change bracket.
 ///
 /// The nominal stress itself is a poor residual: for the compressible forms
-/// `a·P_free = dev + λ ln J`, so `P_free` carries `λ ln J / a`, which falls with `a` wherever
-/// `ln J > 1`. An equibiaxial stretch of 2 from the guess `a = 1` has `J = 4`: `∂P_free/∂a < 0`
-/// there (for λ ≫ μ), Newton walks away from the root (`a ≈ λ⁻²`) and the descent on `|P_free|`
-/// stalls at the local minimum of `P_free > 0` beyond it. `τ_free` is increasing in `a` for
-/// the neo-Hookean (`2μa² + λ` per unit `ln a`) and the other laws near it; for any law the
+/// `a·P_free = dev − s₀ + λ ln J` (λ the Lamé modulus), so `P_free` carries `λ ln J / a`,
+/// which falls with `a` wherever `ln J > 1`. An equibiaxial stretch of 2 from the guess
+/// `a = 1` (the old start) has `J = 4`: `∂P_free/∂a < 0` there for λ ≫ μ, Newton walks away
+/// from the root (`a ≈ 1/4`), and the descent on `|P_free|` never reaches a sign change — it
+/// stalled with `P_free > 0` at `a ≈ 3.8` (ν = 0.45) or `a ≈ 46` (ν = 0.499). `τ_free` is
+/// increasing in `a` for the neo-Hookean (`2μa² + λ` per unit `ln a`); for any law the
 /// bracket, found by doubling or halving `a` from the guess, keeps the iteration on a sign
 /// change, with bisection (in `ln a`) whenever the Newton step leaves it. A state outside
 /// the law's domain above the guess (Gent chain locking, where `τ → +∞`) counts as `τ > 0`.
