@@ -8,8 +8,8 @@
 //! Radial equilibrium `dσ_rr/dr + 2(σ_rr − σ_θθ)/r = 0` with `σ_rr(a) = −P`, `σ_rr(b) = 0`
 //! gives `P = ∫_a^b 2μ(λ² − λ⁻⁴) dr/r`. Along the deformed wall `dr/r = −dλ/(λ(λ³ − 1))`
 //! (differentiate `r³(1 − λ⁻³) = a³ − A³`), and `λ² − λ⁻⁴ = λ⁻⁴(λ³ − 1)(λ³ + 1)`, so
-//! `P = 2μ ∫_{λ_b}^{λ_a} (λ⁻² + λ⁻⁵) dλ = μ [2λ⁻¹ + ½λ⁻⁴]_{λ_a}^{λ_b}` — Ogden, *Non-linear
-//! Elastic Deformations* (1984), §5.3.2, for the neo-Hookean strain energy — with
+//! `P = 2μ ∫_{λ_b}^{λ_a} (λ⁻² + λ⁻⁵) dλ = μ [2λ⁻¹ + ½λ⁻⁴]_{λ_a}^{λ_b}` — the inflation of a
+//! spherical shell in Ogden, *Non-linear Elastic Deformations* (1984), for the neo-Hookean energy — with
 //! `λ_b³ = 1 + (A/B)³(λ_a³ − 1)`. Its small-strain limit `P = 4μ(ε_a − ε_b)` is the linear
 //! incompressible thick sphere. For `B/A = 2` the pressure peaks at `λ_a ≈ 1.83`
 //! (`P ≈ 0.816 μ`); the comparison stays below that limit point, where the stretch is a
