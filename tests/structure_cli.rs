@@ -69,3 +69,56 @@ fn invalid_parameters_exit_1_with_one_line_and_error_txt() {
     let files: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
     assert_eq!(files, vec![std::ffi::OsString::from("error.txt")]);
 }
+
+#[test]
+fn bending_refuses_out_of_range_width_deltas_naming_the_parameter() {
+    let dir = out_dir("bad-deltas");
+    let o = anguilla(&[
+        "simulate",
+        "bending",
+        "--pressures-kpa",
+        "0:5:5",
+        "--refine",
+        "0",
+        "--width-deltas-m",
+        "0,-0.0100,0,0",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("--width-deltas-m[2]") && err.contains("outside its bounds"), "{err}");
+    let o = anguilla(&["simulate", "bending", "--pressures-kpa", "0:5:5", "--width-deltas-m", "0,0,0", "--out", dir.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("four values"), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn bending_runs_a_design_through_the_geometry_model() {
+    let dir = out_dir("design");
+    let o = anguilla(&[
+        "simulate",
+        "bending",
+        "--pressures-kpa",
+        "0:4:2",
+        "--refine",
+        "0",
+        "--height-m",
+        "0.0793",
+        "--width-deltas-m",
+        "0.0057,-0.0067,-0.0080,-0.0080",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    // Progress on stderr, one line per pressure point.
+    assert!(err.lines().filter(|l| l.contains("kPa") && l.contains("Newton iterations")).count() == 3, "{err}");
+    let csv = std::fs::read_to_string(dir.join("bending.csv")).unwrap();
+    let rows: Vec<Vec<f64>> =
+        csv.lines().skip(1).map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    assert_eq!(rows.len(), 3);
+    assert_eq!(rows[0][1], 0.0);
+    assert!(rows[1][1] > 0.0 && rows[2][1] > rows[1][1], "{csv}");
+    assert!(dir.join("peak.vtu").exists() && dir.join("bending.svg").exists());
+}

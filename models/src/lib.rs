@@ -27,7 +27,9 @@ pub use bench::{
 };
 pub use error::ModelError;
 pub use structure::{
-    Assembly, BendingOptions, BendingPoint, BendingResult, CellShape, CouponMode, CouponPoint, ElementKind, FemMesh,
+    Assembly, BendingOptions, BendingPoint, BendingResult, CellShape, CouponMode, CouponPoint, DEFAULT_MODULE_LEVEL,
+    DesignGraph, ElementKind, FemMesh, MAX_MODULE_LEVEL, ModuleDesign, baseline_geometry, baseline_module_mesh,
+    design_module_nodes, hex_mesh_problem, module_design_graph, module_hex_mesh, reconstruction_error_m,
     FemNewton, FemNewtonOptions, FemResidual, FemResidualJvp, FemResidualVjp, Law, MAX_PARAMS, MODULE_HEIGHT_M,
     MODULE_LENGTH_M, MODULE_WIDTH_M, Material, OutputKind, PressureLoad, SOFT_REGION, STIFF_REGION, SolveOptions,
     StepOptions, StepReport, StructureError, StructureGraph, StructureOutput, StructureOutputJvp, StructureOutputVjp,

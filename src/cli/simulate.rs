@@ -3,7 +3,8 @@
 
 use super::CliError;
 use anguilla::models::{
-    BendingOptions, CouponMode, ElementKind, MODULE_HEIGHT_M, Material, coupon_curve, simulate_bending, solution_vtu,
+    BendingOptions, CouponMode, DEFAULT_MODULE_LEVEL, ElementKind, MODULE_HEIGHT_M, Material, coupon_curve,
+    simulate_bending, solution_vtu,
 };
 use clap::{Args, Subcommand};
 use std::path::{Path, PathBuf};
@@ -71,15 +72,17 @@ pub struct BendingArgs {
     /// ν = 0.12).
     #[command(flatten)]
     pub material: MaterialArgs,
-    /// Module height in m.
-    #[arg(long, default_value_t = MODULE_HEIGHT_M)]
+    /// Target mid-section height H* in m (the geometry model's nested solve stretches the
+    /// body to it), within [0.6, 2.0]·H0.
+    #[arg(long, default_value_t = MODULE_HEIGHT_M, allow_hyphen_values = true)]
     pub height_m: f64,
-    /// The four width deltas d1..d4 in m; only zeros until the geometry model's module mesh
-    /// is wired in (the structured stand-in mesh has the baseline widths).
-    #[arg(long, value_delimiter = ',')]
-    pub width_deltas_m: Option<Vec<f64>>,
-    /// FEM mesh level: 0 (≈1.4e4 unknowns, default), 1 (≈1e5), 2 (≈3e5).
-    #[arg(long, default_value_t = 0)]
+    /// The paper's width variables d1,d2,d3,d4 in m (translations of the outer FFD width
+    /// sections; d1 the top/bottom rows, d4 mid-height), each within [−0.4·w0/2, w0/2].
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, default_value = "0,0,0,0")]
+    pub width_deltas_m: Vec<f64>,
+    /// FEM mesh: the geometry model's module mesh at this level — 0 (3 789 unknowns), 1
+    /// (25 305, the default), 2 (180 297, the paper's ≈2e5), 3 (≈1.4e6).
+    #[arg(long, default_value_t = DEFAULT_MODULE_LEVEL)]
     pub refine: usize,
     /// Element: hex8-mean-dilatation (locking free, default) or hex8 (full integration).
     #[arg(long, default_value = "hex8-mean-dilatation")]
@@ -212,21 +215,12 @@ fn bending(args: BendingArgs) -> Result<(), CliError> {
     let out = args.out.clone();
     with_out(&out, || {
         let soft = material(&args.material, Some("E=220000,nu=0.499"))?;
-        if let Some(d) = &args.width_deltas_m
-            && d.iter().any(|v| *v != 0.0)
-        {
-            return Err(CliError::error(
-                "--width-deltas-m: non-zero width deltas need the geometry model's module mesh, which is not wired in yet (the stand-in mesh has the baseline widths)",
-            ));
-        }
-        if !(args.height_m >= 0.6 * MODULE_HEIGHT_M && args.height_m <= 2.0 * MODULE_HEIGHT_M) {
-            return Err(CliError::error(format!(
-                "--height-m: {} m is outside [0.6, 2.0]·H0 = [{:.5}, {:.5}] m",
-                args.height_m,
-                0.6 * MODULE_HEIGHT_M,
-                2.0 * MODULE_HEIGHT_M
-            )));
-        }
+        let width_deltas_m: [f64; 4] = args.width_deltas_m.as_slice().try_into().map_err(|_| {
+            CliError::error(format!(
+                "--width-deltas-m: expected four values D1,D2,D3,D4, got {}",
+                args.width_deltas_m.len()
+            ))
+        })?;
         let element: ElementKind =
             args.element.parse().map_err(|e: String| CliError::error(format!("--element: {e}")))?;
         let pressures_kpa = parse_range(&args.pressures_kpa, "--pressures-kpa")?;
@@ -237,6 +231,8 @@ fn bending(args: BendingArgs) -> Result<(), CliError> {
             refine: args.refine,
             element,
             push_pull: !args.one_chamber,
+            width_deltas_m,
+            progress: true,
             ..BendingOptions::default()
         };
         let started = std::time::Instant::now();

@@ -63,6 +63,9 @@ pub enum StructureError {
         /// The last solver failure.
         last_failure: String,
     },
+    /// The geometry model failed or a design is outside its bounds.
+    #[error(transparent)]
+    Geometry(#[from] crate::geometry::GeometryError),
     /// Building the model's graph failed.
     #[error(transparent)]
     Graph(#[from] GraphError),

@@ -15,14 +15,17 @@
 //!   [`StructureGraph`] builder.
 //! - `outputs`: applied work, bending angle, chamber volume change, mean displacement (graph
 //!   operations), principal stretch, reactions, strain energy.
-//! - `module`: the structured PneuNet-like stand-in of the actuator module and the bending
-//!   experiment.
+//! - `module`: the actuator module on the geometry model's hexahedral mesh (regions, push–pull
+//!   chamber loads, mid-plane clamp) and the bending experiment.
+//! - `design`: the geometry model (height, width deltas → module nodes) composed with the
+//!   structure solve, so derivatives with respect to the design are graph traversal.
 //! - `vtu`: solution output as VTK unstructured grid.
 // Comparisons are written `!(x > 0.0)` on purpose so NaN fails them, and index loops follow
 // the tensor index notation of the formulas they implement.
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
 
 mod assemble;
+mod design;
 mod element;
 mod error;
 mod loads;
@@ -40,9 +43,14 @@ pub use element::{CellShape, ElementKind};
 pub use error::StructureError;
 pub use material::homogeneous::{CouponMode, CouponPoint, coupon_curve};
 pub use material::{Law, MAX_PARAMS, Material, Tangent9};
+pub use design::{
+    DesignGraph, ModuleDesign, baseline_geometry, baseline_module_mesh, design_module_nodes, module_design_graph,
+    reconstruction_error_m,
+};
 pub use module::{
-    BendingOptions, BendingPoint, BendingResult, MODULE_HEIGHT_M, MODULE_LENGTH_M, MODULE_WIDTH_M, SOFT_REGION,
-    STIFF_REGION, baseline_parameters, module_problem, simulate_bending,
+    BendingOptions, BendingPoint, BendingResult, DEFAULT_MODULE_LEVEL, MAX_MODULE_LEVEL, MODULE_HEIGHT_M,
+    MODULE_LENGTH_M, MODULE_WIDTH_M, SOFT_REGION, STIFF_REGION, baseline_parameters, hex_mesh_problem,
+    module_hex_mesh, module_problem, simulate_bending,
 };
 pub use newton::{FemNewton, FemNewtonOptions};
 pub use op::{FemResidual, FemResidualJvp, FemResidualVjp, fem_residual};

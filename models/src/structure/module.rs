@@ -1,25 +1,34 @@
-//! A structured hexahedral stand-in of the actuator module (paper §1 dimensions), used until
-//! the geometry model's module mesh is wired in: 80 mm long (x), 66.67 mm high (y), 40 mm
-//! wide (z); two PneuNet-like chambers, each a plenum (`x ∈ [10, 70]`, `1.5 < |z| < 8`,
-//! `|y| < 7` mm, so each chamber encloses 17.9 cm³ as the paper's) opening into 9 rib cavities (2.9 mm wide at a 7.125 mm pitch,
-//! `8 < |z| < 18`, `|y| < 23.7` mm) — 2 mm outer skin, 10 mm end caps, 3 mm septum; stiff
-//! region (septum `|z| ≤ 1.5` mm and end walls `x ≤ 6`, `x ≥ 74` mm); push–pull follower
-//! pressure (+P in the z < 0 chamber, −P in the z > 0 one) and the paper's mid-plane clamp
-//! (nodes on x = 40 mm with `|z| ≤ 10` mm).
+//! The actuator module as a structural problem, on the geometry model's hexahedral module
+//! mesh ([`crate::geometry::module_mesh`]: chambers as voids, tagged cells and chamber
+//! facets, the mid-plane clamp), and the virtual bending experiment.
 //!
-//! Refinement `k` splits each interval of the base grid (36 × 8 × 13 cells) into `k + 1`:
-//! k = 0 gives ≈ 1.4×10⁴ unknowns (the default), k = 1 ≈ 1×10⁵, k = 2 ≈ 3×10⁵.
+//! The bridge ([`hex_mesh_problem`]) maps:
+//! - cells: [`CellTag::Soft`](crate::geometry::CellTag::Soft) → [`SOFT_REGION`], septum and end walls → [`STIFF_REGION`];
+//! - chamber facets: the geometry orders them counter-clockwise seen from the chamber, so
+//!   their normal points out of the solid into the cavity — the convention of
+//!   [`PressureLoad`] — and they are used as they are: the z < 0 (left) chamber carries `+P`
+//!   (`sign = +1`, inflated), the z > 0 (right) chamber `−P` (`sign = −1`, under vacuum), the
+//!   paper's push–pull (reference study §3.1). Both are follower loads (Nanson's formula);
+//!   each chamber surface is closed, so the tangent is symmetric;
+//! - the clamp: every node of the clamp facets (x = 40 mm, |z| ≤ 10 mm) fixed in all three
+//!   components.
+//!
+//! Sign (CLI.md): `+P` in the z < 0 chamber bends the module toward `+z`, a positive angle.
+//!
+//! Refinement `k` is the geometry's level: 0 gives 3789 unknowns, 1 (the default) 25 305,
+//! 2 180 297 (≈ the paper's 2×10⁵); each level halves every element edge.
 
 use super::StructureError;
-use super::element::CellShape;
-use super::element::ElementKind;
+use super::element::{CellShape, ElementKind};
 use super::material::Material;
 use super::mesh::{FemMesh, PressureLoad, StructureProblem};
+use crate::geometry::{DEFAULT_MESH_BUDGET_BYTES, FacetTag, HexMesh, ModuleDimensions, module_mesh};
 
-/// The module's reference height (m), width (m) and length (m).
-pub const MODULE_HEIGHT_M: f64 = 0.06667;
-/// Module width (m).
-pub const MODULE_WIDTH_M: f64 = 0.040;
+/// The module's reference height (m): the body's mid-section height, 66.7 mm
+/// ([`ModuleDimensions`]).
+pub const MODULE_HEIGHT_M: f64 = 0.0667;
+/// Module width (m): the body's mid-section width, 40.2 mm.
+pub const MODULE_WIDTH_M: f64 = 0.0402;
 /// Module length (m).
 pub const MODULE_LENGTH_M: f64 = 0.080;
 
@@ -28,150 +37,85 @@ pub const SOFT_REGION: u16 = 0;
 /// The stiff (constraint-layer and end-wall) region.
 pub const STIFF_REGION: u16 = 1;
 
-fn refine(base: &[f64], k: usize) -> Vec<f64> {
-    let parts = k + 1;
-    let mut out = vec![base[0]];
-    for w in base.windows(2) {
-        for p in 1..=parts {
-            out.push(w[0] + (w[1] - w[0]) * p as f64 / parts as f64);
-        }
-    }
-    out
-}
+/// The default refinement level of the module mesh (25 305 unknowns).
+pub const DEFAULT_MODULE_LEVEL: usize = 1;
 
-/// Builds the stand-in module problem at refinement `k` with height `height_m` (the y
-/// coordinates scale with `height_m / MODULE_HEIGHT_M`; the 2 mm skin scales with them).
+/// Highest refinement level accepted (level 3 has ≈ 1.4×10⁶ unknowns).
+pub const MAX_MODULE_LEVEL: usize = 3;
+
+/// The structural problem on a geometry module mesh (see the module docs for the mapping),
+/// with neo-Hookean materials in both regions and node coordinates as in `mesh`.
 ///
 /// # Errors
-/// [`StructureError::Mesh`] for a non-positive height or a refinement above 4.
-pub fn module_problem(k: usize, height_m: f64, element: ElementKind) -> Result<StructureProblem, StructureError> {
-    if !(height_m > 0.0 && height_m.is_finite()) || k > 4 {
-        return Err(StructureError::Mesh(format!(
-            "module: needs a positive height and refinement 0..=4, got {height_m} m and {k}"
-        )));
-    }
+/// [`StructureError::Mesh`] if `element` is not hexahedral, the mesh has no chamber facets on
+/// either side or no clamp nodes.
+pub fn hex_mesh_problem(mesh: &HexMesh, element: ElementKind) -> Result<StructureProblem, StructureError> {
     if element.shape() != CellShape::Hex8 {
         return Err(StructureError::Mesh(format!(
-            "module: the stand-in mesh is hexahedral, {element} needs {:?}",
+            "module: the module mesh is hexahedral, element {element} needs {:?} cells",
             element.shape()
         )));
     }
-    let mm = 1e-3;
-    // Nine 2.9 mm rib cavities from x = 10 to 70 mm (the first and last against the end caps)
-    // with 4.225 mm walls between them: pitch 7.125 mm.
-    let mut xb = vec![0.0, 3.0, 6.0, 8.0, 10.0];
-    let pitch = 7.125;
-    let slot = 2.9;
-    let slots: Vec<(f64, f64)> = (0..9).map(|r| (10.0 + pitch * r as f64, 10.0 + pitch * r as f64 + slot)).collect();
-    for (r, &(_, b)) in slots.iter().enumerate() {
-        if r == 4 {
-            xb.push(40.0); // the clamp plane crosses the fifth rib cavity
-        }
-        xb.push(b);
-        if r < 8 {
-            xb.push(slots[r + 1].0);
-        }
-    }
-    xb.extend_from_slice(&[72.0, 74.0, 77.0, 80.0]);
-    let xs = refine(&xb, k);
-    let hy = 33.335;
-    let ys = refine(&[-hy, -31.1, -23.7, -7.0, 0.0, 7.0, 23.7, 31.1, hy], k);
-    let zs = refine(&[-20.0, -18.0, -14.0, -10.0, -8.0, -4.75, -1.5, 1.5, 4.75, 8.0, 10.0, 14.0, 18.0, 20.0], k);
-    let (nx, ny, nz) = (xs.len() - 1, ys.len() - 1, zs.len() - 1);
-    let scale_y = height_m / MODULE_HEIGHT_M;
-    let centre = |i: usize, j: usize, l: usize| {
-        [0.5 * (xs[i] + xs[i + 1]), 0.5 * (ys[j] + ys[j + 1]), 0.5 * (zs[l] + zs[l + 1])]
+    let cells: Vec<u32> = mesh.cells.iter().flatten().map(|&n| n as u32).collect();
+    let regions = mesh.cell_tags.iter().map(|t| if t.is_stiff() { STIFF_REGION } else { SOFT_REGION }).collect();
+    let fem = FemMesh { nodes_m: mesh.nodes.clone(), shape: CellShape::Hex8, cells, regions };
+    let facets = |tag: FacetTag| -> Vec<Vec<u32>> {
+        mesh.facets.iter().filter(|f| f.tag == tag).map(|f| f.nodes.iter().map(|&n| n as u32).collect()).collect()
     };
-    let cavity = |i: usize, j: usize, l: usize| {
-        let c = centre(i, j, l);
-        let plenum = c[0] > 10.0 && c[0] < 70.0 && c[2].abs() > 1.5 && c[2].abs() < 8.0 && c[1].abs() < 7.0;
-        let rib = c[2].abs() > 8.0
-            && c[2].abs() < 18.0
-            && c[1].abs() < 23.7
-            && slots.iter().any(|&(a, b)| c[0] > a && c[0] < b);
-        plenum || rib
-    };
-    let cell_id = |i: usize, j: usize, l: usize| i + nx * (j + ny * l);
-    let node_id = |i: usize, j: usize, l: usize| i + (nx + 1) * (j + (ny + 1) * l);
-    let mut used = vec![u32::MAX; (nx + 1) * (ny + 1) * (nz + 1)];
-    let mut nodes_m = Vec::new();
-    let mut cells = Vec::new();
-    let mut regions = Vec::new();
-    let mut index_of_cell = vec![u32::MAX; nx * ny * nz];
-    for l in 0..nz {
-        for j in 0..ny {
-            for i in 0..nx {
-                if cavity(i, j, l) {
-                    continue;
-                }
-                let corners = [
-                    (i, j, l),
-                    (i + 1, j, l),
-                    (i + 1, j + 1, l),
-                    (i, j + 1, l),
-                    (i, j, l + 1),
-                    (i + 1, j, l + 1),
-                    (i + 1, j + 1, l + 1),
-                    (i, j + 1, l + 1),
-                ];
-                for (a, b, c) in corners {
-                    let id = node_id(a, b, c);
-                    if used[id] == u32::MAX {
-                        used[id] = nodes_m.len() as u32;
-                        nodes_m.push([xs[a] * mm, ys[b] * mm * scale_y, zs[c] * mm]);
-                    }
-                    cells.push(used[id]);
-                }
-                let c = centre(i, j, l);
-                let stiff = c[2].abs() <= 1.5 || c[0] <= 6.0 || c[0] >= 74.0;
-                index_of_cell[cell_id(i, j, l)] = regions.len() as u32;
-                regions.push(if stiff { STIFF_REGION } else { SOFT_REGION });
-            }
-        }
+    let (left, right) = (facets(FacetTag::LeftChamber), facets(FacetTag::RightChamber));
+    if left.is_empty() || right.is_empty() || mesh.clamp_nodes.is_empty() {
+        return Err(StructureError::Mesh(format!(
+            "module: the mesh has {} left-chamber facets, {} right-chamber facets and {} clamp nodes; all are needed",
+            left.len(),
+            right.len(),
+            mesh.clamp_nodes.len()
+        )));
     }
-    let mesh = FemMesh { nodes_m, shape: CellShape::Hex8, cells, regions };
-    // Chamber walls: faces of solid cells whose neighbour across the face is a cavity cell,
-    // oriented out of the solid (into the cavity). Face order of `CellShape::faces`:
-    // −z, +z, −x, +x, −y, +y.
-    let mut left = Vec::new();
-    let mut right = Vec::new();
-    let faces = CellShape::Hex8.faces();
-    let offsets: [(isize, isize, isize); 6] = [(0, 0, -1), (0, 0, 1), (-1, 0, 0), (1, 0, 0), (0, -1, 0), (0, 1, 0)];
-    for l in 0..nz {
-        for j in 0..ny {
-            for i in 0..nx {
-                let ci = index_of_cell[cell_id(i, j, l)];
-                if ci == u32::MAX {
-                    continue;
-                }
-                for (f, (di, dj, dl)) in offsets.iter().enumerate() {
-                    let (a, b, c) = (i as isize + di, j as isize + dj, l as isize + dl);
-                    if a < 0 || b < 0 || c < 0 || a >= nx as isize || b >= ny as isize || c >= nz as isize {
-                        continue;
-                    }
-                    let (a, b, c) = (a as usize, b as usize, c as usize);
-                    if !cavity(a, b, c) {
-                        continue;
-                    }
-                    let cell = mesh.cell(ci as usize);
-                    let facet: Vec<u32> = faces[f].iter().map(|&k| cell[k]).collect();
-                    if centre(a, b, c)[2] < 0.0 { left.push(facet) } else { right.push(facet) }
-                }
-            }
-        }
-    }
-    let clamped_nodes = mesh.nodes_where(|x| (x[0] - 0.040).abs() < 1e-9 && x[2].abs() <= 0.010 + 1e-9);
     Ok(StructureProblem {
-        mesh,
+        mesh: fem,
         element,
         materials: vec![Material::NEO_HOOKEAN, Material::NEO_HOOKEAN],
         loads: vec![
             PressureLoad { name: "left_chamber".into(), facets: left, sign: 1.0, follower: true },
             PressureLoad { name: "right_chamber".into(), facets: right, sign: -1.0, follower: true },
         ],
-        clamped_nodes,
+        clamped_nodes: mesh.clamp_nodes.iter().map(|&n| n as u32).collect(),
         fixed_dofs: vec![],
     })
+}
+
+/// The geometry model's module mesh at level `k` (baseline dimensions).
+///
+/// # Errors
+/// [`StructureError::Mesh`] for a level above [`MAX_MODULE_LEVEL`]; geometry errors.
+pub fn module_hex_mesh(k: usize) -> Result<HexMesh, StructureError> {
+    if k > MAX_MODULE_LEVEL {
+        return Err(StructureError::Mesh(format!("module: refinement level {k} is above {MAX_MODULE_LEVEL}")));
+    }
+    Ok(module_mesh(&ModuleDimensions::default(), k as u32, DEFAULT_MESH_BUDGET_BYTES)?)
+}
+
+/// Builds the module problem on the geometry's module mesh at refinement level `k` with
+/// height `height_m`: the baseline mesh with its y coordinates scaled by
+/// `height_m / MODULE_HEIGHT_M` (chambers and skin scale with it). The design path that moves
+/// the mesh with the geometry model (height through the nested solve, width deltas through
+/// the FFD) is [`module_design_graph`](super::module_design_graph).
+///
+/// # Errors
+/// [`StructureError::Mesh`] for a non-positive height, a level above [`MAX_MODULE_LEVEL`] or
+/// a non-hexahedral element.
+pub fn module_problem(k: usize, height_m: f64, element: ElementKind) -> Result<StructureProblem, StructureError> {
+    if !(height_m > 0.0 && height_m.is_finite()) {
+        return Err(StructureError::Mesh(format!("module: needs a positive height, got {height_m} m")));
+    }
+    let mut problem = hex_mesh_problem(&module_hex_mesh(k)?, element)?;
+    let scale_y = height_m / MODULE_HEIGHT_M;
+    if scale_y != 1.0 {
+        for x in &mut problem.mesh.nodes_m {
+            x[1] *= scale_y;
+        }
+    }
+    Ok(problem)
 }
 
 /// The paper's baseline parameters: soft `(E, ν) = (0.22 MPa, 0.499)`, stiff `(3.7 MPa, 0.12)`.
@@ -188,9 +132,11 @@ pub struct BendingOptions {
     pub soft: (Material, Vec<f64>),
     /// The stiff region's material and parameters (default neo-Hookean 3.7 MPa, 0.12).
     pub stiff: (Material, Vec<f64>),
-    /// Module height (m).
+    /// The design's target height H* (m; the geometry model's nested solve stretches the body
+    /// to it), default [`MODULE_HEIGHT_M`].
     pub height_m: f64,
-    /// Mesh refinement (see [`module_problem`]).
+    /// Mesh refinement: the geometry's level (see [`module_problem`]), default
+    /// [`DEFAULT_MODULE_LEVEL`].
     pub refine: usize,
     /// Element technology.
     pub element: ElementKind,
@@ -199,6 +145,14 @@ pub struct BendingOptions {
     /// The paper's push–pull (+P in the z < 0 chamber, −P in the other); otherwise only the
     /// z < 0 chamber is pressurized.
     pub push_pull: bool,
+    /// The design's width deltas δ₁..δ₄ (m; δ₁ the top/bottom FFD rows, δ₄ mid-height),
+    /// default zeros.
+    pub width_deltas_m: [f64; 4],
+    /// Print one progress line per pressure point to stderr (pressure, angle, load steps,
+    /// Newton iterations, elapsed time).
+    pub progress: bool,
+    /// Load-stepping settings.
+    pub stepping: super::StepOptions,
 }
 
 impl Default for BendingOptions {
@@ -209,10 +163,13 @@ impl Default for BendingOptions {
             soft: (Material::NEO_HOOKEAN, p[0].clone()),
             stiff: (Material::NEO_HOOKEAN, p[1].clone()),
             height_m: MODULE_HEIGHT_M,
-            refine: 0,
+            refine: DEFAULT_MODULE_LEVEL,
             element: ElementKind::Hex8MeanDilatation,
             solve: super::SolveOptions::default(),
             push_pull: true,
+            width_deltas_m: [0.0; 4],
+            progress: false,
+            stepping: super::StepOptions::default(),
         }
     }
 }
@@ -233,7 +190,7 @@ pub struct BendingPoint {
 pub struct BendingResult {
     /// The curve, one point per pressure.
     pub points: Vec<BendingPoint>,
-    /// The problem solved.
+    /// The problem solved (reference nodes at the design).
     pub asm: std::sync::Arc<super::Assembly>,
     /// Free displacements at the last pressure (m).
     pub peak_u: Vec<f64>,
@@ -241,36 +198,73 @@ pub struct BendingResult {
     pub steps: usize,
 }
 
-/// Runs the module from zero through each pressure with adaptive load stepping and records
-/// the bending angle and applied work.
+/// Runs the module at the design (`height_m`, `width_deltas_m`, through the geometry model)
+/// from zero through each pressure with adaptive load stepping and records the bending angle
+/// and applied work.
 ///
 /// # Errors
-/// [`StructureError::LoadNotCarried`] when a pressure cannot be reached, invalid parameters or
-/// mesh options otherwise.
+/// [`StructureError::Geometry`] for a design outside its bounds (the message names
+/// `--height-m` or `--width-deltas-m[k]`); [`StructureError::LoadNotCarried`] when a pressure
+/// cannot be reached; invalid parameters or mesh options otherwise.
 pub fn simulate_bending(options: &BendingOptions) -> Result<BendingResult, StructureError> {
-    let mut problem = module_problem(options.refine, options.height_m, options.element)?;
-    problem.materials = vec![options.soft.0, options.stiff.0];
-    if !options.push_pull {
-        problem.loads.truncate(1);
-    }
-    let asm = std::sync::Arc::new(super::Assembly::new(problem)?);
+    let design = crate::geometry::Design { height_m: options.height_m, width_deltas_m: options.width_deltas_m };
+    let md = super::ModuleDesign::with_loads(
+        options.refine,
+        options.element,
+        [options.soft.0, options.stiff.0],
+        &design,
+        options.push_pull,
+    )?;
     let params = vec![options.soft.1.clone(), options.stiff.1.clone()];
-    let mut sg = super::StructureGraph::new(asm.clone(), &params, 0.0, &options.solve)?;
+    let mut dg = super::module_design_graph(&md, &params, 0.0, &options.solve)?;
+    let sg = &mut dg.structure;
     let angle = sg.output(&super::OutputKind::BendingAngle)?;
     let work = sg.output(&super::OutputKind::AppliedWork)?;
     let mut program = anguilla_graph::Program::compile(&sg.graph, &[sg.u, angle, work])?;
     let mut at = 0.0;
     let mut points = Vec::with_capacity(options.pressures_pa.len());
     let mut steps = 0;
+    let started = std::time::Instant::now();
+    if options.progress {
+        eprintln!(
+            "bending: level {}, {} unknowns, {} cells, {}",
+            options.refine,
+            md.asm.n_free(),
+            md.asm.problem().mesh.n_cells(),
+            options.element
+        );
+    }
     for &p in &options.pressures_pa {
         if !p.is_finite() {
             return Err(StructureError::Mesh(format!("pressure {p} Pa is not finite")));
         }
-        let report = super::step_to(&mut program, sg.pressure, at, p, &super::StepOptions::default())?;
+        let iterations_before = program.counter("newton_iterations");
+        let report = match super::step_to(&mut program, sg.pressure, at, p, &options.stepping) {
+            Ok(r) => r,
+            Err(e) => {
+                if options.progress {
+                    eprintln!("bending: {:>7.2} kPa not carried after {:.1} s: {e}", p / 1e3, started.elapsed().as_secs_f64());
+                }
+                return Err(e);
+            }
+        };
         steps += report.converged_pa.len();
         at = p;
-        points.push(BendingPoint { pressure_pa: p, angle_rad: program.get(angle)?[0], work_j: program.get(work)?[0] });
+        let point = BendingPoint { pressure_pa: p, angle_rad: program.get(angle)?[0], work_j: program.get(work)?[0] };
+        if options.progress {
+            eprintln!(
+                "bending: {:>7.2} kPa  angle {:>9.4} deg  work {:.4e} J  {} load steps ({} failed)  {} Newton iterations  {:.1} s",
+                p / 1e3,
+                point.angle_rad.to_degrees(),
+                point.work_j,
+                report.converged_pa.len(),
+                report.failures,
+                program.counter("newton_iterations") - iterations_before,
+                started.elapsed().as_secs_f64()
+            );
+        }
+        points.push(point);
     }
     let peak_u = program.get(sg.u)?.to_vec();
-    Ok(BendingResult { points, asm, peak_u, steps })
+    Ok(BendingResult { points, asm: md.asm.clone(), peak_u, steps })
 }

@@ -227,13 +227,53 @@ fn slender_cantilever_matches_timoshenko_with_mean_dilatation_and_locks_with_ful
     assert!(full < 0.7 * reference, "full integration should lock: {full} vs {reference}");
 }
 
+fn level0_design() -> ModuleDesign {
+    let design = crate::geometry::Design { height_m: MODULE_HEIGHT_M, width_deltas_m: [0.0; 4] };
+    ModuleDesign::new(0, ElementKind::Hex8MeanDilatation, [Material::NEO_HOOKEAN; 2], &design).unwrap()
+}
+
+#[test]
+fn module_bridge_keeps_regions_chambers_and_clamp_of_the_geometry_mesh() {
+    let hex = module_hex_mesh(0).unwrap();
+    let problem = hex_mesh_problem(&hex, ElementKind::Hex8MeanDilatation).unwrap();
+    assert_eq!(problem.mesh.n_cells(), hex.n_cells());
+    assert_eq!(3 * problem.mesh.n_nodes(), hex.n_dofs());
+    let stiff = problem.mesh.regions.iter().filter(|&&r| r == STIFF_REGION).count();
+    assert_eq!(stiff, hex.cell_tags.iter().filter(|t| t.is_stiff()).count());
+    assert!(stiff > 0 && stiff < hex.n_cells());
+    // Facet normals out of the solid into the cavity (PressureLoad's convention): the flux
+    // volume −⅓∮x·n da of each chamber is its (positive) volume, the geometry's value.
+    for (load, tag) in problem.loads.iter().zip([crate::geometry::FacetTag::LeftChamber, crate::geometry::FacetTag::RightChamber]) {
+        let rule = super::element::shape::facet_rule(4);
+        let v: f64 = load
+            .facets
+            .iter()
+            .map(|f| {
+                let x: Vec<[f64; 3]> = f.iter().map(|&n| problem.mesh.nodes_m[n as usize]).collect();
+                super::loads::flux(&rule, &x, &x, -1.0 / 3.0, None, None)
+            })
+            .sum();
+        let want = hex.enclosed_volume_m3_at(&hex.nodes, tag);
+        assert!(v > 0.0 && (v - want).abs() < 1e-12 * want, "{}: {v} vs {want}", load.name);
+    }
+    assert_eq!((problem.loads[0].sign, problem.loads[1].sign), (1.0, -1.0));
+    // Clamp: the mid-plane nodes with |z| ≤ 10 mm.
+    assert!(problem.clamped_nodes.iter().all(|&n| {
+        let x = problem.mesh.nodes_m[n as usize];
+        (x[0] - 0.04).abs() < 1e-12 && x[2].abs() <= 0.010 + 1e-12
+    }));
+    let asm = Assembly::new(problem).unwrap();
+    assert_eq!(asm.n_free(), 3789 - 3 * hex.clamp_nodes.len());
+    assert!(asm.symmetric_tangent(), "closed chambers give a symmetric tangent");
+    assert!(hex_mesh_problem(&hex, ElementKind::Tet4).is_err());
+}
+
 #[test]
 fn module_bends_toward_positive_z_when_the_z_negative_chamber_is_inflated() {
-    let problem = module_problem(0, MODULE_HEIGHT_M, ElementKind::Hex8MeanDilatation).unwrap();
-    let asm = Arc::new(Assembly::new(problem).unwrap());
-    assert!(asm.symmetric_tangent(), "closed chambers give a symmetric tangent");
+    let md = level0_design();
     let opts = SolveOptions { newton: FemNewtonOptions { verbose: true, ..Default::default() }, ..Default::default() };
-    let mut sg = StructureGraph::new(asm.clone(), &baseline_parameters(), 5e3, &opts).unwrap();
+    let mut dg = module_design_graph(&md, &baseline_parameters(), 5e3, &opts).unwrap();
+    let sg = &mut dg.structure;
     let angle = sg.output(&OutputKind::BendingAngle).unwrap();
     let work = sg.output(&OutputKind::AppliedWork).unwrap();
     let dv_left = sg.output(&OutputKind::ChamberVolumeChange { index: 0 }).unwrap();
@@ -243,32 +283,64 @@ fn module_bends_toward_positive_z_when_the_z_negative_chamber_is_inflated() {
     let (a, w) = (program.get(angle).unwrap()[0], program.get(work).unwrap()[0]);
     let (vl, vr) = (program.get(dv_left).unwrap()[0], program.get(dv_right).unwrap()[0]);
     let u = program.get(sg.u).unwrap().to_vec();
+    let asm = &md.asm;
     let mut full = vec![0.0; 3 * asm.n_nodes()];
     asm.expand(&u, &mut full);
-    let end = asm.problem().mesh.nodes_where(|x| x[0].abs() < 1e-12);
-    let uz: f64 = end.iter().map(|&n| full[3 * n as usize + 2]).sum::<f64>() / end.len() as f64;
+    let mean_uz = |at_x: f64| {
+        let end = asm.problem().mesh.nodes_where(|x| (x[0] - at_x).abs() < 1e-9);
+        end.iter().map(|&n| full[3 * n as usize + 2]).sum::<f64>() / end.len() as f64
+    };
+    let (uz0, uz1) = (mean_uz(0.0), mean_uz(MODULE_LENGTH_M));
     eprintln!(
-        "module at 5 kPa: angle {:.4} deg, work {w:.4e} J, dV {vl:.3e} / {vr:.3e} m3, end uz {uz:.3e} m",
+        "module at 5 kPa: angle {:.4} deg, work {w:.4e} J, dV {vl:.3e} / {vr:.3e} m3, end uz {uz0:.3e} / {uz1:.3e} m",
         a.to_degrees()
     );
-    assert!(a > 0.0 && uz > 0.0, "angle {a}, end uz {uz}");
+    // +P in the z < 0 chamber: both ends (the module is clamped at its mid-plane) turn to +z.
+    assert!(a > 0.0 && uz0 > 0.0 && uz1 > 0.0, "angle {a}, end uz {uz0} / {uz1}");
     assert!(w > 0.0 && vl > 0.0 && vr < 0.0);
+    // The one-chamber variant bends the same way, less.
+    let one = simulate_bending(&BendingOptions {
+        pressures_pa: vec![5e3],
+        refine: 0,
+        push_pull: false,
+        ..BendingOptions::default()
+    })
+    .unwrap();
+    let a1 = one.points[0].angle_rad;
+    assert!(a1 > 0.0 && a1 < a, "one chamber {a1}, push-pull {a}");
 }
 
-/// Derivatives of the bending angle and applied work of the coarse module with respect to
-/// E_s, ν_s, E_c, ν_c, the pressure and the height (run in release: `cargo test --release
-/// -p anguilla-models module_derivatives -- --ignored --nocapture`).
 #[test]
-#[ignore]
-fn module_derivatives_pass_the_derivative_check() {
-    let problem = module_problem(0, MODULE_HEIGHT_M, ElementKind::Hex8MeanDilatation).unwrap();
-    let asm = Arc::new(Assembly::new(problem).unwrap());
-    let (mut sg, height) =
-        StructureGraph::with_height(asm, &baseline_parameters(), 5e3, &SolveOptions::default(), MODULE_HEIGHT_M)
-            .unwrap();
-    let angle = sg.output(&OutputKind::BendingAngle).unwrap();
-    let work = sg.output(&OutputKind::AppliedWork).unwrap();
-    let wrt = [sg.params[0], sg.params[1], sg.pressure, height];
+fn out_of_range_designs_are_refused_naming_the_parameter() {
+    for (height_m, deltas, name) in [
+        (MODULE_HEIGHT_M, [0.0, 0.03, 0.0, 0.0], "--width-deltas-m[2]"),
+        (MODULE_HEIGHT_M, [0.0, 0.0, 0.0, -0.01], "--width-deltas-m[4]"),
+        (MODULE_HEIGHT_M, [f64::NAN, 0.0, 0.0, 0.0], "--width-deltas-m[1]"),
+        (0.02, [0.0; 4], "--height-m"),
+        (0.2, [0.0; 4], "--height-m"),
+    ] {
+        let options =
+            BendingOptions { pressures_pa: vec![1e3], refine: 0, height_m, width_deltas_m: deltas, ..Default::default() };
+        let e = simulate_bending(&options).unwrap_err();
+        assert!(matches!(e, StructureError::Geometry(_)), "{e:?}");
+        let text = e.to_string();
+        assert!(text.starts_with(name) && text.contains("outside its bounds"), "{text}");
+    }
+    let e = simulate_bending(&BendingOptions { refine: MAX_MODULE_LEVEL + 1, ..Default::default() }).unwrap_err();
+    assert!(e.to_string().contains("refinement level"), "{e}");
+}
+
+/// Derivatives of the bending angle and the applied work on the level-0 module mesh with
+/// respect to E_s, ν_s, E_c, ν_c, the pressure, the height H* and δ₁..δ₄, all through the
+/// geometry model's nested solve and the structure's implicit solve (graph traversal).
+#[test]
+fn module_design_derivatives_pass_the_derivative_check() {
+    let md = level0_design();
+    let mut dg = module_design_graph(&md, &baseline_parameters(), 5e3, &SolveOptions::default()).unwrap();
+    let angle = dg.structure.output(&OutputKind::BendingAngle).unwrap();
+    let work = dg.structure.output(&OutputKind::AppliedWork).unwrap();
+    let sg = &dg.structure;
+    let wrt = [sg.params[0], sg.params[1], sg.pressure, dg.height, dg.width_deltas];
     let options = CheckOptions { typical: Some(1e-3), ..CheckOptions::rtol(1e-5) };
     let started = std::time::Instant::now();
     let report = check_derivatives(&sg.graph, &[angle, work], &wrt, &[], &options).unwrap();

@@ -1,0 +1,31 @@
+//! The baseline bending curve of the module (paper's baseline materials, push–pull, locking-
+//! free hex8 mean dilatation) on the geometry model's module mesh.
+//!
+//! ```sh
+//! cargo run --release --example module_bending_curve              # level 1, 0–45 kPa, 5 kPa steps
+//! cargo run --release --example module_bending_curve -- 0 45 5    # level, stop (kPa), step (kPa)
+//! ```
+
+use anguilla::models::{BendingOptions, simulate_bending};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<f64> = std::env::args().skip(1).map(|a| a.parse()).collect::<Result<_, _>>()?;
+    let level = args.first().copied().unwrap_or(1.0) as usize;
+    let stop = args.get(1).copied().unwrap_or(45.0);
+    let step = args.get(2).copied().unwrap_or(5.0);
+    let n = (stop / step).round() as usize;
+    let options = BendingOptions {
+        pressures_pa: (0..=n).map(|k| k as f64 * step * 1e3).collect(),
+        refine: level,
+        progress: true,
+        ..BendingOptions::default()
+    };
+    let started = std::time::Instant::now();
+    let r = simulate_bending(&options)?;
+    println!("pressure_kpa,angle_deg,work_j");
+    for p in &r.points {
+        println!("{},{:.4},{:.6e}", p.pressure_pa / 1e3, p.angle_rad.to_degrees(), p.work_j);
+    }
+    eprintln!("level {level}: {} unknowns, {} load steps, {:.1} s", r.asm.n_free(), r.steps, started.elapsed().as_secs_f64());
+    Ok(())
+}

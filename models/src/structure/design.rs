@@ -1,0 +1,203 @@
+//! The geometry model composed with the structure solve: design variables (height H*, width
+//! deltas δ₁..δ₄) → the geometry's nested solve → FFD → body control points → the middle
+//! module's mesh nodes (module frame, clamp plane fixed) → the implicit displacement solve →
+//! bending angle and applied work. Every derivative with respect to the design, the
+//! materials and the pressure is graph traversal (the adjoints of the two implicit solves).
+
+use super::StructureError;
+use super::assemble::Assembly;
+use super::element::ElementKind;
+use super::material::Material;
+use super::module::{MAX_MODULE_LEVEL, hex_mesh_problem};
+use super::stepping::{SolveOptions, StructureGraph, structure_solve};
+use crate::geometry::{
+    DEFAULT_MESH_BUDGET_BYTES, Design, EelGeometry, GeometryError, GeometryVars, ModuleDimensions, ModuleMesh,
+    NestedOptions, basis_matrix, geometry_model, module_nodes,
+};
+use anguilla_graph::{Array, Graph, Program, VarId};
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, OnceLock};
+
+/// The baseline eel geometry, built once per process (fitting the body and projecting the
+/// probes takes a moment and the result is deterministic).
+///
+/// # Errors
+/// As [`EelGeometry::baseline`].
+pub fn baseline_geometry() -> Result<Arc<EelGeometry>, GeometryError> {
+    static GEO: OnceLock<Result<Arc<EelGeometry>, GeometryError>> = OnceLock::new();
+    GEO.get_or_init(|| EelGeometry::baseline().map(Arc::new)).clone()
+}
+
+/// The baseline geometry's middle-module mesh at `level`, projected into the body, cached per
+/// level for the process.
+///
+/// # Errors
+/// [`StructureError::Mesh`] for a level above [`MAX_MODULE_LEVEL`]; geometry errors.
+pub fn baseline_module_mesh(level: usize) -> Result<Arc<ModuleMesh>, StructureError> {
+    static MESHES: OnceLock<Mutex<HashMap<usize, Arc<ModuleMesh>>>> = OnceLock::new();
+    if level > MAX_MODULE_LEVEL {
+        return Err(StructureError::Mesh(format!("module: refinement level {level} is above {MAX_MODULE_LEVEL}")));
+    }
+    let cache = MESHES.get_or_init(|| Mutex::new(HashMap::new()));
+    if let Some(m) = cache.lock().expect("mesh cache").get(&level) {
+        return Ok(m.clone());
+    }
+    let geo = baseline_geometry()?;
+    let mesh = Arc::new(geo.module_mesh(&ModuleDimensions::default(), level as u32, DEFAULT_MESH_BUDGET_BYTES)?);
+    cache.lock().expect("mesh cache").insert(level, mesh.clone());
+    Ok(mesh)
+}
+
+/// The module's node coordinates (m, module frame) at a design, evaluated through the
+/// geometry model once (the values the design graph's `x` takes at that design).
+///
+/// # Errors
+/// [`GeometryError::OutOfBounds`] (naming `--height-m` or `--width-deltas-m[k]`) for a design
+/// outside its bounds; graph and nested-solve errors.
+pub fn design_module_nodes(
+    geo: &EelGeometry,
+    module: &ModuleMesh,
+    design: &Design,
+) -> Result<Vec<[f64; 3]>, GeometryError> {
+    geo.check_design(design)?;
+    let mut g = Graph::new();
+    let h = g.input_with("height_m", Array::scalar(design.height_m));
+    let d = g.input_with("width_deltas_m", Array::vector(design.width_deltas_m.to_vec()));
+    let vars = geometry_model(&mut g, geo, h, d, &NestedOptions::default())?;
+    let x = module_nodes(&mut g, geo, module, vars.body_points)?;
+    let mut prog = Program::compile(&g, &[x])?;
+    prog.run()?;
+    let v = prog.get(x)?;
+    Ok(v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
+}
+
+/// A module problem on the geometry model's mesh at one refinement level, with the nodes at a
+/// design: the projected mesh, the assembly (reference nodes at `design`), the geometry.
+#[derive(Clone, Debug)]
+pub struct ModuleDesign {
+    /// The eel geometry (design chain).
+    pub geometry: Arc<EelGeometry>,
+    /// The projected module mesh (baseline nodes, body parameters).
+    pub module: Arc<ModuleMesh>,
+    /// The design the assembly's reference nodes were evaluated at.
+    pub design: Design,
+    /// The structural problem, prepared for assembly.
+    pub asm: Arc<Assembly>,
+}
+
+impl ModuleDesign {
+    /// The baseline geometry's module at `level` with `element`, materials `(soft, stiff)`,
+    /// nodes at `design`.
+    ///
+    /// # Errors
+    /// [`StructureError::Geometry`] for a design outside its bounds (naming the parameter);
+    /// mesh and geometry errors.
+    pub fn new(
+        level: usize,
+        element: ElementKind,
+        materials: [Material; 2],
+        design: &Design,
+    ) -> Result<Self, StructureError> {
+        ModuleDesign::with_loads(level, element, materials, design, true)
+    }
+
+    /// As [`new`](Self::new); `push_pull = false` keeps only the z < 0 chamber's `+P`.
+    ///
+    /// # Errors
+    /// As [`new`](Self::new).
+    pub fn with_loads(
+        level: usize,
+        element: ElementKind,
+        materials: [Material; 2],
+        design: &Design,
+        push_pull: bool,
+    ) -> Result<Self, StructureError> {
+        let geometry = baseline_geometry()?;
+        geometry.check_design(design)?;
+        let module = baseline_module_mesh(level)?;
+        let mut problem = hex_mesh_problem(&module.mesh, element)?;
+        problem.mesh.nodes_m = design_module_nodes(&geometry, &module, design)?;
+        problem.materials = materials.to_vec();
+        if !push_pull {
+            problem.loads.truncate(1);
+        }
+        let asm = Arc::new(Assembly::new(problem)?);
+        Ok(ModuleDesign { geometry, module, design: *design, asm })
+    }
+
+    /// The baseline design: the geometry's measured height, zero width deltas.
+    ///
+    /// # Errors
+    /// As [`baseline_geometry`].
+    pub fn baseline_design() -> Result<Design, StructureError> {
+        Ok(Design { height_m: baseline_geometry()?.baseline.height_m, width_deltas_m: [0.0; 4] })
+    }
+}
+
+/// The design graph: a [`StructureGraph`] whose node coordinates `x` are the geometry model's
+/// module nodes of the design inputs.
+#[derive(Debug)]
+pub struct DesignGraph {
+    /// The structural graph (its `x` is computed, not an input).
+    pub structure: StructureGraph,
+    /// Target height H* input (m), scalar, `height_m`.
+    pub height: VarId,
+    /// Width deltas δ₁..δ₄ input (m), shape (4,), `width_deltas_m`.
+    pub width_deltas: VarId,
+    /// The geometry model's variables.
+    pub geometry: GeometryVars,
+}
+
+/// Builds the design graph on `design` (inputs `height_m`, `width_deltas_m`, `pressure_pa`
+/// and `params_<k>` per region, defaulting to `md.design`, `pressure_pa` and `params`).
+///
+/// # Errors
+/// [`StructureError::InvalidParameter`] for invalid material parameters, geometry and graph
+/// errors.
+pub fn module_design_graph(
+    md: &ModuleDesign,
+    params: &[Vec<f64>],
+    pressure_pa: f64,
+    options: &SolveOptions,
+) -> Result<DesignGraph, StructureError> {
+    let problem = md.asm.problem();
+    if params.len() != problem.materials.len() {
+        return Err(StructureError::Mesh(format!(
+            "{} parameter vectors for {} regions",
+            params.len(),
+            problem.materials.len()
+        )));
+    }
+    for (m, p) in problem.materials.iter().zip(params) {
+        m.validate(p)?;
+    }
+    let mut g = Graph::new();
+    let height = g.input_with("height_m", Array::scalar(md.design.height_m));
+    let width_deltas = g.input_with("width_deltas_m", Array::vector(md.design.width_deltas_m.to_vec()));
+    let geometry = geometry_model(&mut g, &md.geometry, height, width_deltas, &NestedOptions::default())?;
+    let x = module_nodes(&mut g, &md.geometry, &md.module, geometry.body_points)?;
+    let pressure = g.input_with("pressure_pa", Array::scalar(pressure_pa));
+    let params: Vec<VarId> = params
+        .iter()
+        .enumerate()
+        .map(|(k, p)| g.input_with(&format!("params_{k}"), Array::vector(p.clone())))
+        .collect();
+    let u = structure_solve(&mut g, &md.asm, x, pressure, &params, options)?;
+    let structure = StructureGraph { graph: g, asm: md.asm.clone(), x, pressure, params, u };
+    Ok(DesignGraph { structure, height, width_deltas, geometry })
+}
+
+/// The largest distance (m) between the module mesh's nodes and their reconstruction `B·P`
+/// from the body at the baseline (the projection error the design graph starts from).
+///
+/// # Errors
+/// Geometry errors.
+pub fn reconstruction_error_m(geo: &EelGeometry, module: &ModuleMesh) -> Result<f64, GeometryError> {
+    let b = basis_matrix(&geo.body.volume, &module.params)?;
+    let x = b.apply(geo.body.volume.control_points());
+    let o = module.origin_m;
+    Ok(x.iter()
+        .zip(&module.mesh.nodes)
+        .map(|(p, q)| ((p[0] - o[0] - q[0]).powi(2) + (p[1] - o[1] - q[1]).powi(2) + (p[2] - o[2] - q[2]).powi(2)).sqrt())
+        .fold(0.0, f64::max))
+}
