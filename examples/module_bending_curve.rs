@@ -4,9 +4,12 @@
 //! ```sh
 //! cargo run --release --example module_bending_curve              # level 1, 0–45 kPa, 5 kPa steps
 //! cargo run --release --example module_bending_curve -- 0 45 5    # level, stop (kPa), step (kPa)
+//! ELEMENT=hex8 ONE_CHAMBER=1 cargo run --release --example module_bending_curve -- 0 45 5
 //! ```
+//! `ELEMENT` picks the element (`hex8` is full integration, which locks at ν = 0.499, like
+//! the paper's P1 tetrahedra); `ONE_CHAMBER=1` drops the vacuum (−P) chamber.
 
-use anguilla::models::{BendingOptions, simulate_bending};
+use anguilla::models::{BendingOptions, ElementKind, simulate_bending};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<f64> = std::env::args().skip(1).map(|a| a.parse()).collect::<Result<_, _>>()?;
@@ -18,6 +21,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         pressures_pa: (0..=n).map(|k| k as f64 * step * 1e3).collect(),
         refine: level,
         progress: true,
+        element: std::env::var("ELEMENT").map(|e| e.parse()).unwrap_or(Ok(ElementKind::Hex8MeanDilatation))?,
+        push_pull: std::env::var("ONE_CHAMBER").map(|v| v != "1").unwrap_or(true),
         ..BendingOptions::default()
     };
     let started = std::time::Instant::now();
@@ -26,6 +31,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for p in &r.points {
         println!("{},{:.4},{:.6e}", p.pressure_pa / 1e3, p.angle_rad.to_degrees(), p.work_j);
     }
-    eprintln!("level {level}: {} unknowns, {} load steps, {:.1} s", r.asm.n_free(), r.steps, started.elapsed().as_secs_f64());
+    eprintln!(
+        "level {level}: {} unknowns, {} load steps, {:.1} s",
+        r.asm.n_free(),
+        r.steps,
+        started.elapsed().as_secs_f64()
+    );
     Ok(())
 }

@@ -5,6 +5,7 @@
 //! ```sh
 //! cargo run --release --example module_convergence            # levels 0 1 2 at 20 kPa
 //! cargo run --release --example module_convergence -- 20 0 1  # pressure (kPa), then levels
+//! STEPS=1 cargo run --release --example module_convergence -- 2 0 1 2  # one load step
 //! ```
 //! Progress (per pressure point: pressure, angle, load steps, Newton iterations, elapsed
 //! time) goes to stderr, the table to stdout.
@@ -16,12 +17,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let kpa: f64 = args.first().map(|a| a.parse()).transpose()?.unwrap_or(20.0);
     let levels: Vec<usize> =
         if args.len() > 1 { args[1..].iter().map(|a| a.parse()).collect::<Result<_, _>>()? } else { vec![0, 1, 2] };
+    // Load points per run (the last one is the pressure studied); `STEPS=1` solves it at once.
+    let n_steps: usize = std::env::var("STEPS").ok().map(|v| v.parse()).transpose()?.unwrap_or(4);
     let mut rows = Vec::new();
     for &level in &levels {
         let started = std::time::Instant::now();
         let options = BendingOptions {
             // Intermediate points keep each load step's start close to its target.
-            pressures_pa: (1..=4).map(|k| kpa * 1e3 * k as f64 / 4.0).collect(),
+            pressures_pa: (1..=n_steps).map(|k| kpa * 1e3 * k as f64 / n_steps as f64).collect(),
             refine: level,
             progress: true,
             ..BendingOptions::default()

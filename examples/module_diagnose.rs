@@ -6,12 +6,12 @@
 //! cargo run --release --example module_diagnose -- 0 45 2.5   # level, stop (kPa), step (kPa)
 //! ```
 
+use anguilla::graph::Program;
 use anguilla::models::geometry::{CellTag, FacetTag};
 use anguilla::models::{
     ElementKind, Material, ModuleDesign, OutputKind, SolveOptions, StepOptions, baseline_parameters,
     module_design_graph, step_to,
 };
-use anguilla::graph::Program;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<f64> = std::env::args().skip(1).map(|a| a.parse()).collect::<Result<_, _>>()?;
@@ -21,7 +21,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let design = ModuleDesign::baseline_design()?;
     let md = ModuleDesign::new(level, ElementKind::Hex8MeanDilatation, [Material::NEO_HOOKEAN; 2], &design)?;
     let hex = &md.module.mesh;
-    let v0 = [hex.enclosed_volume_m3_at(&hex.nodes, FacetTag::LeftChamber), hex.enclosed_volume_m3_at(&hex.nodes, FacetTag::RightChamber)];
+    let v0 = [
+        hex.enclosed_volume_m3_at(&hex.nodes, FacetTag::LeftChamber),
+        hex.enclosed_volume_m3_at(&hex.nodes, FacetTag::RightChamber),
+    ];
     let mut dg = module_design_graph(&md, &baseline_parameters(), 0.0, &SolveOptions::default())?;
     let sg = &mut dg.structure;
     let angle = sg.output(&OutputKind::BendingAngle)?;
@@ -43,7 +46,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let x: Vec<f64> = prog.get(sg.x)?.to_vec();
         let mut full = vec![0.0; 3 * md.asm.n_nodes()];
         md.asm.expand(&u, &mut full);
-        let xd: Vec<[f64; 3]> = (0..md.asm.n_nodes()).map(|n| std::array::from_fn(|i| x[3 * n + i] + full[3 * n + i])).collect();
+        let xd: Vec<[f64; 3]> =
+            (0..md.asm.n_nodes()).map(|n| std::array::from_fn(|i| x[3 * n + i] + full[3 * n + i])).collect();
         let mut worst: Vec<(f64, usize)> = Vec::new();
         let one = |c: usize| {
             let sub = anguilla::models::geometry::HexMesh {
@@ -69,9 +73,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             if r.is_err() { "(last converged)" } else { "" }
         );
         for &(j, c) in worst.iter().take(4) {
-            let cen: [f64; 3] = std::array::from_fn(|k| hex.cells[c].iter().map(|&n| hex.nodes[n][k]).sum::<f64>() / 8.0 * 1e3);
-            let tag = match hex.cell_tags[c] { CellTag::Soft => "soft", CellTag::Septum => "septum", CellTag::EndWall => "end wall" };
-            println!("    cell {c:6} scaled corner J {j:+.3}  at ({:.2}, {:.2}, {:.2}) mm  {tag}", cen[0], cen[1], cen[2]);
+            let cen: [f64; 3] =
+                std::array::from_fn(|k| hex.cells[c].iter().map(|&n| hex.nodes[n][k]).sum::<f64>() / 8.0 * 1e3);
+            let tag = match hex.cell_tags[c] {
+                CellTag::Soft => "soft",
+                CellTag::Septum => "septum",
+                CellTag::EndWall => "end wall",
+            };
+            println!(
+                "    cell {c:6} scaled corner J {j:+.3}  at ({:.2}, {:.2}, {:.2}) mm  {tag}",
+                cen[0], cen[1], cen[2]
+            );
         }
         if let Err(e) = r {
             println!("{e}");

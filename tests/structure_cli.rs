@@ -88,7 +88,16 @@ fn bending_refuses_out_of_range_width_deltas_naming_the_parameter() {
     assert_eq!(o.status.code(), Some(1));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("--width-deltas-m[2]") && err.contains("outside its bounds"), "{err}");
-    let o = anguilla(&["simulate", "bending", "--pressures-kpa", "0:5:5", "--width-deltas-m", "0,0,0", "--out", dir.to_str().unwrap()]);
+    let o = anguilla(&[
+        "simulate",
+        "bending",
+        "--pressures-kpa",
+        "0:5:5",
+        "--width-deltas-m",
+        "0,0,0",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("four values"), "{}", String::from_utf8_lossy(&o.stderr));
 }
@@ -115,8 +124,7 @@ fn bending_runs_a_design_through_the_geometry_model() {
     // Progress on stderr, one line per pressure point.
     assert!(err.lines().filter(|l| l.contains("kPa") && l.contains("Newton iterations")).count() == 3, "{err}");
     let csv = std::fs::read_to_string(dir.join("bending.csv")).unwrap();
-    let rows: Vec<Vec<f64>> =
-        csv.lines().skip(1).map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    let rows: Vec<Vec<f64>> = csv.lines().skip(1).map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
     assert_eq!(rows.len(), 3);
     assert_eq!(rows[0][1], 0.0);
     assert!(rows[1][1] > 0.0 && rows[2][1] > rows[1][1], "{csv}");

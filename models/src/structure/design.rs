@@ -198,6 +198,8 @@ pub fn reconstruction_error_m(geo: &EelGeometry, module: &ModuleMesh) -> Result<
     let o = module.origin_m;
     Ok(x.iter()
         .zip(&module.mesh.nodes)
-        .map(|(p, q)| ((p[0] - o[0] - q[0]).powi(2) + (p[1] - o[1] - q[1]).powi(2) + (p[2] - o[2] - q[2]).powi(2)).sqrt())
+        .map(|(p, q)| {
+            ((p[0] - o[0] - q[0]).powi(2) + (p[1] - o[1] - q[1]).powi(2) + (p[2] - o[2] - q[2]).powi(2)).sqrt()
+        })
         .fold(0.0, f64::max))
 }

@@ -39,18 +39,18 @@ mod stepping;
 mod vtu;
 
 pub use assemble::Assembly;
-pub use element::{CellShape, ElementKind};
-pub use error::StructureError;
-pub use material::homogeneous::{CouponMode, CouponPoint, coupon_curve};
-pub use material::{Law, MAX_PARAMS, Material, Tangent9};
 pub use design::{
     DesignGraph, ModuleDesign, baseline_geometry, baseline_module_mesh, design_module_nodes, module_design_graph,
     reconstruction_error_m,
 };
+pub use element::{CellShape, ElementKind};
+pub use error::StructureError;
+pub use material::homogeneous::{CouponMode, CouponPoint, coupon_curve};
+pub use material::{Law, MAX_PARAMS, Material, Tangent9};
 pub use module::{
     BendingOptions, BendingPoint, BendingResult, DEFAULT_MODULE_LEVEL, MAX_MODULE_LEVEL, MODULE_HEIGHT_M,
-    MODULE_LENGTH_M, MODULE_WIDTH_M, SOFT_REGION, STIFF_REGION, baseline_parameters, hex_mesh_problem,
-    module_hex_mesh, module_problem, simulate_bending,
+    MODULE_LENGTH_M, MODULE_WIDTH_M, SOFT_REGION, STIFF_REGION, baseline_parameters, hex_mesh_problem, module_hex_mesh,
+    module_problem, simulate_bending,
 };
 pub use newton::{FemNewton, FemNewtonOptions};
 pub use op::{FemResidual, FemResidualJvp, FemResidualVjp, fem_residual};

@@ -243,7 +243,11 @@ pub fn simulate_bending(options: &BendingOptions) -> Result<BendingResult, Struc
             Ok(r) => r,
             Err(e) => {
                 if options.progress {
-                    eprintln!("bending: {:>7.2} kPa not carried after {:.1} s: {e}", p / 1e3, started.elapsed().as_secs_f64());
+                    eprintln!(
+                        "bending: {:>7.2} kPa not carried after {:.1} s: {e}",
+                        p / 1e3,
+                        started.elapsed().as_secs_f64()
+                    );
                 }
                 return Err(e);
             }

@@ -243,7 +243,9 @@ fn module_bridge_keeps_regions_chambers_and_clamp_of_the_geometry_mesh() {
     assert!(stiff > 0 && stiff < hex.n_cells());
     // Facet normals out of the solid into the cavity (PressureLoad's convention): the flux
     // volume −⅓∮x·n da of each chamber is its (positive) volume, the geometry's value.
-    for (load, tag) in problem.loads.iter().zip([crate::geometry::FacetTag::LeftChamber, crate::geometry::FacetTag::RightChamber]) {
+    for (load, tag) in
+        problem.loads.iter().zip([crate::geometry::FacetTag::LeftChamber, crate::geometry::FacetTag::RightChamber])
+    {
         let rule = super::element::shape::facet_rule(4);
         let v: f64 = load
             .facets
@@ -319,8 +321,13 @@ fn out_of_range_designs_are_refused_naming_the_parameter() {
         (0.02, [0.0; 4], "--height-m"),
         (0.2, [0.0; 4], "--height-m"),
     ] {
-        let options =
-            BendingOptions { pressures_pa: vec![1e3], refine: 0, height_m, width_deltas_m: deltas, ..Default::default() };
+        let options = BendingOptions {
+            pressures_pa: vec![1e3],
+            refine: 0,
+            height_m,
+            width_deltas_m: deltas,
+            ..Default::default()
+        };
         let e = simulate_bending(&options).unwrap_err();
         assert!(matches!(e, StructureError::Geometry(_)), "{e:?}");
         let text = e.to_string();
@@ -388,4 +395,36 @@ fn inverted_elements_are_domain_errors_of_the_residual() {
     let err = program.run().unwrap_err();
     assert_eq!(err.kind, anguilla_graph::EvalErrorKind::Domain);
     assert!(err.to_string().contains("fem_residual") && err.to_string().contains("inverted"), "{err}");
+}
+
+fn module_angle_deg(level: usize, pressures_pa: Vec<f64>) -> f64 {
+    let options = BendingOptions { pressures_pa, refine: level, progress: true, ..BendingOptions::default() };
+    simulate_bending(&options).unwrap().points.last().unwrap().angle_rad.to_degrees()
+}
+
+/// Mesh convergence of the bending angle, levels 0 and 1 (each level halves every edge), at
+/// 2 kPa (what CI affords): refinement softens the thin-walled module (the angle grows), and
+/// the change is a bounded fraction of the angle — both fail for a wrong bridge or a level
+/// that does not refine. The 20 kPa study over levels 0–2 with the observed order is the
+/// `module_convergence` example.
+#[test]
+fn module_angle_converges_under_refinement_at_low_pressure() {
+    let started = std::time::Instant::now();
+    let a0 = module_angle_deg(0, vec![2e3]);
+    let a1 = module_angle_deg(1, vec![2e3]);
+    eprintln!("2 kPa: level 0 {a0:.5} deg, level 1 {a1:.5} deg ({:.1} s)", started.elapsed().as_secs_f64());
+    assert!(a0 > 0.0 && a1 > a0, "{a0} {a1}");
+    assert!((a1 - a0) < 0.5 * a1, "{a0} {a1}");
+}
+
+/// The same at 20 kPa (release: `cargo test --release -p anguilla-models
+/// module_angle_converges_at_20 -- --ignored --nocapture`).
+#[test]
+#[ignore]
+fn module_angle_converges_at_20_kpa() {
+    let steps: Vec<f64> = (1..=4).map(|k| 5e3 * k as f64).collect();
+    let a0 = module_angle_deg(0, steps.clone());
+    let a1 = module_angle_deg(1, steps);
+    eprintln!("20 kPa: level 0 {a0:.5} deg, level 1 {a1:.5} deg");
+    assert!(a0 > 0.0 && a1 > a0 && (a1 - a0) < 0.5 * a1, "{a0} {a1}");
 }
