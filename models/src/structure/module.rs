@@ -16,7 +16,25 @@
 //! Sign (CLI.md): `+P` in the z < 0 chamber bends the module toward `+z`, a positive angle.
 //!
 //! Refinement `k` is the geometry's level: 0 gives 3789 unknowns, 1 (the default) 25 305,
-//! 2 180 297 (≈ the paper's 2×10⁵); each level halves every element edge.
+//! 2 180 297 (≈ the paper's 2×10⁵); each level halves every element edge (free unknowns after
+//! the clamp: 3690, 24 990, …).
+//!
+//! # Load limit (paper's baseline, locking-free element)
+//! The push–pull module cannot be carried to 45 kPa by this model, and the reason is the
+//! model, not the solver (`examples/module_diagnose.rs`, level 0): the vacuum (−P) chamber
+//! collapses — its volume change reaches −16.4 cm³ of 17.34 cm³ at 40 kPa and −17.30 cm³ at
+//! the last converged 40.9 kPa — and with no contact between its walls the vacuum pulls them
+//! through each other, so an element inverts (`det F < 0`) and load stepping ends in
+//! [`StructureError::LoadNotCarried`]. Without the vacuum chamber (`push_pull = false`) the
+//! inflated chamber alone stops converging at 42.6 kPa (Newton stalls, no inversion) while
+//! its volume grows ever faster (+27 cm³ on 17.34 cm³ at 40 kPa in push–pull) — consistent
+//! with the neo-Hookean inflation limit point, which pressure control cannot pass (not
+//! proven: no arc-length continuation here). Finer meshes are softer, so the limits come earlier. The paper's model got
+//! through because its P1 tetrahedra lock at ν = 0.499: full integration
+//! ([`ElementKind::Hex8Full`], which locks the same way) bends only 4.76° at 45 kPa against
+//! 47° at 40 kPa locking free; and its load stepping returned the last converged state after
+//! ten sub-steps instead of failing. Carrying the baseline to 45 kPa needs self-contact in the
+//! vacuum chamber and a stiffening law (or volume control past the limit point).
 
 use super::StructureError;
 use super::element::{CellShape, ElementKind};

@@ -268,6 +268,10 @@ fn module_bridge_keeps_regions_chambers_and_clamp_of_the_geometry_mesh() {
     assert_eq!(asm.n_free(), 3789 - 3 * hex.clamp_nodes.len());
     assert!(asm.symmetric_tangent(), "closed chambers give a symmetric tangent");
     assert!(hex_mesh_problem(&hex, ElementKind::Tet4).is_err());
+    // The design graph's nodes at the baseline are the mesh reconstructed from the body.
+    let md = level0_design();
+    let err = reconstruction_error_m(&md.geometry, &md.module).unwrap();
+    assert!(err <= md.module.max_projection_distance_m + 1e-9 && err < 1e-4, "{err}");
 }
 
 #[test]
