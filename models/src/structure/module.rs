@@ -58,8 +58,10 @@ pub const STIFF_REGION: u16 = 1;
 /// The default refinement level of the module mesh (25 305 unknowns).
 pub const DEFAULT_MODULE_LEVEL: usize = 1;
 
-/// Highest refinement level accepted (level 3 has ≈ 1.4×10⁶ unknowns).
-pub const MAX_MODULE_LEVEL: usize = 3;
+/// Highest refinement level accepted: a level-2 solve (180 297 unknowns) reached 13.8 GB
+/// resident in its first pressure step before the out-of-memory killer stopped it (23 GB
+/// machine, shared); level 3 would have ≈ 1.4×10⁶ unknowns.
+pub const MAX_MODULE_LEVEL: usize = 2;
 
 /// The structural problem on a geometry module mesh (see the module docs for the mapping),
 /// with neo-Hookean materials in both regions and node coordinates as in `mesh`.
