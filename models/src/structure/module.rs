@@ -29,11 +29,13 @@
 //! inflated chamber alone stops converging at 42.6 kPa (Newton stalls, no inversion) while
 //! its volume grows ever faster (+27 cm³ on 17.34 cm³ at 40 kPa in push–pull) — consistent
 //! with the neo-Hookean inflation limit point, which pressure control cannot pass (not
-//! proven: no arc-length continuation here). Finer meshes are softer, so the limits come earlier. The paper's model got
-//! through because its P1 tetrahedra lock at ν = 0.499: full integration
-//! ([`ElementKind::Hex8Full`], which locks the same way) bends only 4.76° at 45 kPa against
-//! 47° at 40 kPa locking free; and its load stepping returned the last converged state after
-//! ten sub-steps instead of failing. Carrying the baseline to 45 kPa needs self-contact in the
+//! proven: no arc-length continuation here). Finer meshes are softer (level 1 bends 31.1° at
+//! 20 kPa against 16.7° on level 0), so the limits are expected at lower pressures (level 1
+//! was not run past 20 kPa). What the paper's model most likely differed in (not run here):
+//! its P1 tetrahedra lock at ν = 0.499 — full integration ([`ElementKind::Hex8Full`], which
+//! locks the same way) carries 45 kPa at only 4.76° against 47° at 40 kPa locking free — and
+//! its load stepping returned the last converged state after ten sub-steps instead of
+//! failing (reference study §3.1). Carrying the baseline to 45 kPa needs self-contact in the
 //! vacuum chamber and a stiffening law (or volume control past the limit point).
 
 use super::StructureError;
