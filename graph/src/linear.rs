@@ -92,6 +92,12 @@ pub enum LinearKind {
     /// Sparse Cholesky (symmetric positive definite matrices only; transposed solves are plain
     /// solves).
     SparseLlt,
+    /// Sparse symmetric-indefinite `LBLᵀ` of the symmetric part `(A + Aᵀ)/2` with a symmetric
+    /// (AMD) ordering; plain and transposed solves with `A` itself are refined to a backward
+    /// error near machine precision (GMRES preconditioned by the factor), with a fallback to
+    /// sparse LU for matrices the factor cannot serve. For matrices that are symmetric or
+    /// nearly so (finite-element tangents, with or without follower loads).
+    SparseLblt,
 }
 
 /// Creates factorizations for matrices of a fixed pattern.
@@ -124,4 +130,9 @@ pub trait Factorization: Send + fmt::Debug {
     fn solve_transpose_in_place(&mut self, rhs: &mut [f64]) -> Result<(), LinearError>;
     /// How many numeric factorizations this object has performed.
     fn n_factorizations(&self) -> usize;
+    /// Stored entries of the factors (the fill: `L` and `U` for LU, `L` for the symmetric
+    /// factorizations), when the factorization knows it.
+    fn factor_nnz(&self) -> Option<usize> {
+        None
+    }
 }

@@ -32,6 +32,6 @@ pub use structure::{
     MODULE_LENGTH_M, MODULE_WIDTH_M, Material, OutputKind, PressureLoad, SOFT_REGION, STIFF_REGION, SolveOptions,
     StepOptions, StepReport, StructureError, StructureGraph, StructureOutput, StructureOutputJvp, StructureOutputVjp,
     StructureProblem, Tangent9, baseline_parameters, box_mesh, coupon_curve, fem_residual, max_principal_stretch,
-    module_problem, reaction_forces, simulate_bending, solution_vtu, step_to, strain_energy, structure_output,
-    structure_solve,
+    module_problem, reaction_forces, simulate_bending, solution_vtu, step_to, strain_energy, structure_linear_solver,
+    structure_output, structure_solve,
 };

@@ -50,7 +50,9 @@ pub use outputs::{
     OutputKind, StructureOutput, StructureOutputJvp, StructureOutputVjp, max_principal_stretch, reaction_forces,
     strain_energy, structure_output,
 };
-pub use stepping::{SolveOptions, StepOptions, StepReport, StructureGraph, step_to, structure_solve};
+pub use stepping::{
+    SolveOptions, StepOptions, StepReport, StructureGraph, step_to, structure_linear_solver, structure_solve,
+};
 pub use vtu::solution_vtu;
 
 #[cfg(test)]

@@ -24,6 +24,9 @@ pub struct SolveOptions {
     /// symmetric — no follower load, or follower loads on closed surfaces — and sparse LU
     /// otherwise.
     pub linear: Option<LinearKind>,
+    /// A linear solver to use instead of the one `linear` selects (for instrumentation, or a
+    /// solver from outside the solvers crate); see [`structure_linear_solver`].
+    pub linear_solver: Option<Arc<dyn LinearSolver>>,
     /// Print Newton's per-iteration log to stderr.
     pub log: bool,
     /// Start each solve from the last converged state.
@@ -32,7 +35,13 @@ pub struct SolveOptions {
 
 impl Default for SolveOptions {
     fn default() -> Self {
-        SolveOptions { newton: FemNewtonOptions::default(), linear: None, log: false, warm_start: true }
+        SolveOptions {
+            newton: FemNewtonOptions::default(),
+            linear: None,
+            linear_solver: None,
+            log: false,
+            warm_start: true,
+        }
     }
 }
 
@@ -111,6 +120,21 @@ impl Factorization for CholeskyOrLuFactorization {
     fn n_factorizations(&self) -> usize {
         self.count
     }
+    fn factor_nnz(&self) -> Option<usize> {
+        match (&self.lu, self.using_lu) {
+            (Some(lu), true) => lu.factor_nnz(),
+            _ => self.llt.factor_nnz(),
+        }
+    }
+}
+
+/// The linear solver [`structure_solve`] uses for `kind` (see [`SolveOptions::linear`]).
+pub fn structure_linear_solver(asm: &Assembly, kind: Option<LinearKind>) -> Arc<dyn LinearSolver> {
+    match kind {
+        Some(kind) => linear_solver(kind),
+        None if asm.symmetric_tangent() => Arc::new(CholeskyOrLu),
+        None => linear_solver(LinearKind::SparseLu),
+    }
 }
 
 /// Adds the displacement solve `u(X, P, θ)` with `R(u; X, P, θ) = 0` to `g` as an implicit
@@ -127,10 +151,9 @@ pub fn structure_solve(
     params: &[VarId],
     options: &SolveOptions,
 ) -> Result<VarId, GraphError> {
-    let linear: Arc<dyn LinearSolver> = match options.linear {
-        Some(kind) => linear_solver(kind),
-        None if asm.symmetric_tangent() => Arc::new(CholeskyOrLu),
-        None => linear_solver(LinearKind::SparseLu),
+    let linear = match &options.linear_solver {
+        Some(solver) => solver.clone(),
+        None => structure_linear_solver(asm, options.linear),
     };
     let mut opts = ImplicitOptions::new("structure", Arc::new(FemNewton { options: options.newton.clone() }), linear);
     opts.log = options.log;

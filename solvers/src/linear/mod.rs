@@ -1,6 +1,8 @@
 //! Linear solvers implementing the graph crate's [`LinearSolver`] / [`Factorization`] traits:
 //! faer sparse LU (general and transposed systems), faer sparse Cholesky (SPD matrices, lower
-//! triangle read), and dense LU for small systems.
+//! triangle read), sparse symmetric-indefinite `LBLᵀ` of the symmetric part with refined solves
+//! (symmetric and nearly symmetric matrices, e.g. finite-element tangents), and dense LU for
+//! small systems.
 //!
 //! Every solver analyses a pattern once ([`LinearSolver::analyze`]: validation, structural rank,
 //! fill-reducing ordering and symbolic factorization), after which
@@ -27,14 +29,17 @@
 //! every size measured (up to 512).
 
 mod dense;
+mod krylov;
 mod sparse;
 mod structure;
+mod symmetric;
 
 use anguilla_graph::{Factorization, LinearError, LinearKind, LinearSolver, SparsityPattern};
 use dense::DenseLu;
 use sparse::{SparseLlt, SparseLu};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
+use symmetric::SparseLblt;
 
 /// Below this many unknowns [`LinearKind::Auto`] uses dense LU whatever the pattern.
 pub const DENSE_THRESHOLD: usize = 32;
@@ -119,6 +124,7 @@ fn kind_name(kind: LinearKind) -> &'static str {
         LinearKind::DenseLu => "dense_lu",
         LinearKind::SparseLu => "sparse_lu",
         LinearKind::SparseLlt => "sparse_llt",
+        LinearKind::SparseLblt => "sparse_lblt",
     }
 }
 
@@ -139,6 +145,7 @@ impl LinearSolver for FaerLinearSolver {
                 structure::check_diagonal(name, pattern)?;
                 Box::new(SparseLlt::new(pattern, counter)?)
             }
+            LinearKind::SparseLblt => Box::new(SparseLblt::new(pattern, counter)?),
             _ => Box::new(SparseLu::new(pattern, counter)?),
         })
     }

@@ -308,4 +308,8 @@ impl Factorization for SparseLlt {
     fn n_factorizations(&self) -> usize {
         self.n_factorizations
     }
+
+    fn factor_nnz(&self) -> Option<usize> {
+        Some(self.l_values.len())
+    }
 }

@@ -1,0 +1,199 @@
+//! Where the time of a structural solve of the actuator module goes: the stand-in module
+//! (`module_problem(k, …)`, hex8 mean dilatation, baseline materials, push–pull follower
+//! pressure) loaded from 0 to a pressure by `step_to`, with every factorization and solve of the
+//! tangent timed.
+//!
+//! `cargo run --release --example fem_solve_timing -- [K] [P_KPA] [LINEAR] [--verbose]`
+//!
+//! - `K`: mesh refinement (0: ≈1.4e4 unknowns, 1: ≈1e5, 2: ≈3e5; default 0);
+//! - `P_KPA`: target pressure in kPa (default 5);
+//! - `LINEAR`: `auto` (the structure's default choice), `lu`, `llt`, `lblt` (default `auto`);
+//! - `--verbose`: Newton's per-iteration log.
+//!
+//! Prints unknowns, tangent nonzeros, fill of the factor, load steps, Newton iterations,
+//! factorizations, time per factorization and per solve, total time, and peak RSS (`VmHWM`).
+
+use anguilla::graph::{Factorization, LinearError, LinearKind, LinearSolver, Program, SparsityPattern};
+use anguilla::models::{
+    Assembly, ElementKind, FemNewtonOptions, MODULE_HEIGHT_M, OutputKind, SolveOptions, StepOptions, StructureGraph,
+    baseline_parameters, module_problem, step_to, structure_linear_solver,
+};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+#[derive(Debug, Default)]
+struct Stats {
+    analyses: usize,
+    analyze: Duration,
+    factors: Vec<Duration>,
+    failed_factors: usize,
+    solves: Vec<Duration>,
+    transposed_solves: usize,
+    factor_nnz: Option<usize>,
+    pattern_nnz: usize,
+}
+
+/// Wraps a linear solver and records the time of every call.
+#[derive(Debug)]
+struct Timed {
+    inner: Arc<dyn LinearSolver>,
+    stats: Arc<Mutex<Stats>>,
+}
+
+#[derive(Debug)]
+struct TimedFactorization {
+    inner: Box<dyn Factorization>,
+    stats: Arc<Mutex<Stats>>,
+}
+
+impl LinearSolver for Timed {
+    fn name(&self) -> &'static str {
+        self.inner.name()
+    }
+    fn analyze(&self, pattern: &SparsityPattern) -> Result<Box<dyn Factorization>, LinearError> {
+        let t = Instant::now();
+        let inner = self.inner.analyze(pattern)?;
+        let mut s = self.stats.lock().unwrap();
+        s.analyses += 1;
+        s.analyze += t.elapsed();
+        s.pattern_nnz = pattern.nnz();
+        Ok(Box::new(TimedFactorization { inner, stats: self.stats.clone() }))
+    }
+}
+
+impl Factorization for TimedFactorization {
+    fn factor(&mut self, values: &[f64]) -> Result<(), LinearError> {
+        let t = Instant::now();
+        let result = self.inner.factor(values);
+        let mut s = self.stats.lock().unwrap();
+        s.factors.push(t.elapsed());
+        if result.is_err() {
+            s.failed_factors += 1;
+        }
+        s.factor_nnz = self.inner.factor_nnz().or(s.factor_nnz);
+        result
+    }
+    fn solve_in_place(&mut self, rhs: &mut [f64]) -> Result<(), LinearError> {
+        let t = Instant::now();
+        let result = self.inner.solve_in_place(rhs);
+        self.stats.lock().unwrap().solves.push(t.elapsed());
+        result
+    }
+    fn solve_transpose_in_place(&mut self, rhs: &mut [f64]) -> Result<(), LinearError> {
+        self.stats.lock().unwrap().transposed_solves += 1;
+        self.inner.solve_transpose_in_place(rhs)
+    }
+    fn n_factorizations(&self) -> usize {
+        self.inner.n_factorizations()
+    }
+    fn factor_nnz(&self) -> Option<usize> {
+        self.inner.factor_nnz()
+    }
+}
+
+fn peak_rss_mb() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
+}
+
+fn summary(d: &[Duration]) -> String {
+    if d.is_empty() {
+        return "none".into();
+    }
+    let mut v: Vec<f64> = d.iter().map(Duration::as_secs_f64).collect();
+    let total: f64 = v.iter().sum();
+    v.sort_by(f64::total_cmp);
+    format!(
+        "{} × (min {:.3} s, median {:.3} s, max {:.3} s), total {:.2} s",
+        v.len(),
+        v[0],
+        v[v.len() / 2],
+        v[v.len() - 1],
+        total
+    )
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let verbose = args.iter().any(|a| a == "--verbose");
+    let positional: Vec<&String> = args.iter().filter(|a| !a.starts_with("--")).collect();
+    let k: usize = positional.first().map(|s| s.parse()).transpose()?.unwrap_or(0);
+    let pressure_kpa: f64 = positional.get(1).map(|s| s.parse()).transpose()?.unwrap_or(5.0);
+    let kind = match positional.get(2).map(|s| s.as_str()).unwrap_or("auto") {
+        "auto" => None,
+        "lu" => Some(LinearKind::SparseLu),
+        "llt" => Some(LinearKind::SparseLlt),
+        "lblt" => Some(LinearKind::SparseLblt),
+        other => return Err(format!("unknown linear solver {other:?} (auto, lu, llt, lblt)").into()),
+    };
+
+    let t_build = Instant::now();
+    let problem = module_problem(k, MODULE_HEIGHT_M, ElementKind::Hex8MeanDilatation)?;
+    let asm = Arc::new(Assembly::new(problem)?);
+    let stats = Arc::new(Mutex::new(Stats::default()));
+    let inner = structure_linear_solver(&asm, kind);
+    let solver_name = inner.name();
+    let options = SolveOptions {
+        linear_solver: Some(Arc::new(Timed { inner, stats: stats.clone() })),
+        newton: FemNewtonOptions { verbose, ..Default::default() },
+        ..Default::default()
+    };
+    let mut sg = StructureGraph::new(asm.clone(), &baseline_parameters(), 0.0, &options)?;
+    let angle = sg.output(&OutputKind::BendingAngle)?;
+    let mut program = Program::compile(&sg.graph, &[sg.u, angle])?;
+    let t_build = t_build.elapsed();
+    eprintln!(
+        "module k = {k}: {} unknowns, {} cells, linear solver {solver_name}, symmetric tangent {}; built in {:.2} s",
+        asm.n_free(),
+        asm.problem().mesh.n_cells(),
+        asm.symmetric_tangent(),
+        t_build.as_secs_f64()
+    );
+
+    let t_solve = Instant::now();
+    let result = step_to(&mut program, sg.pressure, 0.0, pressure_kpa * 1e3, &StepOptions::default());
+    let t_solve = t_solve.elapsed();
+    let s = stats.lock().unwrap();
+    let steps = match &result {
+        Ok(r) => {
+            let kpa: Vec<String> = r.converged_pa.iter().map(|p| format!("{:.4}", p / 1e3)).collect();
+            eprintln!("load steps (kPa): {} ({} failed attempts)", kpa.join(", "), r.failures);
+            r.converged_pa.len()
+        }
+        Err(e) => {
+            eprintln!("load stepping failed: {e}");
+            0
+        }
+    };
+    let iterations = program.counter("newton_iterations");
+    let n = asm.n_free();
+    eprintln!("tangent: n = {n}, nnz = {} ({:.1} per row)", s.pattern_nnz, s.pattern_nnz as f64 / n as f64);
+    match s.factor_nnz {
+        Some(f) => eprintln!(
+            "factor: nnz = {f} ({:.1}× the tangent's lower triangle, {:.0} MB of values)",
+            f as f64 / ((s.pattern_nnz + n) as f64 / 2.0),
+            f as f64 * 8.0 / 1e6
+        ),
+        None => eprintln!("factor: nnz not reported by {solver_name}"),
+    }
+    eprintln!("analyze: {} × {:.3} s", s.analyses, s.analyze.as_secs_f64());
+    eprintln!("factorizations: {} ({} failed)", summary(&s.factors), s.failed_factors);
+    eprintln!("solves: {}; transposed solves: {}", summary(&s.solves), s.transposed_solves);
+    eprintln!(
+        "newton: {iterations} iterations over {steps} converged steps ({:.1} per step); solves {}",
+        iterations as f64 / steps.max(1) as f64,
+        program.counter("implicit_solves")
+    );
+    if result.is_ok() {
+        eprintln!("bending angle at {pressure_kpa} kPa: {:.6} deg", program.get(angle)?[0].to_degrees());
+    }
+    eprintln!(
+        "total solve {:.2} s; peak RSS {}",
+        t_solve.as_secs_f64(),
+        peak_rss_mb().map(|m| format!("{m:.0} MB")).unwrap_or_else(|| "unknown".into())
+    );
+    result?;
+    Ok(())
+}
