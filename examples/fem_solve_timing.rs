@@ -7,7 +7,7 @@
 //!
 //! - `K`: mesh refinement (0: ≈1.4e4 unknowns, 1: ≈1e5, 2: ≈3e5; default 0);
 //! - `P_KPA`: target pressure in kPa (default 5);
-//! - `LINEAR`: `auto` (the structure's default choice), `lu`, `llt`, `lblt` (default `auto`);
+//! - `LINEAR`: `auto` (the structure's default, sparse LBLᵀ), `lu`, `llt`, `lblt` (default `auto`);
 //! - `--verbose`: Newton's per-iteration log.
 //!
 //! Prints unknowns, tangent nonzeros, fill of the factor, load steps, Newton iterations,
@@ -133,7 +133,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let problem = module_problem(k, MODULE_HEIGHT_M, ElementKind::Hex8MeanDilatation)?;
     let asm = Arc::new(Assembly::new(problem)?);
     let stats = Arc::new(Mutex::new(Stats::default()));
-    let inner = structure_linear_solver(&asm, kind);
+    let inner = structure_linear_solver(kind);
     let solver_name = inner.name();
     let options = SolveOptions {
         linear_solver: Some(Arc::new(Timed { inner, stats: stats.clone() })),

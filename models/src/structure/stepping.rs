@@ -1,6 +1,6 @@
-//! Solving the structure: the implicit operation `u(X, P, θ)` (Newton with Armijo line search
-//! through the graph's implicit machinery), the linear solver choice (Cholesky for symmetric
-//! tangents with an LU fallback when a pivot is not positive), and adaptive load stepping
+//! Solving the structure: the implicit operation `u(X, P, θ)` (full-step [`FemNewton`]
+//! through the graph's implicit machinery), the linear solver choice (symmetric-indefinite
+//! `LBLᵀ` with solves refined to the exact tangent), and adaptive load stepping
 //! (try the whole increment, halve it on failure, double it again after each success).
 
 use super::StructureError;
@@ -8,8 +8,7 @@ use super::assemble::Assembly;
 use super::newton::{FemNewton, FemNewtonOptions};
 use super::op::fem_residual;
 use anguilla_graph::{
-    Array, EvalError, Factorization, Graph, GraphError, ImplicitOptions, LinearError, LinearKind, LinearSolver,
-    Program, SparsityPattern, VarId, implicit,
+    Array, EvalError, Graph, GraphError, ImplicitOptions, LinearKind, LinearSolver, Program, VarId, implicit,
 };
 use anguilla_solvers::linear_solver;
 use std::collections::HashMap;
@@ -20,9 +19,8 @@ use std::sync::Arc;
 pub struct SolveOptions {
     /// Newton settings (tolerances on `‖R‖₂` in N).
     pub newton: FemNewtonOptions,
-    /// The linear solver; `None` picks sparse Cholesky (with LU fallback) when the tangent is
-    /// symmetric — no follower load, or follower loads on closed surfaces — and sparse LU
-    /// otherwise.
+    /// The linear solver; `None` picks sparse `LBLᵀ` of the tangent's symmetric part with
+    /// solves refined to the exact tangent (see [`structure_linear_solver`]).
     pub linear: Option<LinearKind>,
     /// A linear solver to use instead of the one `linear` selects (for instrumentation, or a
     /// solver from outside the solvers crate); see [`structure_linear_solver`].
@@ -63,78 +61,17 @@ impl Assembly {
     }
 }
 
-/// Sparse Cholesky, falling back to sparse LU for a factorization whose pivot is not
-/// positive (a symmetric but indefinite tangent far from equilibrium).
-#[derive(Debug)]
-struct CholeskyOrLu;
-
-#[derive(Debug)]
-struct CholeskyOrLuFactorization {
-    pattern: SparsityPattern,
-    llt: Box<dyn Factorization>,
-    lu: Option<Box<dyn Factorization>>,
-    using_lu: bool,
-    count: usize,
-}
-
-impl LinearSolver for CholeskyOrLu {
-    fn name(&self) -> &'static str {
-        "sparse_llt_or_lu"
-    }
-    fn analyze(&self, pattern: &SparsityPattern) -> Result<Box<dyn Factorization>, LinearError> {
-        let llt = linear_solver(LinearKind::SparseLlt).analyze(pattern)?;
-        Ok(Box::new(CholeskyOrLuFactorization { pattern: pattern.clone(), llt, lu: None, using_lu: false, count: 0 }))
-    }
-}
-
-impl Factorization for CholeskyOrLuFactorization {
-    fn factor(&mut self, values: &[f64]) -> Result<(), LinearError> {
-        self.count += 1;
-        match self.llt.factor(values) {
-            Ok(()) => {
-                self.using_lu = false;
-                Ok(())
-            }
-            Err(LinearError::Singular(_)) => {
-                if self.lu.is_none() {
-                    self.lu = Some(linear_solver(LinearKind::SparseLu).analyze(&self.pattern)?);
-                }
-                self.using_lu = true;
-                self.lu.as_mut().expect("created above").factor(values)
-            }
-            Err(e) => Err(e),
-        }
-    }
-    fn solve_in_place(&mut self, rhs: &mut [f64]) -> Result<(), LinearError> {
-        match (&mut self.lu, self.using_lu) {
-            (Some(lu), true) => lu.solve_in_place(rhs),
-            _ => self.llt.solve_in_place(rhs),
-        }
-    }
-    fn solve_transpose_in_place(&mut self, rhs: &mut [f64]) -> Result<(), LinearError> {
-        match (&mut self.lu, self.using_lu) {
-            (Some(lu), true) => lu.solve_transpose_in_place(rhs),
-            _ => self.llt.solve_transpose_in_place(rhs),
-        }
-    }
-    fn n_factorizations(&self) -> usize {
-        self.count
-    }
-    fn factor_nnz(&self) -> Option<usize> {
-        match (&self.lu, self.using_lu) {
-            (Some(lu), true) => lu.factor_nnz(),
-            _ => self.llt.factor_nnz(),
-        }
-    }
-}
-
 /// The linear solver [`structure_solve`] uses for `kind` (see [`SolveOptions::linear`]).
-pub fn structure_linear_solver(asm: &Assembly, kind: Option<LinearKind>) -> Arc<dyn LinearSolver> {
-    match kind {
-        Some(kind) => linear_solver(kind),
-        None if asm.symmetric_tangent() => Arc::new(CholeskyOrLu),
-        None => linear_solver(LinearKind::SparseLu),
-    }
+///
+/// The default is sparse `LBLᵀ` of the tangent's symmetric part with an AMD ordering, its
+/// solves refined to the exact (possibly nonsymmetric) tangent ([`LinearKind::SparseLblt`]).
+/// The tangent of the module under pressure is indefinite at early Newton iterates, so
+/// Cholesky fails there; the former fallback, sparse LU with COLAMD, cost 4–5× a Cholesky
+/// factorization at 1e4 unknowns and did not finish in 16 minutes (5.4 GB) at 7e4
+/// (`examples/fem_solve_timing.rs`). The symmetric ordering and factor keep the fill and the
+/// time of Cholesky while pivoting through indefinite tangents.
+pub fn structure_linear_solver(kind: Option<LinearKind>) -> Arc<dyn LinearSolver> {
+    linear_solver(kind.unwrap_or(LinearKind::SparseLblt))
 }
 
 /// Adds the displacement solve `u(X, P, θ)` with `R(u; X, P, θ) = 0` to `g` as an implicit
@@ -153,7 +90,7 @@ pub fn structure_solve(
 ) -> Result<VarId, GraphError> {
     let linear = match &options.linear_solver {
         Some(solver) => solver.clone(),
-        None => structure_linear_solver(asm, options.linear),
+        None => structure_linear_solver(options.linear),
     };
     let mut opts = ImplicitOptions::new("structure", Arc::new(FemNewton { options: options.newton.clone() }), linear);
     opts.log = options.log;
