@@ -8,7 +8,10 @@
 //! - `K`: mesh refinement (0: ≈1.4e4 unknowns, 1: ≈1e5, 2: ≈3e5; default 0);
 //! - `P_KPA`: target pressure in kPa (default 5);
 //! - `LINEAR`: `auto` (the structure's default, sparse LBLᵀ), `lu`, `llt`, `lblt` (default `auto`);
-//! - `--verbose`: Newton's per-iteration log.
+//! - `--verbose`: Newton's per-iteration log;
+//! - `--one-iteration`: a single Newton iteration at the target pressure from `u = 0` (one
+//!   factorization and one solve; the solve then reports non-convergence), to measure the fill,
+//!   the factorization time and the memory of meshes too large for the whole load path.
 //!
 //! Prints unknowns, tangent nonzeros, fill of the factor, load steps, Newton iterations,
 //! factorizations, time per factorization and per solve, total time, and peak RSS (`VmHWM`).
@@ -26,6 +29,7 @@ struct Stats {
     analyses: usize,
     analyze: Duration,
     factors: Vec<Duration>,
+    factors_cpu: Vec<Duration>,
     failed_factors: usize,
     solves: Vec<Duration>,
     transposed_solves: usize,
@@ -63,10 +67,11 @@ impl LinearSolver for Timed {
 
 impl Factorization for TimedFactorization {
     fn factor(&mut self, values: &[f64]) -> Result<(), LinearError> {
-        let t = Instant::now();
+        let (t, c) = (Instant::now(), thread_cpu());
         let result = self.inner.factor(values);
         let mut s = self.stats.lock().unwrap();
         s.factors.push(t.elapsed());
+        s.factors_cpu.push(thread_cpu().saturating_sub(c));
         if result.is_err() {
             s.failed_factors += 1;
         }
@@ -89,6 +94,19 @@ impl Factorization for TimedFactorization {
     fn factor_nnz(&self) -> Option<usize> {
         self.inner.factor_nnz()
     }
+}
+
+/// CPU time of the calling thread (utime + stime of `/proc/thread-self/stat`, 10 ms ticks):
+/// on a shared machine wall time also counts other processes' time slices.
+fn thread_cpu() -> Duration {
+    cpu_from("/proc/thread-self/stat")
+}
+
+fn cpu_from(path: &str) -> Duration {
+    let Ok(stat) = std::fs::read_to_string(path) else { return Duration::ZERO };
+    let fields: Vec<&str> = stat.rsplit(')').next().unwrap_or("").split_whitespace().collect();
+    let ticks: u64 = fields.get(11..13).map(|f| f.iter().filter_map(|v| v.parse::<u64>().ok()).sum()).unwrap_or(0);
+    Duration::from_millis(ticks * 10)
 }
 
 fn peak_rss_mb() -> Option<f64> {
@@ -118,6 +136,7 @@ fn summary(d: &[Duration]) -> String {
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let verbose = args.iter().any(|a| a == "--verbose");
+    let one_iteration = args.iter().any(|a| a == "--one-iteration");
     let positional: Vec<&String> = args.iter().filter(|a| !a.starts_with("--")).collect();
     let k: usize = positional.first().map(|s| s.parse()).transpose()?.unwrap_or(0);
     let pressure_kpa: f64 = positional.get(1).map(|s| s.parse()).transpose()?.unwrap_or(5.0);
@@ -137,7 +156,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let solver_name = inner.name();
     let options = SolveOptions {
         linear_solver: Some(Arc::new(Timed { inner, stats: stats.clone() })),
-        newton: FemNewtonOptions { verbose, ..Default::default() },
+        newton: FemNewtonOptions {
+            verbose,
+            max_iterations: if one_iteration { 1 } else { FemNewtonOptions::default().max_iterations },
+            ..Default::default()
+        },
         ..Default::default()
     };
     let mut sg = StructureGraph::new(asm.clone(), &baseline_parameters(), 0.0, &options)?;
@@ -152,9 +175,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         t_build.as_secs_f64()
     );
 
-    let t_solve = Instant::now();
-    let result = step_to(&mut program, sg.pressure, 0.0, pressure_kpa * 1e3, &StepOptions::default());
-    let t_solve = t_solve.elapsed();
+    let (t_solve, c_solve) = (Instant::now(), cpu_from("/proc/self/stat"));
+    let result = if one_iteration {
+        program.set(sg.pressure, &[pressure_kpa * 1e3])?;
+        if let Err(e) = program.run() {
+            eprintln!("one iteration: {}", e.to_string().lines().next().unwrap_or(""));
+        }
+        Ok(anguilla::models::StepReport::default())
+    } else {
+        step_to(&mut program, sg.pressure, 0.0, pressure_kpa * 1e3, &StepOptions::default())
+    };
+    let (t_solve, c_solve) = (t_solve.elapsed(), cpu_from("/proc/self/stat").saturating_sub(c_solve));
     let s = stats.lock().unwrap();
     let steps = match &result {
         Ok(r) => {
@@ -179,7 +210,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         None => eprintln!("factor: nnz not reported by {solver_name}"),
     }
     eprintln!("analyze: {} × {:.3} s", s.analyses, s.analyze.as_secs_f64());
-    eprintln!("factorizations: {} ({} failed)", summary(&s.factors), s.failed_factors);
+    eprintln!("factorizations (wall): {} ({} failed)", summary(&s.factors), s.failed_factors);
+    eprintln!("factorizations (cpu): {}", summary(&s.factors_cpu));
     eprintln!("solves: {}; transposed solves: {}", summary(&s.solves), s.transposed_solves);
     eprintln!(
         "newton: {iterations} iterations over {steps} converged steps ({:.1} per step); solves {}",
@@ -190,8 +222,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         eprintln!("bending angle at {pressure_kpa} kPa: {:.6} deg", program.get(angle)?[0].to_degrees());
     }
     eprintln!(
-        "total solve {:.2} s; peak RSS {}",
+        "total solve {:.2} s wall, {:.2} s cpu; peak RSS {}",
         t_solve.as_secs_f64(),
+        c_solve.as_secs_f64(),
         peak_rss_mb().map(|m| format!("{m:.0} MB")).unwrap_or_else(|| "unknown".into())
     );
     result?;
