@@ -218,7 +218,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         iterations as f64 / steps.max(1) as f64,
         program.counter("implicit_solves")
     );
-    if result.is_ok() {
+    if result.is_ok() && !one_iteration {
         eprintln!("bending angle at {pressure_kpa} kPa: {:.6} deg", program.get(angle)?[0].to_degrees());
     }
     eprintln!(

@@ -208,7 +208,7 @@ pub(crate) fn refine(
         eta = backward(x, r);
     }
     report.backward_error = eta;
-    if !(eta <= options.acceptable) {
+    if eta.is_nan() || eta > options.acceptable {
         return Err(LinearError::Singular(format!(
             "{name}: the solve reached a backward error of only {eta:.3e} after {} GMRES iterations (target {:.1e}): the matrix is numerically singular or far from its symmetric part",
             report.iterations, options.target

@@ -5,8 +5,11 @@
 //! follower-load stiffness, and indefinite away from equilibrium. A symmetric fill-reducing
 //! ordering (AMD on `A + Aᵀ`) gives far less fill on 3-D finite-element patterns than the
 //! COLAMD column ordering of sparse LU, and the symmetric factor stores one triangle. Measured
-//! on the actuator module (`examples/fem_solve_timing.rs`): see the numbers in that example's
-//! doc and in the commit history.
+//! on the stand-in actuator module (`examples/fem_solve_timing.rs`, release, the shared 2-core
+//! machine, CPU time of one factorization): 9 876 unknowns, factor 3.75e6 entries, 0.09 s
+//! (sparse LU with COLAMD: 0.30 s); 67 974 unknowns, factor 7.3e7 entries, peak RSS 1.3 GB
+//! for the whole solve (sparse LU: not finished after 16 minutes, 5.4 GB); 216 060 unknowns,
+//! factor 4.1e8 entries (3.3 GB), 45 s, peak RSS 5.8 GB.
 
 use super::dense::not_factorized;
 use super::krylov::{RefineOptions, RefineReport, RefineWork, refine};
@@ -233,7 +236,7 @@ impl SparseLblt {
         let kappa = self.a_norms[0] * x_norm / 1.5;
         self.probe = probe;
         result?;
-        if !(kappa < 1.0 / (16.0 * f64::EPSILON)) {
+        if kappa.is_nan() || kappa >= 1.0 / (16.0 * f64::EPSILON) {
             return Err(LinearError::Singular(format!(
                 "{LBLT}: the matrix is numerically singular (condition number estimate {kappa:.2e})"
             )));
@@ -340,6 +343,8 @@ impl SparseLblt {
 }
 
 #[cfg(test)]
+// Dense reference matrices are indexed as in the formulas.
+#[allow(clippy::needless_range_loop)]
 mod tests {
     use super::*;
 
