@@ -35,5 +35,5 @@ pub use structure::{
     baseline_module_mesh, baseline_parameters, box_mesh, coupon_curve, design_module_nodes, fem_residual,
     hex_mesh_problem, max_principal_stretch, module_design_graph, module_hex_mesh, module_problem, reaction_forces,
     reconstruction_error_m, simulate_bending, solution_vtu, sphere_layer_nodes, sphere_octant_problem, step_to,
-    strain_energy, structure_output, structure_solve,
+    strain_energy, structure_linear_solver, structure_output, structure_solve,
 };

@@ -61,7 +61,9 @@ pub use outputs::{
     strain_energy, structure_output,
 };
 pub use sphere::{sphere_layer_nodes, sphere_octant_problem};
-pub use stepping::{SolveOptions, StepOptions, StepReport, StructureGraph, step_to, structure_solve};
+pub use stepping::{
+    SolveOptions, StepOptions, StepReport, StructureGraph, step_to, structure_linear_solver, structure_solve,
+};
 pub use vtu::solution_vtu;
 
 #[cfg(test)]
