@@ -1,5 +1,6 @@
-//! The hidden-effect suite of issue 7: 40 library trials, 20 null trials and 10 trials with an
-//! effect outside the library, on committed seeds; the stand-in pipelines "always gent",
+//! The hidden-effect suite of issue 7: 40 coupon library trials, 20 null trials, 10 trials with
+//! an effect outside the library and actuator-bending library trials through the module finite
+//! elements (2 in CI, 6 in the audit), on committed seeds; the stand-in pipelines "always gent",
 //! "always none" and "closest by RMSE" must fail it. `cargo test --test discovery -- --ignored`
 //! runs the audit variant on fresh seeds (printed; `DISCOVERY_SEED` reproduces a run).
 
@@ -7,14 +8,16 @@ mod discovery_harness;
 
 use discovery_harness::{Hidden, make_trial, plan, print_table, real_answers, recovery, run_all, score, stand_in};
 
-fn suite(base_seed: u64, label: &str) {
+fn suite(base_seed: u64, label: &str, bending: usize) {
     let started = std::time::Instant::now();
-    let trials: Vec<_> = plan()
+    let trials: Vec<_> = plan(bending)
         .into_iter()
         .enumerate()
         .map(|(k, h)| make_trial(k, base_seed.wrapping_add(1000 + k as u64), h))
         .collect();
     assert_eq!(trials.iter().filter(|t| matches!(t.hidden, Hidden::Library(_))).count(), 40);
+    assert_eq!(trials.iter().filter(|t| matches!(t.hidden, Hidden::Bending(_))).count(), bending);
+    eprintln!("trials generated in {:.1} s", started.elapsed().as_secs_f64());
     let root = std::env::temp_dir().join(format!("anguilla-discovery-{label}-{}", std::process::id()));
     let outcomes = run_all(&trials, &root);
     print_table(&trials, &outcomes);
@@ -39,7 +42,7 @@ fn suite(base_seed: u64, label: &str) {
 
 #[test]
 fn hidden_effect_suite_on_committed_seeds() {
-    suite(0, "ci");
+    suite(0, "ci", 2);
 }
 
 #[test]
@@ -52,5 +55,5 @@ fn hidden_effect_suite_audit_on_fresh_seeds() {
         h.finish()
     });
     eprintln!("audit base seed: {seed} (DISCOVERY_SEED={seed} reproduces this run)");
-    suite(seed, "audit");
+    suite(seed, "audit", 6);
 }

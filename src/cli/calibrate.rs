@@ -1,10 +1,12 @@
-//! `anguilla calibrate DATA.csv --material NAME [--fix KEY=VALUE,…] --out DIR`: fits a material
-//! law to coupon data (Levenberg–Marquardt, several starts) and writes `calibration.json`
+//! `anguilla calibrate DATA.csv --material NAME [--fix KEY=VALUE,…] [--designs F] --out DIR`:
+//! fits a material law to coupon data (through the law) or bending data (the soft material
+//! through the module's finite elements) by Levenberg–Marquardt and writes `calibration.json`
 //! (parameters, 95% intervals, RMSE, identifiability) and `fit.svg`.
 
-use super::measured::{OutDir, key_values, leave_only_error, provenance, read_data};
+use super::measured::{ModuleArgs, OutDir, key_values, leave_only_error, module_model, provenance, read_data};
 use super::{CliError, print_line};
-use anguilla::models::assimilation::{CalibrateOptions, calibrate};
+use anguilla::models::assimilation::{BendingModel, CalibrateOptions, calibrate_with};
+use std::sync::Arc;
 use clap::Args;
 use serde_json::{Map, Value, json};
 use std::path::PathBuf;
@@ -25,9 +27,9 @@ pub struct CalibrateArgs {
     /// Parameters held fixed, KEY=VALUE,… (moduli in Pa).
     #[arg(long, value_name = "KEY=VALUE,…")]
     pub fix: Option<String>,
-    /// Design definitions for bending data (TOML).
-    #[arg(long, value_name = "F")]
-    pub designs: Option<PathBuf>,
+    /// The module model of bending data.
+    #[command(flatten)]
+    pub module: ModuleArgs,
     /// Model coupons as compressible (the lateral stretch solved for a traction-free face)
     /// instead of incompressible.
     #[arg(long)]
@@ -44,7 +46,11 @@ identifiability {singular_values, poorly_determined: [{combination {KEY: weight}
 singular_value}]}, converged, provenance}. Positive parameters (E, Jm, C10, m) are fitted as
 logarithms; the identifiability weights refer to the column-scaled fit variables.
 Incompressible coupons depend on E and nu only through mu = E/(2(1+nu)): fix nu (e.g.
---fix nu=0.499) or the pair is reported as poorly determined.";
+--fix nu=0.499) or the pair is reported as poorly determined.
+Bending data (pressure_*, angle_deg) calibrate the soft material through the module's finite
+elements (refine 0 by default, push-pull; stiff region E = 3.7 MPa, nu = 0.12), starting from
+the paper's E = 0.22 MPa, nu = 0.499; mullins applies to coupons only. A pressure the module
+cannot carry is an error naming the row.";
 
 /// Runs the command.
 ///
@@ -59,9 +65,7 @@ pub fn run(args: CalibrateArgs) -> Result<(), CliError> {
 
 fn execute(args: &CalibrateArgs) -> Result<(), String> {
     let experiment = read_data(&args.data)?;
-    if args.designs.is_some() {
-        return Err("--designs: bending experiments are calibrated through the module's finite-element model, which this build does not provide yet".into());
-    }
+    let fem = module_model(&experiment, &args.module)?;
     let fix = match &args.fix {
         Some(t) => key_values("--fix", t)?,
         None => vec![],
@@ -73,7 +77,22 @@ fn execute(args: &CalibrateArgs) -> Result<(), String> {
         incompressible: !args.compressible,
         ..CalibrateOptions::default()
     };
-    let c = calibrate(&experiment, &options).map_err(|e| e.to_string())?;
+    let model: Option<Arc<dyn BendingModel>> = fem.clone().map(|m| m as Arc<dyn BendingModel>);
+    let c = calibrate_with(&experiment, &options, model.as_ref()).map_err(|e| e.to_string())?;
+    // A log line (stderr, quiet when not a terminal).
+    if let Some(m) = &fem
+        && std::io::IsTerminal::is_terminal(&std::io::stderr())
+    {
+        let st = m.stats();
+        eprintln!(
+            "calibrate: {} ({} sweeps, {} answered from the last result, {} pressure points, {:.1} s in the finite elements)",
+            m.describe(),
+            st.sweeps,
+            st.cached,
+            st.points,
+            st.time.as_secs_f64()
+        );
+    }
     let u = experiment.response_unit.to_si;
     let params: Map<String, Value> = c.params.iter().map(|(k, v)| (k.clone(), json!(v))).collect();
     let ci: Map<String, Value> =
@@ -91,6 +110,10 @@ fn execute(args: &CalibrateArgs) -> Result<(), String> {
         "converged": c.converged,
         "provenance": provenance(0),
     });
+    let mut report = report;
+    if let Some(m) = &fem {
+        report["bending_model"] = serde_json::to_value(m.options()).map_err(|e| e.to_string())?;
+    }
     let mut out = OutDir::create(&args.out)?;
     let text = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
     out.write("calibration.json", &format!("{text}\n"))?;

@@ -1,10 +1,14 @@
-//! `anguilla discover DATA.csv --out DIR [--noise-sd V] [--seed N]`: baseline fit, residual
-//! diagnostics, score tests, refits and selection of the extension library; writes
+//! `anguilla discover DATA.csv --out DIR [--noise-sd V] [--designs F] [--seed N]`: baseline
+//! fit, residual diagnostics, score tests, refits and selection of the extension library
+//! (coupons through the material laws, bending through the module's finite elements); writes
 //! `report.json`, `report.md` and SVG plots.
 
-use super::measured::{OutDir, leave_only_error, provenance, read_data};
+use super::measured::{ModuleArgs, OutDir, leave_only_error, module_model, provenance, read_data};
 use super::{CliError, print_line};
-use anguilla::models::assimilation::{DiscoverOptions, discover, report_json, report_markdown, write_plots};
+use anguilla::models::assimilation::{
+    BendingModel, DiscoverOptions, ExperimentKind, discover, report_json, report_markdown, write_plots,
+};
+use std::sync::Arc;
 use clap::Args;
 use serde_json::json;
 use std::path::PathBuf;
@@ -26,9 +30,13 @@ pub struct DiscoverArgs {
     /// Noise standard deviation, in the unit of the data's response column.
     #[arg(long, value_name = "V")]
     pub noise_sd: Option<f64>,
-    /// Design definitions for bending data (TOML).
-    #[arg(long, value_name = "F")]
-    pub designs: Option<PathBuf>,
+    /// The module model of bending data.
+    #[command(flatten)]
+    pub module: ModuleArgs,
+    /// Refit only this many extensions, the best by their score tests [default: all for
+    /// coupons, 3 for bending data].
+    #[arg(long, value_name = "N")]
+    pub max_refits: Option<usize>,
     /// Seed of the parametric bootstrap.
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub seed: u64,
@@ -49,7 +57,10 @@ baseline's; the best supported one must pass the post-checks (residual diagnosti
 new parameters, better blocked cross-validation) or the verdict is unexplained.
 Extensions: gent, yeoh, ogden, mooney_rivlin, mullins (needs reloading below an earlier
 maximum), viscoelastic (needs time_s), deadband, angle_bias, pressure_bias (bending).
-Each candidate carries a model_state that `anguilla predict --candidate NAME` evaluates.";
+Each candidate carries a model_state that `anguilla predict --candidate NAME` evaluates.
+Bending data go through the module's finite elements (refine 0 by default, push-pull); the
+report's bending_model records the model (mesh level, chambers, designs) so predict rebuilds
+it. mullins and viscoelastic apply to coupon experiments only.";
 
 /// Runs the command.
 ///
@@ -78,24 +89,39 @@ fn execute(args: &DiscoverArgs) -> Result<(), String> {
         return Err(format!("--nu: {} must lie in (-1, 0.5)", args.nu));
     }
     let experiment = read_data(&args.data)?;
-    if experiment.kind == anguilla::models::assimilation::ExperimentKind::Bending {
-        return Err(format!(
-            "{}: bending experiments need the module's finite-element bending model, which this build does not provide yet",
-            experiment.file
-        ));
-    }
-    if args.designs.is_some() {
-        return Err("--designs: applies to bending experiments only".into());
-    }
+    let fem = module_model(&experiment, &args.module)?;
+    let bending = experiment.kind == ExperimentKind::Bending;
     let options = DiscoverOptions {
         noise_sd: args.noise_sd.map(|s| s * experiment.response_unit.to_si),
         nu: args.nu,
         incompressible: !args.compressible,
         seed: args.seed,
+        // Each refit of a bending extension is a finite-element fit: the best three by score.
+        max_refits: args.max_refits.or(bending.then_some(3)),
         ..DiscoverOptions::default()
     };
-    let d = discover(&experiment, None, &options).map_err(|e| e.to_string())?;
-    let report = report_json(&d, &experiment, provenance(args.seed));
+    let model: Option<Arc<dyn BendingModel>> = fem.clone().map(|m| m as Arc<dyn BendingModel>);
+    let d = discover(&experiment, model.as_ref(), &options).map_err(|e| e.to_string())?;
+    // A log line (stderr, quiet when not a terminal).
+    if let Some(m) = &fem
+        && std::io::IsTerminal::is_terminal(&std::io::stderr())
+    {
+        let st = m.stats();
+        eprintln!(
+            "discover: {} ({} sweeps, {} answered from the last result, {} pressure points, {} cold restarts, {:.1} s in the finite elements)",
+            m.describe(),
+            st.sweeps,
+            st.cached,
+            st.points,
+            st.cold_restarts,
+            st.time.as_secs_f64()
+        );
+    }
+    let mut report = report_json(&d, &experiment, provenance(args.seed));
+    if let Some(m) = &fem {
+        // What `predict` rebuilds the model from.
+        report["bending_model"] = serde_json::to_value(m.options()).map_err(|e| e.to_string())?;
+    }
     let mut out = OutDir::create(&args.out)?;
     let text = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
     out.write("report.json", &format!("{text}\n"))?;

@@ -76,3 +76,87 @@ pub fn key_values(flag: &str, text: &str) -> Result<Vec<(String, f64)>, String> 
         })
         .collect()
 }
+
+/// The module finite-element model of bending experiments (`calibrate`, `discover`).
+#[derive(Debug, Clone, clap::Args)]
+pub struct ModuleArgs {
+    /// Design definitions for bending data (TOML: `[designs.NAME] height_m = …,
+    /// width_deltas_m = [...]`; this build's module mesh takes the height only).
+    #[arg(long, value_name = "F")]
+    pub designs: Option<std::path::PathBuf>,
+    /// Module mesh level for bending data (0 is the coarsest).
+    #[arg(long, value_name = "K", default_value_t = 0)]
+    pub refine: usize,
+    /// Pressurize only the z < 0 chamber instead of the paper's push–pull.
+    #[arg(long)]
+    pub one_chamber: bool,
+}
+
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DesignsFile {
+    designs: std::collections::BTreeMap<String, anguilla::models::assimilation::BendingDesign>,
+}
+
+/// The bending model for `experiment` (`None` for coupon data, where `--designs` is refused);
+/// every design the rows name must be defined.
+pub fn module_model(
+    experiment: &Experiment,
+    args: &ModuleArgs,
+) -> Result<Option<std::sync::Arc<anguilla::models::assimilation::FemBending>>, String> {
+    use anguilla::models::assimilation::{ExperimentKind, FemBending, FemBendingOptions};
+    if experiment.kind != ExperimentKind::Bending {
+        if args.designs.is_some() {
+            return Err("--designs: applies to bending experiments only".into());
+        }
+        return Ok(None);
+    }
+    let mut options = FemBendingOptions { refine: args.refine, push_pull: !args.one_chamber, ..Default::default() };
+    if let Some(path) = &args.designs {
+        let name = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| format!("{name}: cannot read: {e}"))?;
+        let file: DesignsFile = toml::from_str(&text).map_err(|e| {
+            let line = e.span().map(|s| text[..s.start].lines().count().max(1));
+            match line {
+                Some(l) => format!("{name}:{l}: {}", e.message()),
+                None => format!("{name}: {}", e.message()),
+            }
+        })?;
+        options.designs = file.designs;
+    }
+    for r in &experiment.rows {
+        if let Some(d) = &r.design
+            && !options.designs.contains_key(d)
+        {
+            return Err(format!(
+                "{}:{}: column 'design': design '{d}' is not defined ({})",
+                experiment.file,
+                r.line,
+                match &args.designs {
+                    Some(p) => format!("{} does not define it", p.display()),
+                    None => "give its height with --designs FILE.toml".into(),
+                }
+            ));
+        }
+    }
+    let model = FemBending::new(options).map_err(|e| match &args.designs {
+        Some(p) => format!("{}: {e}", p.display()),
+        None => e,
+    })?;
+    Ok(Some(std::sync::Arc::new(model)))
+}
+
+/// The bending model a report was made with (`bending_model` in `report.json`).
+pub fn report_model(
+    report: &Value,
+) -> Result<Option<std::sync::Arc<dyn anguilla::models::assimilation::BendingModel>>, String> {
+    use anguilla::models::assimilation::{FemBending, FemBendingOptions};
+    if report["experiment"].as_str() != Some("bending") {
+        return Ok(None);
+    }
+    let options: FemBendingOptions = match &report["bending_model"] {
+        Value::Null => FemBendingOptions::default(),
+        v => serde_json::from_value(v.clone()).map_err(|e| format!("bending_model: {e}"))?,
+    };
+    Ok(Some(std::sync::Arc::new(FemBending::new(options)?)))
+}

@@ -2,7 +2,7 @@
 //! (or its baseline, or one candidate) at the rows of DATA.csv and prints the CSV with a
 //! `predicted` column appended.
 
-use super::measured::read_data;
+use super::measured::{read_data, report_model};
 use super::{CliError, print_line};
 use anguilla::models::assimilation::predict_rows;
 use clap::Args;
@@ -30,7 +30,9 @@ const HELP: &str = "\
 Prints DATA.csv's header and rows (comments and blank lines dropped) with a `predicted` column
 appended, in the unit of the file's response column (Pa or deg when the file has none). Models
 with a load history (mullins, viscoelastic) follow the rows in file order, as discover does.
-With a verdict of none the report has no extended model and the baseline is evaluated.";
+With a verdict of none the report has no extended model and the baseline is evaluated.
+Bending reports are evaluated through the module finite-element model recorded in their
+bending_model (mesh level, chambers, designs).";
 
 /// Runs the command.
 ///
@@ -43,7 +45,8 @@ pub fn run(args: PredictArgs) -> Result<(), CliError> {
         .map_err(|e| CliError::error(format!("{}: line {}: {e}", args.report.display(), e.line())))?;
     let experiment = read_data(&args.data).map_err(CliError::error)?;
     let which = if args.baseline { Some("baseline") } else { args.candidate.as_deref() };
-    let y = predict_rows(&report, &experiment, which, None).map_err(|e| CliError::error(e.to_string()))?;
+    let model = report_model(&report).map_err(|e| CliError::error(format!("{}: {e}", args.report.display())))?;
+    let y = predict_rows(&report, &experiment, which, model.as_ref()).map_err(|e| CliError::error(e.to_string()))?;
     let text = std::fs::read_to_string(&args.data).map_err(|e| CliError::error(e.to_string()))?;
     let mut lines = text.lines().filter(|l| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
     let header = lines.next().unwrap_or_default();

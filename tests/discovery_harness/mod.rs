@@ -4,6 +4,7 @@
 
 #![allow(dead_code)]
 
+pub mod bending;
 pub mod truth;
 
 use rand_chacha::ChaCha8Rng;
@@ -21,6 +22,18 @@ pub enum Hidden {
     Library(&'static str),
     /// An effect outside the library.
     Outside(&'static str),
+    /// A library effect in actuator-bending data through the module finite elements.
+    Bending(&'static str),
+}
+
+impl Hidden {
+    /// The library effect hidden (coupon or bending), if any.
+    pub fn library(self) -> Option<&'static str> {
+        match self {
+            Hidden::Library(n) | Hidden::Bending(n) => Some(n),
+            _ => None,
+        }
+    }
 }
 
 /// One trial.
@@ -38,6 +51,10 @@ pub struct Trial {
     pub cyclic: bool,
     /// The hidden effect's main fit variable and its true value (for parameter recovery).
     pub truth_param: Option<(&'static str, f64)>,
+    /// Bending trials: the pressure (Pa) of each row (`points` is empty, `y_obs` in rad).
+    pub pressures_pa: Option<Vec<f64>>,
+    /// SI value of one unit of the CSV's response column (1e3 for kPa, π/180 for degrees).
+    pub unit_si: f64,
 }
 
 fn uniform(rng: &mut ChaCha8Rng) -> f64 {
@@ -188,8 +205,72 @@ fn strength_range(hidden: Hidden) -> (f64, f64) {
     }
 }
 
+/// Builds bending trial `id` from its seed: the module at a soft modulus within ±15% of the
+/// paper's 0.22 MPa, the hidden effect at a size drawn from its range, and the noise level set
+/// so the residual after refitting the baseline has a signal-to-noise ratio of 4–12.
+fn make_bending_trial(id: usize, seed: u64, name: &'static str) -> Trial {
+    use bending::{Effect, LEVELS_PA, SWEEPS};
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let e_pa = 0.22e6 * ((2.0 * uniform(&mut rng) - 1.0) * 1.15f64.ln()).exp();
+    let u = uniform(&mut rng);
+    let (effect, truth_param) = match name {
+        "deadband" => {
+            let p0 = 1.0e3 + 1.5e3 * u;
+            (Effect::Deadband { p0_pa: p0 }, ("p0_pa", p0))
+        }
+        "angle_bias" => {
+            let offset = (1.0 + 2.0 * u).to_radians() * if uniform(&mut rng) < 0.5 { -1.0 } else { 1.0 };
+            (Effect::AngleBias { k: 1.0 + 0.1 * (uniform(&mut rng) - 0.5), offset_rad: offset }, ("offset_rad", offset))
+        }
+        "pressure_bias" => {
+            let offset = 0.6e3 + 0.8e3 * u;
+            (Effect::PressureBias { g: 1.0 + 0.1 * (uniform(&mut rng) - 0.5), offset_pa: offset }, ("offset_pa", offset))
+        }
+        "gent" => {
+            let jm = 0.8 + 1.2 * u;
+            (Effect::Gent { jm }, ("kappa", 1.0 / jm))
+        }
+        other => panic!("no bending truth for {other}"),
+    };
+    let levels = bending::truth(effect, e_pa, &LEVELS_PA);
+    let snr_target = 4.0 + 8.0 * uniform(&mut rng);
+    let residual = bending::baseline_residual_rms(&LEVELS_PA, &levels);
+    let sigma = residual / snr_target;
+    let mut pressures = Vec::with_capacity(SWEEPS * LEVELS_PA.len());
+    let mut y_obs = Vec::with_capacity(SWEEPS * LEVELS_PA.len());
+    for _ in 0..SWEEPS {
+        for (p, t) in LEVELS_PA.iter().zip(&levels) {
+            pressures.push(*p);
+            y_obs.push(t + sigma * gauss(&mut rng));
+        }
+    }
+    Trial {
+        id,
+        seed,
+        hidden: Hidden::Bending(name),
+        points: Vec::new(),
+        y_obs,
+        sigma,
+        snr: residual / sigma,
+        strength: match effect {
+            Effect::Deadband { p0_pa } => p0_pa,
+            Effect::AngleBias { offset_rad, .. } => offset_rad,
+            Effect::PressureBias { offset_pa, .. } => offset_pa,
+            Effect::Gent { jm } => 1.0 / jm,
+        },
+        give_noise: id.is_multiple_of(3),
+        cyclic: false,
+        truth_param: Some(truth_param),
+        pressures_pa: Some(pressures),
+        unit_si: std::f64::consts::PI / 180.0,
+    }
+}
+
 /// Builds trial `id` from its seed.
 pub fn make_trial(id: usize, seed: u64, hidden: Hidden) -> Trial {
+    if let Hidden::Bending(name) = hidden {
+        return make_bending_trial(id, seed, name);
+    }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let cyclic = match hidden {
         Hidden::Library("mullins" | "viscoelastic") | Hidden::Outside("drift") => true,
@@ -243,13 +324,20 @@ pub fn make_trial(id: usize, seed: u64, hidden: Hidden) -> Trial {
         give_noise: id.is_multiple_of(3),
         cyclic,
         truth_param,
+        pressures_pa: None,
+        unit_si: 1e3,
     }
 }
 
 /// The CSV of a trial (stress in kPa at full precision).
 pub fn csv(trial: &Trial) -> String {
     let mut s = String::new();
-    if trial.cyclic {
+    if let Some(pressures) = &trial.pressures_pa {
+        s.push_str("pressure_kpa,angle_deg\n");
+        for (p, y) in pressures.iter().zip(&trial.y_obs) {
+            s.push_str(&format!("{},{}\n", p / 1e3, y.to_degrees()));
+        }
+    } else if trial.cyclic {
         s.push_str("mode,stretch,cycle,direction,time_s,nominal_stress_kpa\n");
         for (p, y) in trial.points.iter().zip(&trial.y_obs) {
             s.push_str(&format!(
@@ -292,7 +380,7 @@ pub fn binary() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_anguilla"))
 }
 
-fn predicted(report: &Path, data: &Path, extra: &[&str]) -> Vec<f64> {
+fn predicted(report: &Path, data: &Path, extra: &[&str], unit_si: f64) -> Vec<f64> {
     let out = Command::new(binary())
         .arg("predict")
         .arg("--report")
@@ -303,7 +391,7 @@ fn predicted(report: &Path, data: &Path, extra: &[&str]) -> Vec<f64> {
         .expect("run predict");
     assert!(out.status.success(), "predict failed: {}", String::from_utf8_lossy(&out.stderr));
     let text = String::from_utf8(out.stdout).unwrap();
-    text.lines().skip(1).map(|l| l.rsplit(',').next().unwrap().parse::<f64>().unwrap() * 1e3).collect()
+    text.lines().skip(1).map(|l| l.rsplit(',').next().unwrap().parse::<f64>().unwrap() * unit_si).collect()
 }
 
 fn heldout_rmse(trial: &Trial, pred: &[f64]) -> f64 {
@@ -326,7 +414,7 @@ pub fn run_trial(trial: &Trial, dir: &Path) -> Outcome {
     let mut cmd = Command::new(binary());
     cmd.arg("discover").arg(&data).arg("--out").arg(&out_dir).arg("--seed").arg(trial.seed.to_string());
     if trial.give_noise {
-        cmd.arg("--noise-sd").arg(format!("{}", trial.sigma / 1e3));
+        cmd.arg("--noise-sd").arg(format!("{}", trial.sigma / trial.unit_si));
     }
     let out = cmd.output().expect("run discover");
     assert!(out.status.success(), "trial {}: discover failed: {}", trial.id, String::from_utf8_lossy(&out.stderr));
@@ -335,15 +423,15 @@ pub fn run_trial(trial: &Trial, dir: &Path) -> Outcome {
     let verdict = report["verdict"].as_str().unwrap().to_string();
     let cause: Vec<String> =
         report["cause"].as_array().unwrap().iter().map(|c| c.as_str().unwrap().to_string()).collect();
-    let ext = predicted(&report_path, &data, &[]);
-    let base = predicted(&report_path, &data, &["--baseline"]);
+    let ext = predicted(&report_path, &data, &[], trial.unit_si);
+    let base = predicted(&report_path, &data, &["--baseline"], trial.unit_si);
     let candidates = report["candidates"]
         .as_array()
         .unwrap()
         .iter()
         .map(|c| {
             let name = c["name"].as_str().unwrap().to_string();
-            let p = predicted(&report_path, &data, &["--candidate", &name]);
+            let p = predicted(&report_path, &data, &["--candidate", &name], trial.unit_si);
             (name, c["rmse_train"].as_f64().unwrap(), heldout_rmse(trial, &p))
         })
         .collect();
@@ -387,6 +475,9 @@ pub struct Summary {
     pub outside_violations: usize,
     pub gain_ok: usize,
     pub gain_mismatch: usize,
+    /// Bending trials among the library trials, and how many of them were named correctly.
+    pub bending: usize,
+    pub bending_correct: usize,
 }
 
 impl Summary {
@@ -406,9 +497,11 @@ impl Summary {
 
     pub fn line(&self, name: &str) -> String {
         format!(
-            "{name}: correct {}/{} (ambiguous incl. truth {}), null false {}/{}, outside unexplained {}/{} (violations {}), held-out ≤ 1.15σ in {}/{} correct, gain mismatches {} → {}",
+            "{name}: correct {}/{} (bending {}/{}; ambiguous incl. truth {}), null false {}/{}, outside unexplained {}/{} (violations {}), held-out ≤ 1.15σ in {}/{} correct, gain mismatches {} → {}",
             self.correct,
             self.library,
+            self.bending_correct,
+            self.bending,
             self.ambiguous_with_truth,
             self.null_false,
             self.null,
@@ -429,8 +522,12 @@ pub fn score(trials: &[Trial], answers: &[Answer], gains: Option<&[(f64, f64)]>)
     for (k, (t, a)) in trials.iter().zip(answers).enumerate() {
         let sigma = sigma_heldout(t);
         match t.hidden {
-            Hidden::Library(name) => {
+            Hidden::Library(name) | Hidden::Bending(name) => {
                 s.library += 1;
+                if matches!(t.hidden, Hidden::Bending(_)) {
+                    s.bending += 1;
+                    s.bending_correct += usize::from(a.verdict == "explained" && a.cause == [name]);
+                }
                 if a.verdict == "explained" && a.cause == [name] {
                     s.correct += 1;
                     if a.heldout <= 1.15 * sigma {
@@ -466,9 +563,12 @@ pub fn score(trials: &[Trial], answers: &[Answer], gains: Option<&[(f64, f64)]>)
     s
 }
 
-/// The trial plan: 40 library trials (seven or six per coupon effect), 20 null, 10 outside.
-pub fn plan() -> Vec<Hidden> {
+/// The trial plan: 40 coupon library trials (seven or six per effect), 20 null, 10 outside,
+/// then `bending` actuator-bending trials (cycling through deadband, angle_bias, gent,
+/// pressure_bias).
+pub fn plan(bending: usize) -> Vec<Hidden> {
     let mut v = Vec::new();
+
     for (name, count) in
         [("gent", 7), ("yeoh", 7), ("ogden", 7), ("mooney_rivlin", 6), ("mullins", 6), ("viscoelastic", 7)]
     {
@@ -482,21 +582,30 @@ pub fn plan() -> Vec<Hidden> {
             v.push(Hidden::Outside(name));
         }
     }
+    // Last, so the coupon trials keep their ids (and seeds).
+    const BENDING: [&str; 4] = ["deadband", "angle_bias", "gent", "pressure_bias"];
+    for k in 0..bending {
+        v.push(Hidden::Bending(BENDING[k % BENDING.len()]));
+    }
     v
 }
 
-/// Runs every trial on two worker threads; results in trial order.
+/// Runs every trial on two worker threads (the long bending trials first); results in trial
+/// order.
 pub fn run_all(trials: &[Trial], root: &Path) -> Vec<Outcome> {
+    let mut queue: Vec<usize> = (0..trials.len()).collect();
+    queue.sort_by_key(|&k| !matches!(trials[k].hidden, Hidden::Bending(_)));
     let next = std::sync::atomic::AtomicUsize::new(0);
     let results = std::sync::Mutex::new(vec![None; trials.len()]);
     std::thread::scope(|scope| {
         for _ in 0..2 {
             scope.spawn(|| {
                 loop {
-                    let k = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
-                    if k >= trials.len() {
+                    let q = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                    if q >= queue.len() {
                         break;
                     }
+                    let k = queue[q];
                     let o = run_trial(&trials[k], &root.join(format!("trial_{k:03}")));
                     results.lock().unwrap()[k] = Some(o);
                 }
@@ -562,7 +671,7 @@ pub fn recovery(trials: &[Trial], outcomes: &[Outcome]) -> (usize, f64, usize) {
     let mut errors = Vec::new();
     let mut covered = 0;
     for (t, o) in trials.iter().zip(outcomes) {
-        let (Hidden::Library(name), Some((_, truth)), Some((v, [lo, hi]))) = (t.hidden, t.truth_param, o.estimate)
+        let (Some(name), Some((_, truth)), Some((v, [lo, hi]))) = (t.hidden.library(), t.truth_param, o.estimate)
         else {
             continue;
         };

@@ -9,7 +9,7 @@
 
 use super::experiment::{Experiment, Row};
 use super::extension::Extension;
-use super::model::{ModelSpec, Response, RowFailure};
+use super::model::{DirectLaw, ModelSpec, Response, RowFailure};
 use crate::structure::Material;
 use std::fmt;
 use std::sync::Arc;
@@ -44,10 +44,19 @@ pub trait BendingModel: fmt::Debug + Send + Sync {
     ) -> Result<BendingAngles, (usize, String)>;
 }
 
-/// Bending predictions (rad) of a model spec through a [`BendingModel`].
+/// What a [`BendingResponse`] evaluates: an extension model, or a directly parameterized law
+/// (`calibrate`).
+#[derive(Clone, Debug)]
+enum Source {
+    Spec(ModelSpec),
+    Direct(DirectLaw),
+}
+
+/// Bending predictions (rad) of a model spec (or a directly parameterized law) through a
+/// [`BendingModel`].
 #[derive(Clone, Debug)]
 pub struct BendingResponse {
-    spec: ModelSpec,
+    source: Source,
     rows: Vec<Row>,
     model: Arc<dyn BendingModel>,
 }
@@ -63,7 +72,19 @@ impl BendingResponse {
         {
             return Err(RowFailure { row: 0, message: format!("{e}: {why}") });
         }
-        Ok(BendingResponse { spec, rows: experiment.rows.clone(), model })
+        Ok(BendingResponse { source: Source::Spec(spec), rows: experiment.rows.clone(), model })
+    }
+
+    /// A directly parameterized soft-material law at the rows of a bending experiment.
+    pub fn direct(law: DirectLaw, experiment: &Experiment, model: Arc<dyn BendingModel>) -> Self {
+        BendingResponse { source: Source::Direct(law), rows: experiment.rows.clone(), model }
+    }
+
+    fn extension(&self) -> Option<Extension> {
+        match &self.source {
+            Source::Spec(s) => s.extension,
+            Source::Direct(_) => None,
+        }
     }
 }
 
@@ -81,29 +102,60 @@ impl Response for BendingResponse {
         self.rows.len()
     }
     fn n_params(&self) -> usize {
-        self.spec.n_params()
+        match &self.source {
+            Source::Spec(s) => s.n_params(),
+            Source::Direct(d) => d.free.len(),
+        }
     }
     fn name(&self) -> String {
-        self.spec.name().to_string()
+        match &self.source {
+            Source::Spec(s) => s.name().to_string(),
+            Source::Direct(d) => d.material.name().to_string(),
+        }
     }
     fn bounds(&self) -> (Vec<f64>, Vec<f64>) {
-        let (lo, mut hi) = super::model::spec_bounds(&self.spec);
-        if self.spec.extension == Some(Extension::Gent) {
-            hi[1] = 10.0;
+        match &self.source {
+            Source::Spec(s) => {
+                // Boxes the module model can be solved in: J_m ≥ 1 (strains stay far from
+                // Gent's limit), a threshold below the largest pressure, sensor biases that keep
+                // the effective pressures within ±50% of the data's.
+                let (mut lo, mut hi) = super::model::spec_bounds(s);
+                let p_max = self.rows.iter().map(|r| r.x.abs()).fold(0.0, f64::max).max(1.0);
+                match s.extension {
+                    Some(Extension::Gent) => hi[1] = 1.0,
+                    Some(Extension::Deadband) => hi[1] = 0.9 * p_max,
+                    Some(Extension::PressureBias) => {
+                        (lo[1], hi[1]) = (-0.5, 1.0);
+                        (lo[2], hi[2]) = (-0.5 * p_max, 0.5 * p_max);
+                    }
+                    _ => {}
+                }
+                (lo, hi)
+            }
+            Source::Direct(d) => (d.lower.clone(), d.upper.clone()),
         }
-        (lo, hi)
     }
     fn spec(&self) -> Option<&ModelSpec> {
-        Some(&self.spec)
+        match &self.source {
+            Source::Spec(s) => Some(s),
+            Source::Direct(_) => None,
+        }
+    }
+    fn costly(&self) -> bool {
+        true
     }
     fn evaluate(&self, z: &[f64], y: &mut [f64], mut jac: Option<&mut [f64]>) -> Result<(), RowFailure> {
-        let nz = self.spec.n_params();
-        let (material, p, dp) = self.spec.bending_material(z);
+        let nz = self.n_params();
+        let extension = self.extension();
+        let (material, p, dp) = match &self.source {
+            Source::Spec(s) => s.bending_material(z),
+            Source::Direct(d) => d.material_at(z),
+        };
         // Effective pressure per row and its z-derivative.
         let mut p_eff = vec![0.0; self.rows.len()];
         let mut dpe = vec![vec![0.0; nz]; self.rows.len()];
         for (i, r) in self.rows.iter().enumerate() {
-            let (v, d) = match self.spec.extension {
+            let (v, d) = match extension {
                 Some(Extension::Deadband) => {
                     let p0 = z[1];
                     if p0 <= 0.0 {
@@ -124,7 +176,7 @@ impl Response for BendingResponse {
                 _ => (r.x, 0.0),
             };
             p_eff[i] = v;
-            if matches!(self.spec.extension, Some(Extension::Deadband | Extension::PressureBias)) {
+            if matches!(extension, Some(Extension::Deadband | Extension::PressureBias)) {
                 dpe[i][1] = d;
             }
         }
@@ -132,7 +184,7 @@ impl Response for BendingResponse {
         let mut designs: Vec<Option<&str>> = self.rows.iter().map(|r| r.design.as_deref()).collect();
         designs.sort();
         designs.dedup();
-        let (k, offset) = match self.spec.extension {
+        let (k, offset) = match extension {
             Some(Extension::AngleBias) => (1.0 + z[1], z[2]),
             _ => (1.0, 0.0),
         };
@@ -157,7 +209,7 @@ impl Response for BendingResponse {
                         d += out.d_pressure[at] * dpe[i][c];
                         *v = k * d;
                     }
-                    if self.spec.extension == Some(Extension::AngleBias) {
+                    if extension == Some(Extension::AngleBias) {
                         row[1] = theta;
                         row[2] = 1.0;
                     }

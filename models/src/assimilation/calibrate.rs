@@ -3,6 +3,7 @@
 //! from the covariance `σ̂²(JᵀJ)⁻¹`, and the identifiability report — the singular values of the
 //! column-scaled Jacobian and the parameter combinations the data cannot see.
 
+use super::bending::{BendingModel, BendingResponse};
 use super::error::AssimilationError;
 use super::experiment::{Experiment, ExperimentKind};
 use super::fit::fit;
@@ -95,14 +96,31 @@ fn default_value(key: &str, mu: f64) -> f64 {
 /// Calibrates `options.material` against a coupon experiment.
 ///
 /// # Errors
-/// Unknown materials or keys, invalid fixed values, too few rows, a law failing at a row (its
-/// line), or a bending experiment (calibrated through a bending model, which this function does
-/// not take).
+/// As [`calibrate_with`]; a bending experiment needs a bending model, which this function does
+/// not take.
 pub fn calibrate(experiment: &Experiment, options: &CalibrateOptions) -> Result<Calibration, AssimilationError> {
-    if experiment.kind == ExperimentKind::Bending {
+    calibrate_with(experiment, options, None)
+}
+
+/// Calibrates `options.material` against a coupon experiment (through the material law) or a
+/// bending experiment (the soft material through `bending`, e.g. the module finite elements;
+/// the fit starts from the paper's `E_s = 0.22 MPa`, `ν_s = 0.499` unless fixed otherwise).
+///
+/// # Errors
+/// Unknown materials or keys, invalid fixed values, too few rows, a law failing at a row (its
+/// line, e.g. a pressure the structure cannot carry), a bending experiment without a bending
+/// model, or a law that applies to coupons only (`mullins`).
+pub fn calibrate_with(
+    experiment: &Experiment,
+    options: &CalibrateOptions,
+    bending: Option<&Arc<dyn BendingModel>>,
+) -> Result<Calibration, AssimilationError> {
+    let is_bending = experiment.kind == ExperimentKind::Bending;
+    if is_bending && bending.is_none() {
         return Err(AssimilationError::File {
             file: experiment.file.clone(),
-            message: "bending experiments are calibrated through the module's finite-element model, which this build does not provide yet".into(),
+            message: "bending experiments are calibrated through a bending model (the module's finite elements)"
+                .into(),
         });
     }
     let y = experiment.responses()?;
@@ -110,6 +128,12 @@ pub fn calibrate(experiment: &Experiment, options: &CalibrateOptions) -> Result<
     // Mullins softening sits on the paper's law unless another base is named.
     let base = options.base.as_deref().or((name == "mullins").then_some("neo_hookean"));
     let law = keys_of(&name, base)?.0;
+    if is_bending && law.mullins {
+        return Err(AssimilationError::InvalidOption {
+            option: "--material mullins".into(),
+            message: "Ogden–Roxburgh softening is calibrated from coupon experiments only in this version (the module model carries no load history)".into(),
+        });
+    }
     let keys = law.keys();
     for (k, _) in &options.fix {
         if !keys.contains(&k.as_str()) {
@@ -126,7 +150,14 @@ pub fn calibrate(experiment: &Experiment, options: &CalibrateOptions) -> Result<
         num += g * yi;
         den += g * g;
     }
-    let mu = if num > 0.0 && den > 0.0 { num / den } else { 1e5 };
+    let mu = if is_bending {
+        // The paper's soft elastomer, E = 0.22 MPa, ν = 0.499.
+        0.22e6 / (2.0 * 1.499)
+    } else if num > 0.0 && den > 0.0 {
+        num / den
+    } else {
+        1e5
+    };
     let mut values: Vec<f64> = keys
         .iter()
         .map(|k| options.fix.iter().find(|(f, _)| f == k).map_or(default_value(k, mu), |(_, v)| *v))
@@ -134,6 +165,12 @@ pub fn calibrate(experiment: &Experiment, options: &CalibrateOptions) -> Result<
     if let Some(i) = keys.iter().position(|k| *k == "E")
         && !options.fix.iter().any(|(f, _)| f == "E")
     {
+        if is_bending
+            && let Some(j) = keys.iter().position(|k| *k == "nu")
+            && !options.fix.iter().any(|(f, _)| f == "nu")
+        {
+            values[j] = 0.499;
+        }
         let nu = keys.iter().position(|k| *k == "nu").map_or(0.49, |j| values[j]);
         values[i] = 2.0 * (1.0 + nu) * mu;
     }
@@ -178,15 +215,18 @@ pub fn calibrate(experiment: &Experiment, options: &CalibrateOptions) -> Result<
     }
     let direct =
         DirectLaw { material: law, values: values.clone(), free: free.clone(), log: log.clone(), lower, upper };
-    let response: Arc<dyn Response> =
-        Arc::new(CouponResponse::direct(direct.clone(), options.incompressible, experiment));
+    let response: Arc<dyn Response> = match bending {
+        Some(model) if is_bending => Arc::new(BendingResponse::direct(direct.clone(), experiment, model.clone())),
+        _ => Arc::new(CouponResponse::direct(direct.clone(), options.incompressible, experiment)),
+    };
     let z0 = direct.z_of(&values);
     let center = z0.clone();
     let width = vec![1.0; log.len()];
     let lo_s: Vec<f64> = z0.iter().zip(&direct.lower).map(|(z, l)| (z - 1.0).max(*l)).collect();
     let hi_s: Vec<f64> = z0.iter().zip(&direct.upper).map(|(z, u)| (z + 1.0).min(*u)).collect();
     let mut starts = vec![z0.clone()];
-    starts.extend(spread_starts(&center, &width, &lo_s, &hi_s, 6));
+    // Structural solves are costly (and fail far from the data): the paper's values only.
+    starts.extend(spread_starts(&center, &width, &lo_s, &hi_s, if is_bending { 0 } else { 6 }));
     let rows: Vec<usize> = (0..experiment.n_rows()).collect();
     let f = fit(&response, &y, &rows, &starts).map_err(|e| match e {
         Ok(e) => e,

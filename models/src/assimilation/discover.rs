@@ -12,7 +12,9 @@
 //! 6. For each: AICc, the likelihood ratio against the baseline with its reference
 //!    (`χ²(k)`; `½χ²₀ + ½χ²₁` on a boundary; with a nuisance parameter, a parametric bootstrap
 //!    of the fitted baseline calibrating a scaled `χ²`), blocked cross-validation (five folds
-//!    of contiguous explanatory-variable blocks per stratum, so the end blocks extrapolate).
+//!    of contiguous explanatory-variable blocks per stratum, so the end blocks extrapolate;
+//!    for a structural model each fold's refit is linearized at the full fit, see
+//!    `linearized_cv_rmse`).
 //! 7. Supported: Holm-adjusted p below `alpha` and ΔAICc ≤ −10. None supported and no
 //!    diagnostic rejects: `none`; none supported but a diagnostic rejects: `unexplained`.
 //! 8. The simplest supported candidate within 2 AICc units of the best must pass the post-checks — its residuals pass the
@@ -238,7 +240,7 @@ impl Ctx<'_> {
         response_for(spec, self.experiment, self.bending).map_err(|f| row_error(self.experiment, name, f))
     }
 
-    fn starts_for(&self, spec: &ModelSpec, ln_e: f64) -> Vec<Vec<f64>> {
+    fn starts_for(&self, spec: &ModelSpec, ln_e: f64, costly: bool) -> Vec<Vec<f64>> {
         let params = spec.params();
         match params.iter().position(|p| p.nuisance) {
             Some(c) => {
@@ -254,7 +256,9 @@ impl Ctx<'_> {
                 }
                 out
             }
-            None => starts(spec, ln_e, if params.len() > 1 { 3 } else { 0 }),
+            // A structural model starts from the null only: its extensions are near-linear
+            // there, and spread starts mostly find loads the structure cannot carry.
+            None => starts(spec, ln_e, if params.len() > 1 && !costly { 3 } else { 0 }),
         }
     }
 
@@ -269,7 +273,16 @@ impl Ctx<'_> {
         fit(response, y, rows, starts).map_err(|e| fit_error(self.experiment, &name, e))
     }
 
-    fn cv_rmse(&self, response: &Arc<dyn Response>, folds: &[Vec<usize>], train: &[usize], start: &[f64]) -> f64 {
+    /// Blocked cross-validation RMSE: each fold refitted without its rows from the full fit
+    /// `full` — by Levenberg–Marquardt, or, for a costly (structural) model, by one
+    /// Gauss–Newton step with the full fit's Jacobian (a linearized refit that needs no solves;
+    /// the fold's perturbation of an optimum is small, so the step lands where the refit would
+    /// to first order).
+    fn cv_rmse(&self, response: &Arc<dyn Response>, folds: &[Vec<usize>], train: &[usize], full: &Fit) -> f64 {
+        if response.costly() {
+            return linearized_cv_rmse(response, full, self.y, folds, train);
+        }
+        let start = &full.z;
         let mut sse = 0.0;
         let mut count = 0usize;
         for fold in folds {
@@ -282,6 +295,32 @@ impl Ctx<'_> {
         }
         (sse / count.max(1) as f64).sqrt()
     }
+}
+
+/// Cross-validation by linearized refits: for each fold, the least-squares step `δ` of
+/// `J_R δ ≈ y_R − ŷ_R` over the remaining rows `R` (the full fit's Jacobian and predictions),
+/// kept inside the bounds, predicts the fold's rows as `ŷ + J δ`.
+fn linearized_cv_rmse(response: &Arc<dyn Response>, full: &Fit, y: &[f64], folds: &[Vec<usize>], train: &[usize]) -> f64 {
+    let k = full.z.len();
+    let (lo, hi) = response.bounds();
+    let mut sse = 0.0;
+    let mut count = 0usize;
+    for fold in folds {
+        let rows: Vec<usize> = train.iter().copied().filter(|i| !fold.contains(i)).collect();
+        let j = nalgebra::DMatrix::from_fn(rows.len(), k, |a, c| full.jacobian[rows[a] * k + c]);
+        let r = nalgebra::DVector::from_iterator(rows.len(), rows.iter().map(|&i| y[i] - full.predictions[i]));
+        let svd = j.svd(true, true);
+        let tol = svd.singular_values.max() * 1e-10;
+        let Ok(step) = svd.solve(&r, tol) else { return f64::INFINITY };
+        let delta: Vec<f64> =
+            (0..k).map(|c| (full.z[c] + step[c]).clamp(lo[c], hi[c]) - full.z[c]).collect();
+        for &i in fold {
+            let pred = full.predictions[i] + (0..k).map(|c| full.jacobian[i * k + c] * delta[c]).sum::<f64>();
+            sse += (y[i] - pred).powi(2);
+            count += 1;
+        }
+    }
+    (sse / count.max(1) as f64).sqrt()
 }
 
 /// Standard normal draws (Box–Muller) from a seeded generator.
@@ -328,7 +367,7 @@ pub fn discover(
     let p0: Vec<f64> = train.iter().map(|&i| baseline.predictions[i]).collect();
     let diagnostics = diagnose(experiment, &train, &r0, &p0, 1, options.noise_sd);
     let folds = folds(experiment, &train, 5);
-    let baseline_cv_rmse = ctx.cv_rmse(&base_resp, &folds, &train, &baseline.z);
+    let baseline_cv_rmse = ctx.cv_rmse(&base_resp, &folds, &train, &baseline);
     let baseline_aicc = aicc(baseline.rss, nt, 1, sigma2_known);
     let mut notes = Vec::new();
     let mut skipped = Vec::new();
@@ -363,7 +402,7 @@ pub fn discover(
     }
     screened.truncate(keep);
     for (ext, cspec, resp, _, _) in screened {
-        let fit = match ctx.fit_rows(&resp, &train, &ctx.starts_for(&cspec, baseline.z[0]), &y) {
+        let fit = match ctx.fit_rows(&resp, &train, &ctx.starts_for(&cspec, baseline.z[0], resp.costly()), &y) {
             Ok(f) => f,
             Err(e) => {
                 skipped.push((ext, format!("refit failed: {e}")));
@@ -404,7 +443,7 @@ pub fn discover(
         let rr = fit.residuals(&y, &train);
         let pr: Vec<f64> = train.iter().map(|&i| fit.predictions[i]).collect();
         let diags = diagnose(experiment, &train, &rr, &pr, k, options.noise_sd);
-        let cv = ctx.cv_rmse(&resp, &folds, &train, &fit.z);
+        let cv = ctx.cv_rmse(&resp, &folds, &train, &fit);
         candidates.push(Candidate {
             extension: ext,
             fit,
@@ -575,7 +614,7 @@ fn bootstrap_p(
             ys[i] += sd * normal(rng);
         }
         let Ok(f0) = fit(base_resp, &ys, train, std::slice::from_ref(&baseline.z)) else { continue };
-        let Ok(f1) = fit(resp, &ys, train, &ctx.starts_for(spec, f0.z[0])) else { continue };
+        let Ok(f1) = fit(resp, &ys, train, &ctx.starts_for(spec, f0.z[0], resp.costly())) else { continue };
         stats.push(lr_stat(f0.rss, f1.rss.min(f0.rss), train.len(), sigma2_known));
     }
     if stats.len() < 5 {

@@ -104,7 +104,13 @@ pub fn fit(
         ))));
     }
     let (lower, upper) = response.bounds();
-    let options = LmOptions { max_iterations: 300, ftol: 1e-14, xtol: 1e-12, gtol: 1e-12, ..LmOptions::default() };
+    // A structural model solves to about 1e-10 relative: tighter tests than that only spend
+    // solves on rounding.
+    let options = if response.costly() {
+        LmOptions { max_iterations: 40, ftol: 1e-10, xtol: 1e-9, gtol: 1e-9, ..LmOptions::default() }
+    } else {
+        LmOptions { max_iterations: 300, ftol: 1e-14, xtol: 1e-12, gtol: 1e-12, ..LmOptions::default() }
+    };
     let shared = SharedResponse::new(response.clone());
     let z0 = starts.first().cloned().unwrap_or_else(|| vec![0.0; nz]);
     let graph_error = |e: &dyn std::fmt::Display| Ok(AssimilationError::Fit(format!("{name}: {e}")));

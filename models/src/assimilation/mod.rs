@@ -8,6 +8,7 @@
 //! - `extension`: the extension library with its nulls.
 //! - `model`: models in fit coordinates, coupon predictions through the material laws.
 //! - `bending`: the [`BendingModel`] adapter trait and bending predictions.
+//! - `fem`: the module finite elements as a [`BendingModel`] ([`FemBending`]).
 //! - `op`: a model's predictions as a graph model operation, and the residual graph of a fit.
 //! - `fit`: multi-start Levenberg–Marquardt fits through that graph.
 //! - `calibrate`: calibration of a named material with confidence intervals and
@@ -29,6 +30,7 @@ mod discover;
 mod error;
 mod experiment;
 mod extension;
+mod fem;
 mod fit;
 mod model;
 mod op;
@@ -38,12 +40,13 @@ mod screening;
 mod stats;
 
 pub use bending::{BendingAngles, BendingModel, BendingResponse};
-pub use calibrate::{CalibrateOptions, Calibration, PoorlyDetermined, calibrate};
+pub use calibrate::{CalibrateOptions, Calibration, PoorlyDetermined, calibrate, calibrate_with};
 pub use diagnostics::{Diagnostic, diagnose};
 pub use discover::{Candidate, DiscoverOptions, Discovery, Verdict, discover, heldout_rows, training_rows};
 pub use error::AssimilationError;
 pub use experiment::{Direction, Experiment, ExperimentKind, PA_PER_PSI, ResponseUnit, Row, read_experiment};
 pub use extension::{Extension, ParamInfo};
+pub use fem::{BendingDesign, FemBending, FemBendingOptions, FemBendingStats};
 pub use fit::{Fit, fit};
 pub use model::{CouponResponse, DirectLaw, LN_E, ModelSpec, Response, RowFailure, Scales, response_for, scales_for};
 pub use op::{ModelResponse, ModelResponseJacobian, ResidualGraph, SharedResponse, graph_jacobian, model_response};

@@ -261,6 +261,11 @@ pub trait Response: Send + Sync {
     fn bounds(&self) -> (Vec<f64>, Vec<f64>);
     /// The extension model, when the response is one (not a directly parameterized law).
     fn spec(&self) -> Option<&ModelSpec>;
+    /// Whether an evaluation is expensive (a structural solve): fits then stop at tolerances
+    /// the model's own solve tolerance can meet, and start from fewer points.
+    fn costly(&self) -> bool {
+        false
+    }
     /// Predictions at every row (SI units), and `∂ŷ/∂z` row-major (`n_rows × n_params`) when
     /// `jac` is given.
     ///
@@ -344,6 +349,12 @@ impl DirectLaw {
     /// Fit variables of the current values.
     pub fn z_of(&self, values: &[f64]) -> Vec<f64> {
         self.free.iter().zip(&self.log).map(|(&j, &l)| if l { values[j].ln() } else { values[j] }).collect()
+    }
+
+    /// The law, its parameter values at `z` and `∂p/∂z` (row `j` of parameter `j`).
+    pub(crate) fn material_at(&self, z: &[f64]) -> (Material, Vec<f64>, Vec<Vec<f64>>) {
+        let at = self.at(z);
+        (at.material, at.p, at.dp)
     }
 
     fn at(&self, z: &[f64]) -> MaterialAt {

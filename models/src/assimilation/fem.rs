@@ -1,0 +1,391 @@
+//! The actuator module's finite elements as a [`BendingModel`]: the bending angle `θ(P; p)` of
+//! the module (paper §3.1) over a pressure sweep, with `∂θ/∂p` (the soft material's
+//! parameters) and `∂θ/∂P` from the graph — reverse mode through the implicit displacement
+//! solve, one adjoint per pressure point, reusing the factorization of the converged state.
+//!
+//! One compiled program per design and soft law serves every sweep and every fit iteration:
+//! each point warm-starts from the last converged state (the previous pressure of the sweep,
+//! or — at the first point — the same pressure of the previous sweep, since sweeps alternate
+//! direction), falling back to load stepping from zero when a warm start fails. The last
+//! result is kept, so a fit asking for residuals and then the Jacobian at the same point runs
+//! the finite elements once.
+//!
+//! Designs: the module model of this build takes the height alone (`BendingOptions`), so
+//! designs with nonzero width deltas are refused with a message naming them.
+
+use super::bending::{BendingAngles, BendingModel};
+use crate::structure::{
+    Assembly, ElementKind, FemNewtonOptions, MODULE_HEIGHT_M, Material, OutputKind, SolveOptions, StepOptions, StructureError,
+    StructureGraph, baseline_parameters, module_problem, step_to,
+};
+use anguilla_graph::{Program, VarId, derivative};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// One module design of a bending experiment (`[designs.NAME]` of a `--designs` file).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BendingDesign {
+    /// Module height (m).
+    pub height_m: f64,
+    /// The paper's four width variables (m); only zeros are supported by this build's mesh.
+    #[serde(default)]
+    pub width_deltas_m: Vec<f64>,
+}
+
+/// Options of [`FemBending`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FemBendingOptions {
+    /// Mesh refinement (`module_problem`'s level; 0 is the coarsest).
+    pub refine: usize,
+    /// The paper's push–pull pressure (otherwise only the z < 0 chamber is pressurized).
+    pub push_pull: bool,
+    /// Height (m) of the baseline design (rows without a `design`).
+    pub height_m: f64,
+    /// Stiff region parameters `[E_c (Pa), ν_c]` (neo-Hookean).
+    pub stiff: Vec<f64>,
+    /// Named designs.
+    pub designs: BTreeMap<String, BendingDesign>,
+}
+
+impl Default for FemBendingOptions {
+    fn default() -> Self {
+        FemBendingOptions {
+            refine: 0,
+            push_pull: true,
+            height_m: MODULE_HEIGHT_M,
+            stiff: baseline_parameters()[1].clone(),
+            designs: BTreeMap::new(),
+        }
+    }
+}
+
+/// Work done by a [`FemBending`] model so far.
+#[derive(Copy, Clone, Debug, Default, PartialEq)]
+pub struct FemBendingStats {
+    /// Sweeps run through the finite elements.
+    pub sweeps: usize,
+    /// Sweeps answered from the kept last result.
+    pub cached: usize,
+    /// Pressure points solved.
+    pub points: usize,
+    /// Programs compiled (one per design and soft law).
+    pub programs: usize,
+    /// Warm starts that failed and fell back to load stepping from zero.
+    pub cold_restarts: usize,
+    /// Newton iterations over every program.
+    pub newton_iterations: u64,
+    /// Factorizations of the tangent (in the solves and for the adjoints).
+    pub factorizations: u64,
+    /// Wall time in the finite elements (compiling included).
+    pub time: Duration,
+}
+
+/// The compiled program of one design and soft law.
+struct Sweep {
+    program: Program,
+    pressure: VarId,
+    params: VarId,
+    angle: VarId,
+    d_params: VarId,
+    d_pressure: VarId,
+    /// The pressure of the program's warm state (`None`: cold, the undeformed state).
+    at_pa: Option<f64>,
+    /// The soft parameters of the warm state.
+    state_params: Vec<f64>,
+    /// The last request and its answer.
+    last: Option<(Vec<f64>, Vec<f64>, BendingAngles)>,
+}
+
+type Key = (Option<String>, Material);
+
+/// The module finite elements as a [`BendingModel`] (see the module docs).
+pub struct FemBending {
+    options: FemBendingOptions,
+    // Few keys (designs × laws): a list, since `Material` is not `Hash`.
+    sweeps: Mutex<Vec<(Key, Arc<Mutex<Sweep>>)>>,
+    stats: Mutex<FemBendingStats>,
+}
+
+impl std::fmt::Debug for FemBending {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "FemBending({:?})", self.options)
+    }
+}
+
+/// A warm start from other parameters gets a few halvings before the cold fallback takes over.
+const WARM_STEPS: StepOptions = StepOptions { min_fraction: 1.0 / 8.0, max_attempts: 6 };
+
+/// Load stepping at the current parameters: increments down to 1/256 of the span (a load the
+/// module cannot carry fails in a few dozen solves rather than a few hundred).
+const STEPS: StepOptions = StepOptions { min_fraction: 1.0 / 256.0, max_attempts: 40 };
+
+/// Newton iterations per solve: warm starts converge in 2–4, a cold start at 10 kPa in about
+/// 8; a diverging solve stops early and its increment is halved.
+const NEWTON_ITERATIONS: usize = 15;
+
+impl FemBending {
+    /// The model with `options`.
+    ///
+    /// # Errors
+    /// A design this build's module mesh cannot express (nonzero width deltas, a height that is
+    /// not positive), or stiff parameters that are not `[E_c, ν_c]`.
+    pub fn new(options: FemBendingOptions) -> Result<Self, String> {
+        if options.stiff.len() != 2 {
+            return Err(format!("stiff: expected [E_c, nu_c], got {} values", options.stiff.len()));
+        }
+        Material::NEO_HOOKEAN.validate(&options.stiff).map_err(|e| format!("stiff: {e}"))?;
+        let check_height = |what: &str, h: f64| {
+            if h > 0.0 && h.is_finite() { Ok(()) } else { Err(format!("{what}: height_m = {h} must be positive")) }
+        };
+        check_height("baseline design", options.height_m)?;
+        for (name, d) in &options.designs {
+            check_height(&format!("design '{name}'"), d.height_m)?;
+            if d.width_deltas_m.iter().any(|&w| w != 0.0) {
+                return Err(format!(
+                    "design '{name}': width_deltas_m = {:?}: the module mesh of this build expresses the height only (width changes need the geometry model's module mesh)",
+                    d.width_deltas_m
+                ));
+            }
+            if !d.width_deltas_m.is_empty() && d.width_deltas_m.len() != 4 {
+                return Err(format!("design '{name}': width_deltas_m needs 4 values, got {}", d.width_deltas_m.len()));
+            }
+        }
+        Ok(FemBending { options, sweeps: Mutex::new(Vec::new()), stats: Mutex::new(FemBendingStats::default()) })
+    }
+
+    /// The options (stored in reports so predictions rebuild the same model).
+    pub fn options(&self) -> &FemBendingOptions {
+        &self.options
+    }
+
+    /// Work done so far.
+    pub fn stats(&self) -> FemBendingStats {
+        let mut st = self.stats.lock().map(|s| *s).unwrap_or_default();
+        if let Ok(sweeps) = self.sweeps.lock() {
+            for (_, s) in sweeps.iter() {
+                if let Ok(s) = s.lock() {
+                    st.newton_iterations += s.program.counter("newton_iterations");
+                    st.factorizations += s.program.counter("factorizations_in_solve")
+                        + s.program.counter("factorizations_in_adjoint");
+                }
+            }
+        }
+        st
+    }
+
+    fn height_of(&self, design: Option<&str>) -> Result<f64, String> {
+        match design {
+            None => Ok(self.options.height_m),
+            Some(name) => self.options.designs.get(name).map(|d| d.height_m).ok_or_else(|| {
+                let known: Vec<&str> = self.options.designs.keys().map(String::as_str).collect();
+                format!(
+                    "design '{name}' is not defined (--designs defines {})",
+                    if known.is_empty() { "none".to_string() } else { known.join(", ") }
+                )
+            }),
+        }
+    }
+
+    fn build(&self, design: Option<&str>, material: &Material, params: &[f64]) -> Result<Sweep, String> {
+        let height = self.height_of(design)?;
+        let mut problem = module_problem(self.options.refine, height, ElementKind::Hex8MeanDilatation)
+            .map_err(|e| e.to_string())?;
+        problem.materials = vec![*material, Material::NEO_HOOKEAN];
+        if !self.options.push_pull {
+            problem.loads.truncate(1);
+        }
+        let asm = Arc::new(Assembly::new(problem).map_err(|e| e.to_string())?);
+        let solve = SolveOptions {
+            newton: FemNewtonOptions { max_iterations: NEWTON_ITERATIONS, ..FemNewtonOptions::default() },
+            ..SolveOptions::default()
+        };
+        let mut sg = StructureGraph::new(asm, &[params.to_vec(), self.options.stiff.clone()], 0.0, &solve)
+            .map_err(|e| e.to_string())?;
+        let angle = sg.output(&OutputKind::BendingAngle).map_err(|e| e.to_string())?;
+        let grads = derivative(&mut sg.graph, angle, &[sg.params[0], sg.pressure]).map_err(|e| e.to_string())?;
+        let program = Program::compile(&sg.graph, &[angle, grads[0], grads[1]]).map_err(|e| e.to_string())?;
+        Ok(Sweep {
+            program,
+            pressure: sg.pressure,
+            params: sg.params[0],
+            angle,
+            d_params: grads[0],
+            d_pressure: grads[1],
+            at_pa: None,
+            state_params: params.to_vec(),
+            last: None,
+        })
+    }
+}
+
+impl Sweep {
+    /// Solves at `p` (Pa) from the warm state — load stepping from it when it holds the current
+    /// parameters (`fresh`), one short attempt otherwise, then load stepping from zero; returns
+    /// whether it fell back to zero.
+    fn solve_at(&mut self, p: f64, fresh: bool) -> Result<bool, StructureError> {
+        if let Some(a) = self.at_pa {
+            let options = if fresh { &STEPS } else { &WARM_STEPS };
+            match step_to(&mut self.program, self.pressure, a, p, options) {
+                Ok(_) => {
+                    self.at_pa = Some(p);
+                    return Ok(false);
+                }
+                // Stepping from a converged state of these parameters is as good as stepping
+                // from zero: the load is not carried.
+                Err(e) if fresh => {
+                    if let StructureError::LoadNotCarried { reached_pa, .. } = &e {
+                        self.at_pa = Some(*reached_pa);
+                    }
+                    return Err(e);
+                }
+                Err(_) => self.at_pa = None,
+            }
+        }
+        // The undeformed state solves P = 0 for any parameters.
+        self.program.reset_state();
+        match step_to(&mut self.program, self.pressure, 0.0, p, &STEPS) {
+            Ok(_) => {
+                self.at_pa = Some(p);
+                Ok(true)
+            }
+            Err(e) => {
+                self.at_pa = match &e {
+                    StructureError::LoadNotCarried { reached_pa, steps, .. } if *steps > 0 => Some(*reached_pa),
+                    _ => None,
+                };
+                if self.at_pa.is_none() {
+                    self.program.reset_state();
+                }
+                Err(e)
+            }
+        }
+    }
+}
+
+impl BendingModel for FemBending {
+    fn describe(&self) -> String {
+        format!(
+            "module FEM, refine {}, {}",
+            self.options.refine,
+            if self.options.push_pull { "push-pull" } else { "one chamber" }
+        )
+    }
+
+    fn angles(
+        &self,
+        design: Option<&str>,
+        material: &Material,
+        params: &[f64],
+        pressures_pa: &[f64],
+    ) -> Result<BendingAngles, (usize, String)> {
+        let started = Instant::now();
+        material.validate(params).map_err(|e| (0, e.to_string()))?;
+        if material.mullins {
+            return Err((0, "mullins softening is fitted to coupon experiments only in this version".into()));
+        }
+        if let Some(i) = pressures_pa.iter().position(|p| !p.is_finite()) {
+            return Err((i, format!("pressure {} Pa is not finite", pressures_pa[i])));
+        }
+        let key: Key = (design.map(str::to_string), *material);
+        let existing = self.sweeps.lock().map_err(|_| (0, "poisoned model cache".to_string()))?.iter()
+            .find(|(k, _)| *k == key)
+            .map(|(_, s)| s.clone());
+        let sweep = match existing {
+            Some(s) => s,
+            None => {
+                let s = Arc::new(Mutex::new(self.build(design, material, params).map_err(|m| (0, m))?));
+                self.sweeps.lock().map_err(|_| (0, "poisoned model cache".to_string()))?.push((key, s.clone()));
+                if let Ok(mut st) = self.stats.lock() {
+                    st.programs += 1;
+                }
+                s
+            }
+        };
+        let mut s = sweep.lock().map_err(|_| (0, "poisoned model program".to_string()))?;
+        if let Some((p0, q0, out)) = &s.last
+            && p0 == params
+            && q0 == pressures_pa
+        {
+            let out = out.clone();
+            drop(s);
+            if let Ok(mut st) = self.stats.lock() {
+                st.cached += 1;
+                st.time += started.elapsed();
+            }
+            return Ok(out);
+        }
+        s.last = None;
+        let (pv, np, n) = (s.params, params.len(), pressures_pa.len());
+        s.program.set(pv, params).map_err(|e| (0, e.to_string()))?;
+        // Alternate the sweep's direction so its first point starts from the same pressure.
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_by(|&a, &b| pressures_pa[a].total_cmp(&pressures_pa[b]));
+        if let (Some(a), Some(&lo), Some(&hi)) = (s.at_pa, order.first(), order.last())
+            && (a - pressures_pa[hi]).abs() < (a - pressures_pa[lo]).abs()
+        {
+            order.reverse();
+        }
+        let mut out = BendingAngles { angle_rad: vec![0.0; n], d_params: vec![0.0; n * np], d_pressure: vec![0.0; n] };
+        let mut cold = 0;
+        let same_params = s.state_params == params;
+        s.state_params = params.to_vec();
+        for (k, &i) in order.iter().enumerate() {
+            match s.solve_at(pressures_pa[i], k > 0 || same_params) {
+                Ok(fell_back) => cold += usize::from(fell_back),
+                Err(e) => return Err((i, e.to_string())),
+            }
+            let read = |v: VarId| s.program.get(v).map(<[f64]>::to_vec).map_err(|e| (i, e.to_string()));
+            out.angle_rad[i] = read(s.angle)?[0];
+            out.d_params[i * np..(i + 1) * np].copy_from_slice(&read(s.d_params)?);
+            out.d_pressure[i] = read(s.d_pressure)?[0];
+        }
+        s.last = Some((params.to_vec(), pressures_pa.to_vec(), out.clone()));
+        drop(s);
+        if let Ok(mut st) = self.stats.lock() {
+            st.sweeps += 1;
+            st.points += n;
+            st.cold_restarts += cold;
+            st.time += started.elapsed();
+        }
+        Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Sweep time and derivative accuracy of the coarse module (`--ignored --nocapture`).
+    #[test]
+    #[ignore = "timing probe"]
+    fn sweep_timing_probe() {
+        let model = FemBending::new(FemBendingOptions::default()).unwrap();
+        let pressures: Vec<f64> = (1..=8).map(|k| 1.25e3 * k as f64).collect();
+        let pressures: Vec<f64> = std::env::var("PROBE_PRESSURES_KPA")
+            .ok()
+            .map(|v| v.split(',').map(|p| p.parse::<f64>().unwrap() * 1e3).collect())
+            .unwrap_or(pressures);
+        let one_chamber = std::env::var("PROBE_ONE_CHAMBER").is_ok();
+        let model = if one_chamber {
+            FemBending::new(FemBendingOptions { push_pull: false, ..Default::default() }).unwrap()
+        } else {
+            model
+        };
+        for (k, e) in [0.22e6, 0.22e6, 0.221e6, 0.23e6].into_iter().enumerate() {
+            let t = Instant::now();
+            let out = model.angles(None, &Material::NEO_HOOKEAN, &[e, 0.499], &pressures).unwrap();
+            eprintln!(
+                "sweep {k} E = {e}: {:.2} s, angles (deg) {:?}, dθ/dE {:?}, dθ/dP {:?}",
+                t.elapsed().as_secs_f64(),
+                out.angle_rad.iter().map(|a| a.to_degrees()).collect::<Vec<_>>(),
+                out.d_params.iter().step_by(2).collect::<Vec<_>>(),
+                out.d_pressure
+            );
+        }
+        eprintln!("{:?}", model.stats());
+    }
+}

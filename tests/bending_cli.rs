@@ -1,0 +1,166 @@
+//! `anguilla calibrate`, `discover` and `predict` on actuator-bending data through the module
+//! finite elements (coarsest mesh): E_s recovered from noise-free bending curves (one design and
+//! two heights), the shipped worn-actuator data set explained, and bad bending input answered
+//! with one clear line and nothing but `error.txt` in `--out`.
+
+use anguilla::models::{BendingOptions, MODULE_HEIGHT_M, Material, simulate_bending};
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_anguilla"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("anguilla-bending-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn run(cmd: &mut Command) -> Output {
+    cmd.output().expect("run anguilla")
+}
+
+fn json(path: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+fn files(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> =
+        std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    v.sort();
+    v
+}
+
+/// Noise-free module angles (deg) of a neo-Hookean soft material at `pressures_pa`.
+fn angles_deg(e_pa: f64, height_m: f64, pressures_pa: &[f64]) -> Vec<f64> {
+    let options = BendingOptions {
+        pressures_pa: pressures_pa.to_vec(),
+        soft: (Material::NEO_HOOKEAN, vec![e_pa, 0.499]),
+        height_m,
+        refine: 0,
+        ..BendingOptions::default()
+    };
+    simulate_bending(&options).unwrap().points.iter().map(|p| p.angle_rad.to_degrees()).collect()
+}
+
+const PRESSURES_PA: [f64; 5] = [2e3, 4e3, 6e3, 8e3, 10e3];
+
+#[test]
+fn calibrate_recovers_e_s_from_noise_free_fem_bending_data() {
+    let d = tmp("recover");
+    let e_true = 0.25e6;
+    let started = std::time::Instant::now();
+    let theta = angles_deg(e_true, MODULE_HEIGHT_M, &PRESSURES_PA);
+    let mut csv = String::from("# noise-free module bending, E_s = 0.25 MPa\npressure_kpa,angle_deg\n");
+    for (p, t) in PRESSURES_PA.iter().zip(&theta) {
+        csv.push_str(&format!("{},{t}\n", p / 1e3));
+    }
+    let data = d.join("bend.csv");
+    std::fs::write(&data, csv).unwrap();
+    let out = d.join("out");
+    let o = run(bin().arg("calibrate").arg(&data).args(["--material", "neo_hookean", "--fix", "nu=0.499", "--out"]).arg(&out));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let c = json(&out.join("calibration.json"));
+    let e = c["params"]["E"].as_f64().unwrap();
+    eprintln!(
+        "E_s recovered {e} (truth {e_true}, relative error {:.2e}), rmse {} deg, {:.1} s",
+        (e - e_true).abs() / e_true,
+        c["rmse"],
+        started.elapsed().as_secs_f64()
+    );
+    assert!((e - e_true).abs() <= 1e-4 * e_true, "E = {e}");
+    assert!(c["rmse"].as_f64().unwrap() < 1e-4, "rmse {} deg", c["rmse"]);
+    assert_eq!(c["bending_model"]["refine"], 0);
+    assert!(out.join("fit.svg").exists());
+}
+
+#[test]
+fn calibrate_through_two_designs_of_different_height() {
+    let d = tmp("designs");
+    let e_true = 0.2e6;
+    let tall = 1.2 * MODULE_HEIGHT_M;
+    let pressures = [3e3, 6e3, 9e3];
+    let mut csv = String::from("pressure_kpa,angle_deg,design\n");
+    for (name, h) in [("base", MODULE_HEIGHT_M), ("tall", tall)] {
+        for (p, t) in pressures.iter().zip(angles_deg(e_true, h, &pressures)) {
+            csv.push_str(&format!("{},{t},{name}\n", p / 1e3));
+        }
+    }
+    let data = d.join("bend.csv");
+    std::fs::write(&data, csv).unwrap();
+    let designs = d.join("designs.toml");
+    std::fs::write(
+        &designs,
+        format!("[designs.base]\nheight_m = {MODULE_HEIGHT_M}\n\n[designs.tall]\nheight_m = {tall}\nwidth_deltas_m = [0.0, 0.0, 0.0, 0.0]\n"),
+    )
+    .unwrap();
+    let out = d.join("out");
+    let o = run(bin()
+        .arg("calibrate")
+        .arg(&data)
+        .args(["--material", "neo_hookean", "--fix", "nu=0.499", "--designs"])
+        .arg(&designs)
+        .arg("--out")
+        .arg(&out));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let c = json(&out.join("calibration.json"));
+    let e = c["params"]["E"].as_f64().unwrap();
+    assert!((e - e_true).abs() <= 1e-4 * e_true, "E = {e}");
+    assert_eq!(c["bending_model"]["designs"]["tall"]["height_m"].as_f64(), Some(tall));
+
+    // Width changes need the geometry model's mesh: a clear message, only error.txt.
+    std::fs::write(&designs, "[designs.base]\nheight_m = 0.06667\n[designs.tall]\nheight_m = 0.08\nwidth_deltas_m = [0.001, 0.0, 0.0, 0.0]\n").unwrap();
+    std::fs::write(out.join("calibration.json"), "{}").unwrap();
+    let o = run(bin()
+        .arg("calibrate")
+        .arg(&data)
+        .args(["--material", "neo_hookean", "--designs"])
+        .arg(&designs)
+        .arg("--out")
+        .arg(&out));
+    assert_eq!(o.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(stderr.contains("design 'tall': width_deltas_m"), "{stderr}");
+    assert_eq!(files(&out), vec!["error.txt".to_string()]);
+    // A design the file does not define names its line.
+    std::fs::write(&designs, "[designs.base]\nheight_m = 0.06667\n").unwrap();
+    let o = run(bin().arg("discover").arg(&data).arg("--designs").arg(&designs).arg("--out").arg(&out));
+    assert_eq!(o.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(stderr.contains("bend.csv:5: column 'design': design 'tall' is not defined"), "{stderr}");
+    assert_eq!(files(&out), vec!["error.txt".to_string()]);
+}
+
+#[test]
+fn a_pressure_the_module_cannot_carry_is_one_clear_line_and_only_error_txt() {
+    let d = tmp("carry");
+    let mut csv = String::from("pressure_kpa,angle_deg\n");
+    for k in 1..=13 {
+        csv.push_str(&format!("{},{}\n", 0.75 * k as f64, 1.5 * k as f64));
+    }
+    csv.push_str("400,90\n");
+    let data = d.join("bend.csv");
+    std::fs::write(&data, csv).unwrap();
+    for args in [vec!["calibrate", "--material", "neo_hookean", "--fix", "nu=0.499"], vec!["discover"]] {
+        let out = d.join(format!("out-{}", args[0]));
+        std::fs::create_dir_all(&out).unwrap();
+        std::fs::write(out.join(if args[0] == "discover" { "report.json" } else { "calibration.json" }), "{}").unwrap();
+        let started = std::time::Instant::now();
+        let o = run(bin().args(&args).arg(&data).arg("--out").arg(&out));
+        assert_eq!(o.status.code(), Some(1), "{args:?}");
+        let stderr = String::from_utf8_lossy(&o.stderr).to_string();
+        eprintln!("{}: {:.1} s: {stderr}", args[0], started.elapsed().as_secs_f64());
+        assert_eq!(stderr.lines().count(), 1, "one line: {stderr}");
+        assert!(stderr.contains("bend.csv:15:") && stderr.contains("cannot carry 4.000000e5 Pa"), "{stderr}");
+        assert_eq!(files(&out), vec!["error.txt".to_string()], "only error.txt is left");
+    }
+    // Mullins softening needs a coupon history.
+    let out = d.join("out-mullins");
+    let o = run(bin().arg("calibrate").arg(&data).args(["--material", "mullins", "--out"]).arg(&out));
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("coupon experiments only"));
+    assert_eq!(files(&out), vec!["error.txt".to_string()]);
+}
