@@ -61,7 +61,11 @@ fn calibrate_recovers_e_s_from_noise_free_fem_bending_data() {
     let data = d.join("bend.csv");
     std::fs::write(&data, csv).unwrap();
     let out = d.join("out");
-    let o = run(bin().arg("calibrate").arg(&data).args(["--material", "neo_hookean", "--fix", "nu=0.499", "--out"]).arg(&out));
+    let o = run(bin()
+        .arg("calibrate")
+        .arg(&data)
+        .args(["--material", "neo_hookean", "--fix", "nu=0.499", "--out"])
+        .arg(&out));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let c = json(&out.join("calibration.json"));
     let e = c["params"]["E"].as_f64().unwrap();

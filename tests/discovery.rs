@@ -57,3 +57,38 @@ fn hidden_effect_suite_audit_on_fresh_seeds() {
     eprintln!("audit base seed: {seed} (DISCOVERY_SEED={seed} reproduces this run)");
     suite(seed, "audit", 6);
 }
+
+/// The bending trials of the suite alone, with their table and times (a diagnostic; the
+/// suite above scores them with the rest). `DISCOVERY_BENDING=N` trials (default 6),
+/// `DISCOVERY_SEED` the base seed (default 0, the CI seeds).
+#[test]
+#[ignore = "diagnostic: the bending trials alone, run with --ignored"]
+fn bending_trials_alone() {
+    let started = std::time::Instant::now();
+    let n = std::env::var("DISCOVERY_BENDING").ok().and_then(|s| s.parse().ok()).unwrap_or(6);
+    let seed: u64 = std::env::var("DISCOVERY_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(0);
+    let trials: Vec<_> = plan(n)
+        .into_iter()
+        .enumerate()
+        .filter(|(_, h)| matches!(h, Hidden::Bending(_)))
+        .map(|(k, h)| make_trial(k, seed.wrapping_add(1000 + k as u64), h))
+        .collect();
+    eprintln!("{} bending trials generated in {:.1} s", trials.len(), started.elapsed().as_secs_f64());
+    let root = std::env::temp_dir().join(format!("anguilla-discovery-bending-{}", std::process::id()));
+    let outcomes = run_all(&trials, &root);
+    print_table(&trials, &outcomes);
+    let (answers, _) = real_answers(&outcomes);
+    let correct = trials
+        .iter()
+        .zip(&answers)
+        .filter(|(t, a)| a.verdict == "explained" && t.hidden.library().is_some_and(|n| a.cause == [n]))
+        .count();
+    let within =
+        trials.iter().zip(&answers).filter(|(t, a)| a.verdict == "explained" && a.heldout <= 1.15 * t.sigma).count();
+    eprintln!(
+        "bending: correct {correct}/{}, held-out ≤ 1.15σ in {within} explained; run time {:.1} s",
+        trials.len(),
+        started.elapsed().as_secs_f64()
+    );
+    let _ = std::fs::remove_dir_all(&root);
+}

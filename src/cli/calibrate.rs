@@ -6,10 +6,10 @@
 use super::measured::{ModuleArgs, OutDir, key_values, leave_only_error, module_model, provenance, read_data};
 use super::{CliError, print_line};
 use anguilla::models::assimilation::{BendingModel, CalibrateOptions, calibrate_with};
-use std::sync::Arc;
 use clap::Args;
 use serde_json::{Map, Value, json};
 use std::path::PathBuf;
+use std::sync::Arc;
 
 /// Arguments of `anguilla calibrate`.
 #[derive(Debug, Args)]

@@ -8,10 +8,10 @@ use super::{CliError, print_line};
 use anguilla::models::assimilation::{
     BendingModel, DiscoverOptions, ExperimentKind, discover, report_json, report_markdown, write_plots,
 };
-use std::sync::Arc;
 use clap::Args;
 use serde_json::json;
 use std::path::PathBuf;
+use std::sync::Arc;
 
 /// Arguments of `anguilla discover`.
 #[derive(Debug, Args)]

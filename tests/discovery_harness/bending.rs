@@ -7,12 +7,13 @@
 
 use anguilla::models::{BendingOptions, Material, simulate_bending};
 
-/// Pressure levels (Pa) of one sweep: seven, so the held-out rows (every 4th) rotate through
-/// them.
-pub const LEVELS_PA: [f64; 7] = [1.25e3, 2.5e3, 3.75e3, 5e3, 6.25e3, 7.5e3, 8.75e3];
+/// Pressure levels (Pa) of one sweep: five (each a finite-element solve per model evaluation),
+/// so the held-out rows (every 4th) rotate through them.
+pub const LEVELS_PA: [f64; 5] = [2e3, 4e3, 6e3, 8e3, 10e3];
 
-/// Repeated sweeps per trial (224 rows, 56 held out).
-pub const SWEEPS: usize = 32;
+/// Repeated sweeps per trial (240 rows, 60 held out: the held-out RMSE of a correct model
+/// stays below 1.15σ with high probability).
+pub const SWEEPS: usize = 48;
 
 /// The soft material's Poisson ratio (the pipeline's default).
 pub const NU: f64 = 0.499;

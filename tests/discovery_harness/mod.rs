@@ -215,7 +215,7 @@ fn make_bending_trial(id: usize, seed: u64, name: &'static str) -> Trial {
     let u = uniform(&mut rng);
     let (effect, truth_param) = match name {
         "deadband" => {
-            let p0 = 1.0e3 + 1.5e3 * u;
+            let p0 = 2.5e3 + 2.0e3 * u;
             (Effect::Deadband { p0_pa: p0 }, ("p0_pa", p0))
         }
         "angle_bias" => {
@@ -224,10 +224,13 @@ fn make_bending_trial(id: usize, seed: u64, name: &'static str) -> Trial {
         }
         "pressure_bias" => {
             let offset = 0.6e3 + 0.8e3 * u;
-            (Effect::PressureBias { g: 1.0 + 0.1 * (uniform(&mut rng) - 0.5), offset_pa: offset }, ("offset_pa", offset))
+            (
+                Effect::PressureBias { g: 1.0 + 0.1 * (uniform(&mut rng) - 0.5), offset_pa: offset },
+                ("offset_pa", offset),
+            )
         }
         "gent" => {
-            let jm = 0.8 + 1.2 * u;
+            let jm = 1.5 + 2.5 * u;
             (Effect::Gent { jm }, ("kappa", 1.0 / jm))
         }
         other => panic!("no bending truth for {other}"),
@@ -564,8 +567,7 @@ pub fn score(trials: &[Trial], answers: &[Answer], gains: Option<&[(f64, f64)]>)
 }
 
 /// The trial plan: 40 coupon library trials (seven or six per effect), 20 null, 10 outside,
-/// then `bending` actuator-bending trials (cycling through deadband, angle_bias, gent,
-/// pressure_bias).
+/// then `bending` actuator-bending trials (cycling through deadband, angle_bias, gent).
 pub fn plan(bending: usize) -> Vec<Hidden> {
     let mut v = Vec::new();
 
@@ -583,7 +585,8 @@ pub fn plan(bending: usize) -> Vec<Hidden> {
         }
     }
     // Last, so the coupon trials keep their ids (and seeds).
-    const BENDING: [&str; 4] = ["deadband", "angle_bias", "gent", "pressure_bias"];
+    // pressure_bias is left out: a sensor gain is the soft modulus again to first order.
+    const BENDING: [&str; 3] = ["deadband", "angle_bias", "gent"];
     for k in 0..bending {
         v.push(Hidden::Bending(BENDING[k % BENDING.len()]));
     }

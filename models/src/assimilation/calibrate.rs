@@ -119,8 +119,7 @@ pub fn calibrate_with(
     if is_bending && bending.is_none() {
         return Err(AssimilationError::File {
             file: experiment.file.clone(),
-            message: "bending experiments are calibrated through a bending model (the module's finite elements)"
-                .into(),
+            message: "bending experiments are calibrated through a bending model (the module's finite elements)".into(),
         });
     }
     let y = experiment.responses()?;

@@ -300,7 +300,13 @@ impl Ctx<'_> {
 /// Cross-validation by linearized refits: for each fold, the least-squares step `δ` of
 /// `J_R δ ≈ y_R − ŷ_R` over the remaining rows `R` (the full fit's Jacobian and predictions),
 /// kept inside the bounds, predicts the fold's rows as `ŷ + J δ`.
-fn linearized_cv_rmse(response: &Arc<dyn Response>, full: &Fit, y: &[f64], folds: &[Vec<usize>], train: &[usize]) -> f64 {
+fn linearized_cv_rmse(
+    response: &Arc<dyn Response>,
+    full: &Fit,
+    y: &[f64],
+    folds: &[Vec<usize>],
+    train: &[usize],
+) -> f64 {
     let k = full.z.len();
     let (lo, hi) = response.bounds();
     let mut sse = 0.0;
@@ -312,8 +318,7 @@ fn linearized_cv_rmse(response: &Arc<dyn Response>, full: &Fit, y: &[f64], folds
         let svd = j.svd(true, true);
         let tol = svd.singular_values.max() * 1e-10;
         let Ok(step) = svd.solve(&r, tol) else { return f64::INFINITY };
-        let delta: Vec<f64> =
-            (0..k).map(|c| (full.z[c] + step[c]).clamp(lo[c], hi[c]) - full.z[c]).collect();
+        let delta: Vec<f64> = (0..k).map(|c| (full.z[c] + step[c]).clamp(lo[c], hi[c]) - full.z[c]).collect();
         for &i in fold {
             let pred = full.predictions[i] + (0..k).map(|c| full.jacobian[i * k + c] * delta[c]).sum::<f64>();
             sse += (y[i] - pred).powi(2);

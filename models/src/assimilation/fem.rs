@@ -10,13 +10,15 @@
 //! result is kept, so a fit asking for residuals and then the Jacobian at the same point runs
 //! the finite elements once.
 //!
+//! `ANGUILLA_FEM_LOG=1` prints one line per sweep to stderr.
+//!
 //! Designs: the module model of this build takes the height alone (`BendingOptions`), so
 //! designs with nonzero width deltas are refused with a message naming them.
 
 use super::bending::{BendingAngles, BendingModel};
 use crate::structure::{
-    Assembly, ElementKind, FemNewtonOptions, MODULE_HEIGHT_M, Material, OutputKind, SolveOptions, StepOptions, StructureError,
-    StructureGraph, baseline_parameters, module_problem, step_to,
+    Assembly, ElementKind, FemNewtonOptions, MODULE_HEIGHT_M, Material, OutputKind, SolveOptions, StepOptions,
+    StructureError, StructureGraph, baseline_parameters, module_problem, step_to,
 };
 use anguilla_graph::{Program, VarId, derivative};
 use serde::{Deserialize, Serialize};
@@ -119,9 +121,8 @@ impl std::fmt::Debug for FemBending {
 /// A warm start from other parameters gets a few halvings before the cold fallback takes over.
 const WARM_STEPS: StepOptions = StepOptions { min_fraction: 1.0 / 8.0, max_attempts: 6 };
 
-/// Load stepping at the current parameters: increments down to 1/256 of the span (a load the
-/// module cannot carry fails in a few dozen solves rather than a few hundred).
-const STEPS: StepOptions = StepOptions { min_fraction: 1.0 / 256.0, max_attempts: 40 };
+/// Load stepping within one span of [`Sweep::step`]: increments down to 1/16 of it.
+const STEPS: StepOptions = StepOptions { min_fraction: 1.0 / 16.0, max_attempts: 24 };
 
 /// Newton iterations per solve: warm starts converge in 2–4, a cold start at 10 kPa in about
 /// 8; a diverging solve stops early and its increment is halved.
@@ -169,8 +170,8 @@ impl FemBending {
             for (_, s) in sweeps.iter() {
                 if let Ok(s) = s.lock() {
                     st.newton_iterations += s.program.counter("newton_iterations");
-                    st.factorizations += s.program.counter("factorizations_in_solve")
-                        + s.program.counter("factorizations_in_adjoint");
+                    st.factorizations +=
+                        s.program.counter("factorizations_in_solve") + s.program.counter("factorizations_in_adjoint");
                 }
             }
         }
@@ -192,8 +193,8 @@ impl FemBending {
 
     fn build(&self, design: Option<&str>, material: &Material, params: &[f64]) -> Result<Sweep, String> {
         let height = self.height_of(design)?;
-        let mut problem = module_problem(self.options.refine, height, ElementKind::Hex8MeanDilatation)
-            .map_err(|e| e.to_string())?;
+        let mut problem =
+            module_problem(self.options.refine, height, ElementKind::Hex8MeanDilatation).map_err(|e| e.to_string())?;
         problem.materials = vec![*material, Material::NEO_HOOKEAN];
         if !self.options.push_pull {
             problem.loads.truncate(1);
@@ -228,41 +229,58 @@ impl Sweep {
     /// whether it fell back to zero.
     fn solve_at(&mut self, p: f64, fresh: bool) -> Result<bool, StructureError> {
         if let Some(a) = self.at_pa {
-            let options = if fresh { &STEPS } else { &WARM_STEPS };
-            match step_to(&mut self.program, self.pressure, a, p, options) {
-                Ok(_) => {
-                    self.at_pa = Some(p);
-                    return Ok(false);
-                }
+            if fresh {
                 // Stepping from a converged state of these parameters is as good as stepping
-                // from zero: the load is not carried.
-                Err(e) if fresh => {
-                    if let StructureError::LoadNotCarried { reached_pa, .. } = &e {
-                        self.at_pa = Some(*reached_pa);
-                    }
-                    return Err(e);
-                }
-                Err(_) => self.at_pa = None,
+                // from zero: if it fails, the load is not carried.
+                return self.step(a, p).map(|()| false);
+            }
+            if step_to(&mut self.program, self.pressure, a, p, &WARM_STEPS).is_ok() {
+                self.at_pa = Some(p);
+                return Ok(false);
             }
         }
         // The undeformed state solves P = 0 for any parameters.
         self.program.reset_state();
-        match step_to(&mut self.program, self.pressure, 0.0, p, &STEPS) {
-            Ok(_) => {
-                self.at_pa = Some(p);
-                Ok(true)
-            }
-            Err(e) => {
-                self.at_pa = match &e {
-                    StructureError::LoadNotCarried { reached_pa, steps, .. } if *steps > 0 => Some(*reached_pa),
-                    _ => None,
-                };
-                if self.at_pa.is_none() {
-                    self.program.reset_state();
+        self.at_pa = None;
+        self.step(0.0, p).map(|()| true)
+    }
+
+    /// Load stepping from the converged state at `from` to `to` in spans of at most half the
+    /// current pressure (2.5 kPa at least), so a load beyond the module's reach fails after a
+    /// few halvings near its limit, not after halvings all the way down from the target.
+    fn step(&mut self, from: f64, to: f64) -> Result<(), StructureError> {
+        let mut at = from;
+        let mut steps = 0;
+        while at != to {
+            let span = (0.5 * at.abs()).max(2.5e3);
+            let next = if (to - at).abs() <= span { to } else { at + span * (to - at).signum() };
+            match step_to(&mut self.program, self.pressure, at, next, &STEPS) {
+                Ok(report) => {
+                    steps += report.converged_pa.len();
+                    at = next;
+                    self.at_pa = Some(at);
                 }
-                Err(e)
+                Err(StructureError::LoadNotCarried {
+                    reached_pa, steps: s, min_increment_pa, last_failure, ..
+                }) => {
+                    // The program holds the last converged state (the undeformed one at 0).
+                    self.at_pa = Some(reached_pa);
+                    return Err(StructureError::LoadNotCarried {
+                        target_pa: to,
+                        reached_pa,
+                        steps: steps + s,
+                        min_increment_pa,
+                        last_failure,
+                    });
+                }
+                Err(e) => {
+                    self.program.reset_state();
+                    self.at_pa = None;
+                    return Err(e);
+                }
             }
         }
+        Ok(())
     }
 }
 
@@ -291,7 +309,11 @@ impl BendingModel for FemBending {
             return Err((i, format!("pressure {} Pa is not finite", pressures_pa[i])));
         }
         let key: Key = (design.map(str::to_string), *material);
-        let existing = self.sweeps.lock().map_err(|_| (0, "poisoned model cache".to_string()))?.iter()
+        let existing = self
+            .sweeps
+            .lock()
+            .map_err(|_| (0, "poisoned model cache".to_string()))?
+            .iter()
             .find(|(k, _)| *k == key)
             .map(|(_, s)| s.clone());
         let sweep = match existing {
@@ -345,6 +367,14 @@ impl BendingModel for FemBending {
         }
         s.last = Some((params.to_vec(), pressures_pa.to_vec(), out.clone()));
         drop(s);
+        if std::env::var_os("ANGUILLA_FEM_LOG").is_some() {
+            eprintln!(
+                "fem sweep: {} {params:?} at {n} pressures, {} cold, {:.2} s",
+                material.name(),
+                cold,
+                started.elapsed().as_secs_f64()
+            );
+        }
         if let Ok(mut st) = self.stats.lock() {
             st.sweeps += 1;
             st.points += n;

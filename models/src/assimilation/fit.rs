@@ -104,10 +104,10 @@ pub fn fit(
         ))));
     }
     let (lower, upper) = response.bounds();
-    // A structural model solves to about 1e-10 relative: tighter tests than that only spend
-    // solves on rounding.
+    // A structural model solves to about 1e-10 relative, and every trial step is a sweep of
+    // solves: stop at 1e-8 (parameters to ~1e-8 relative) and after 15 trial steps.
     let options = if response.costly() {
-        LmOptions { max_iterations: 40, ftol: 1e-10, xtol: 1e-9, gtol: 1e-9, ..LmOptions::default() }
+        LmOptions { max_iterations: 15, ftol: 1e-8, xtol: 1e-8, gtol: 1e-8, ..LmOptions::default() }
     } else {
         LmOptions { max_iterations: 300, ftol: 1e-14, xtol: 1e-12, gtol: 1e-12, ..LmOptions::default() }
     };
