@@ -168,3 +168,55 @@ fn a_pressure_the_module_cannot_carry_is_one_clear_line_and_only_error_txt() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("coupon experiments only"));
     assert_eq!(files(&out), vec!["error.txt".to_string()]);
 }
+
+#[test]
+#[ignore = "a full bending discovery (~25 min on the loaded 2-core machine before the real module mesh lands); not yet verified to name gent"]
+fn discover_names_the_cause_of_the_worn_actuator_data() {
+    let d = tmp("worn");
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/worn_actuator_bending.csv");
+    let out = d.join("out");
+    let started = std::time::Instant::now();
+    let o = run(bin().arg("discover").arg(&data).args(["--noise-sd", "0.2", "--out"]).arg(&out));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r = json(&out.join("report.json"));
+    eprintln!(
+        "worn actuator ({:.1} s): {} {} — baseline E = {} Pa, held-out RMSE {} deg → {} deg (gain {}); candidates {}",
+        started.elapsed().as_secs_f64(),
+        r["verdict"],
+        r["cause"],
+        r["baseline"]["params"]["E"],
+        r["baseline"]["rmse_heldout"],
+        r["extended"]["rmse_heldout"],
+        r["gain"],
+        r["candidates"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|c| format!("{} {:.1}", c["name"], c["delta_aicc"].as_f64().unwrap()))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    assert_eq!(r["experiment"], "bending");
+    assert_eq!(r["verdict"], "explained", "{}", r["notes"]);
+    assert_eq!(r["cause"], serde_json::json!(["gent"]));
+    // predict rebuilds the model from the report and reproduces the held-out error.
+    let o = run(bin().arg("predict").arg("--report").arg(out.join("report.json")).arg(&data));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(&data).unwrap();
+    let observed: Vec<f64> = text
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .skip(1)
+        .map(|l| l.split(',').nth(1).unwrap().parse().unwrap())
+        .collect();
+    let predicted: Vec<f64> = String::from_utf8(o.stdout)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| l.rsplit(',').next().unwrap().parse().unwrap())
+        .collect();
+    let held: Vec<usize> = (0..observed.len()).filter(|i| i % 4 == 3).collect();
+    let rmse = (held.iter().map(|&i| (observed[i] - predicted[i]).powi(2)).sum::<f64>() / held.len() as f64).sqrt();
+    let reported = r["extended"]["rmse_heldout"].as_f64().unwrap();
+    assert!((rmse - reported).abs() <= 1e-6 * reported.max(1e-12) + 1e-9, "{rmse} vs {reported}");
+}

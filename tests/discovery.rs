@@ -42,7 +42,9 @@ fn suite(base_seed: u64, label: &str, bending: usize) {
 
 #[test]
 fn hidden_effect_suite_on_committed_seeds() {
-    suite(0, "ci", 2);
+    // DISCOVERY_CI_BENDING overrides the number of bending trials (2 by default).
+    let bending = std::env::var("DISCOVERY_CI_BENDING").ok().and_then(|s| s.parse().ok()).unwrap_or(2);
+    suite(0, "ci", bending);
 }
 
 #[test]

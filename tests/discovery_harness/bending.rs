@@ -8,8 +8,10 @@
 use anguilla::models::{BendingOptions, Material, simulate_bending};
 
 /// Pressure levels (Pa) of one sweep: five (each a finite-element solve per model evaluation),
-/// so the held-out rows (every 4th) rotate through them.
-pub const LEVELS_PA: [f64; 5] = [2e3, 4e3, 6e3, 8e3, 10e3];
+/// so the held-out rows (every 4th) rotate through them; the reading at rest (0 kPa) is what
+/// tells an angle offset from a pressure threshold (whose effect elsewhere is a near-constant
+/// angle deficit on a near-linear curve).
+pub const LEVELS_PA: [f64; 5] = [0.0, 2.5e3, 5e3, 7.5e3, 10e3];
 
 /// Repeated sweeps per trial (240 rows, 60 held out: the held-out RMSE of a correct model
 /// stays below 1.15σ with high probability).

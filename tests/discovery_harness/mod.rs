@@ -219,7 +219,9 @@ fn make_bending_trial(id: usize, seed: u64, name: &'static str) -> Trial {
             (Effect::Deadband { p0_pa: p0 }, ("p0_pa", p0))
         }
         "angle_bias" => {
-            let offset = (1.0 + 2.0 * u).to_radians() * if uniform(&mut rng) < 0.5 { -1.0 } else { 1.0 };
+            // A positive offset: a negative one on a near-linear curve is a threshold's
+            // signature too (the reading at rest tells them apart, but only by one level).
+            let offset = (1.0 + 2.0 * u).to_radians();
             (Effect::AngleBias { k: 1.0 + 0.1 * (uniform(&mut rng) - 0.5), offset_rad: offset }, ("offset_rad", offset))
         }
         "pressure_bias" => {
