@@ -1,5 +1,6 @@
-//! The hidden-effect suite of issue 7: 40 library trials, 20 null trials and 10 trials with an
-//! effect outside the library, on committed seeds; the stand-in pipelines "always gent",
+//! The hidden-effect suite of issue 7: 40 coupon library trials, 20 null trials, 10 trials with
+//! an effect outside the library and actuator-bending library trials through the module finite
+//! elements (2 in CI, 6 in the audit), on committed seeds; the stand-in pipelines "always gent",
 //! "always none" and "closest by RMSE" must fail it. `cargo test --test discovery -- --ignored`
 //! runs the audit variant on fresh seeds (printed; `DISCOVERY_SEED` reproduces a run).
 
@@ -7,14 +8,16 @@ mod discovery_harness;
 
 use discovery_harness::{Hidden, make_trial, plan, print_table, real_answers, recovery, run_all, score, stand_in};
 
-fn suite(base_seed: u64, label: &str) {
+fn suite(base_seed: u64, label: &str, bending: usize) {
     let started = std::time::Instant::now();
-    let trials: Vec<_> = plan()
+    let trials: Vec<_> = plan(bending)
         .into_iter()
         .enumerate()
         .map(|(k, h)| make_trial(k, base_seed.wrapping_add(1000 + k as u64), h))
         .collect();
     assert_eq!(trials.iter().filter(|t| matches!(t.hidden, Hidden::Library(_))).count(), 40);
+    assert_eq!(trials.iter().filter(|t| matches!(t.hidden, Hidden::Bending(_))).count(), bending);
+    eprintln!("trials generated in {:.1} s", started.elapsed().as_secs_f64());
     let root = std::env::temp_dir().join(format!("anguilla-discovery-{label}-{}", std::process::id()));
     let outcomes = run_all(&trials, &root);
     print_table(&trials, &outcomes);
@@ -39,7 +42,9 @@ fn suite(base_seed: u64, label: &str) {
 
 #[test]
 fn hidden_effect_suite_on_committed_seeds() {
-    suite(0, "ci");
+    // DISCOVERY_CI_BENDING overrides the number of bending trials (2 by default).
+    let bending = std::env::var("DISCOVERY_CI_BENDING").ok().and_then(|s| s.parse().ok()).unwrap_or(2);
+    suite(0, "ci", bending);
 }
 
 #[test]
@@ -52,5 +57,40 @@ fn hidden_effect_suite_audit_on_fresh_seeds() {
         h.finish()
     });
     eprintln!("audit base seed: {seed} (DISCOVERY_SEED={seed} reproduces this run)");
-    suite(seed, "audit");
+    suite(seed, "audit", 6);
+}
+
+/// The bending trials of the suite alone, with their table and times (a diagnostic; the
+/// suite above scores them with the rest). `DISCOVERY_BENDING=N` trials (default 6),
+/// `DISCOVERY_SEED` the base seed (default 0, the CI seeds).
+#[test]
+#[ignore = "diagnostic: the bending trials alone, run with --ignored"]
+fn bending_trials_alone() {
+    let started = std::time::Instant::now();
+    let n = std::env::var("DISCOVERY_BENDING").ok().and_then(|s| s.parse().ok()).unwrap_or(6);
+    let seed: u64 = std::env::var("DISCOVERY_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(0);
+    let trials: Vec<_> = plan(n)
+        .into_iter()
+        .enumerate()
+        .filter(|(_, h)| matches!(h, Hidden::Bending(_)))
+        .map(|(k, h)| make_trial(k, seed.wrapping_add(1000 + k as u64), h))
+        .collect();
+    eprintln!("{} bending trials generated in {:.1} s", trials.len(), started.elapsed().as_secs_f64());
+    let root = std::env::temp_dir().join(format!("anguilla-discovery-bending-{}", std::process::id()));
+    let outcomes = run_all(&trials, &root);
+    print_table(&trials, &outcomes);
+    let (answers, _) = real_answers(&outcomes);
+    let correct = trials
+        .iter()
+        .zip(&answers)
+        .filter(|(t, a)| a.verdict == "explained" && t.hidden.library().is_some_and(|n| a.cause == [n]))
+        .count();
+    let within =
+        trials.iter().zip(&answers).filter(|(t, a)| a.verdict == "explained" && a.heldout <= 1.15 * t.sigma).count();
+    eprintln!(
+        "bending: correct {correct}/{}, held-out ≤ 1.15σ in {within} explained; run time {:.1} s",
+        trials.len(),
+        started.elapsed().as_secs_f64()
+    );
+    let _ = std::fs::remove_dir_all(&root);
 }

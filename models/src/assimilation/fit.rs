@@ -104,7 +104,13 @@ pub fn fit(
         ))));
     }
     let (lower, upper) = response.bounds();
-    let options = LmOptions { max_iterations: 300, ftol: 1e-14, xtol: 1e-12, gtol: 1e-12, ..LmOptions::default() };
+    // A structural model solves to about 1e-10 relative, and every trial step is a sweep of
+    // solves: stop at 1e-8 (parameters to ~1e-8 relative) and after 15 trial steps.
+    let options = if response.costly() {
+        LmOptions { max_iterations: 15, ftol: 1e-8, xtol: 1e-8, gtol: 1e-8, ..LmOptions::default() }
+    } else {
+        LmOptions { max_iterations: 300, ftol: 1e-14, xtol: 1e-12, gtol: 1e-12, ..LmOptions::default() }
+    };
     let shared = SharedResponse::new(response.clone());
     let z0 = starts.first().cloned().unwrap_or_else(|| vec![0.0; nz]);
     let graph_error = |e: &dyn std::fmt::Display| Ok(AssimilationError::Fit(format!("{name}: {e}")));
