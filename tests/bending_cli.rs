@@ -139,6 +139,7 @@ fn calibrate_through_two_designs_of_different_height() {
 }
 
 #[test]
+#[ignore = "load stepping to the module's limit takes ~4-5 min per command in the dev profile; run with --ignored"]
 fn a_pressure_the_module_cannot_carry_is_one_clear_line_and_only_error_txt() {
     let d = tmp("carry");
     let mut csv = String::from("pressure_kpa,angle_deg\n");
