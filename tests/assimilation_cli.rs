@@ -212,16 +212,17 @@ fn bad_input_is_one_clear_line_and_only_error_txt() {
         &out,
         "unknown material 'rubber'",
     );
-    // Bending data need the module's finite-element model.
+    // Bending data go through the module's finite elements, which have no load history for
+    // Mullins softening.
     let f = p("bending.csv");
     expect_error(
-        &["discover"],
+        &["calibrate", "--material", "mullins"],
         Some((
             &f,
             &(0..20).map(|k| format!("{},{}\n", k, 2 * k)).fold("pressure_kpa,angle_deg\n".to_string(), |a, b| a + &b),
         )),
         &out,
-        "finite-element bending model",
+        "coupon experiments only",
     );
 }
 

@@ -86,6 +86,9 @@ pub(crate) struct SparseLblt {
     /// For each stored entry of `A`: its position in `lower_values` and weight (1 on the
     /// diagonal, ½ off it).
     scatter: Vec<(usize, f64)>,
+    /// For each stored entry `(r, c)` of `A`: the index of `(c, r)`, when the pattern is
+    /// structurally symmetric (to tell exactly symmetric values at each factorization).
+    mirror: Option<Vec<usize>>,
     lower_values: Vec<f64>,
     a_values: Vec<f64>,
     /// `‖A‖∞` and `‖Aᵀ‖∞`.
@@ -140,6 +143,18 @@ impl SparseLblt {
                 scatter.push((at, if r == c { 1.0 } else { 0.5 }));
             }
         }
+        let mut mirror = Some(Vec::with_capacity(pattern.nnz()));
+        'entries: for c in 0..n {
+            for &r in &pattern.row_indices[pattern.col_starts[c]..pattern.col_starts[c + 1]] {
+                match (pattern.position(c, r), mirror.as_mut()) {
+                    (Some(k), Some(m)) => m.push(k),
+                    _ => {
+                        mirror = None;
+                        break 'entries;
+                    }
+                }
+            }
+        }
         let nnz_lower = lower_pattern.nnz();
         let SparsityPattern { col_starts, row_indices, .. } = lower_pattern;
         let lower = guarded(LBLT, "the pattern conversion", || {
@@ -170,6 +185,7 @@ impl SparseLblt {
             source: pattern.clone(),
             lower,
             scatter,
+            mirror,
             lower_values: vec![0.0; nnz_lower],
             a_values: vec![0.0; pattern.nnz()],
             a_norms: [0.0; 2],
@@ -295,7 +311,20 @@ impl Factorization for SparseLblt {
         self.a_values.copy_from_slice(values);
         self.a_norms = norms(&self.source, values);
         self.using_lu = false;
-        if self.factor_symmetric().is_err() {
+        if let Err(e) = self.factor_symmetric() {
+            // For exactly symmetric values the symmetric factor is of `A` itself: when it fails
+            // its probe, `A` is singular or too ill-conditioned to work with, and LU (with many
+            // times the fill on 3-D patterns: gigabytes at 2.5e4 unknowns) would not rescue it.
+            let symmetric =
+                self.mirror.as_ref().is_some_and(|m| m.iter().enumerate().all(|(k, &t)| values[k] == values[t]));
+            if symmetric {
+                return Err(match e {
+                    LinearError::NonFinite(why) => {
+                        LinearError::Singular(format!("{LBLT}: the matrix is numerically singular{why}"))
+                    }
+                    other => other,
+                });
+            }
             // The symmetric factor cannot serve this matrix: LU of A itself (its own counter,
             // so this stays one factorization for the caller's count), checked the same way.
             self.n_fallbacks += 1;
@@ -521,6 +550,8 @@ mod tests {
         let (pattern, values) = csc(&a);
         let mut f = SparseLblt::new(&pattern, Arc::new(AtomicUsize::new(0))).unwrap();
         assert!(matches!(f.factor(&values), Err(LinearError::Singular(_))));
+        // Exactly symmetric: the symmetric factor is of A itself, so no LU is tried.
+        assert_eq!(f.n_fallbacks(), 0);
     }
 
     #[test]
