@@ -9,7 +9,7 @@ use super::assemble::Assembly;
 use super::element::ElementKind;
 use super::material::Material;
 use super::module::{MAX_MODULE_LEVEL, hex_mesh_problem};
-use super::stepping::{SolveOptions, StructureGraph, structure_solve};
+use super::stepping::{SolveOptions, StructureGraph};
 use crate::geometry::{
     DEFAULT_MESH_BUDGET_BYTES, Design, EelGeometry, GeometryError, GeometryVars, ModuleDimensions, ModuleMesh,
     NestedOptions, basis_matrix, geometry_model, module_nodes,
@@ -160,30 +160,13 @@ pub fn module_design_graph(
     pressure_pa: f64,
     options: &SolveOptions,
 ) -> Result<DesignGraph, StructureError> {
-    let problem = md.asm.problem();
-    if params.len() != problem.materials.len() {
-        return Err(StructureError::Mesh(format!(
-            "{} parameter vectors for {} regions",
-            params.len(),
-            problem.materials.len()
-        )));
-    }
-    for (m, p) in problem.materials.iter().zip(params) {
-        m.validate(p)?;
-    }
+    StructureGraph::check_params(&md.asm, params)?;
     let mut g = Graph::new();
     let height = g.input_with("height_m", Array::scalar(md.design.height_m));
     let width_deltas = g.input_with("width_deltas_m", Array::vector(md.design.width_deltas_m.to_vec()));
     let geometry = geometry_model(&mut g, &md.geometry, height, width_deltas, &NestedOptions::default())?;
     let x = module_nodes(&mut g, &md.geometry, &md.module, geometry.body_points)?;
-    let pressure = g.input_with("pressure_pa", Array::scalar(pressure_pa));
-    let params: Vec<VarId> = params
-        .iter()
-        .enumerate()
-        .map(|(k, p)| g.input_with(&format!("params_{k}"), Array::vector(p.clone())))
-        .collect();
-    let u = structure_solve(&mut g, &md.asm, x, pressure, &params, options)?;
-    let structure = StructureGraph { graph: g, asm: md.asm.clone(), x, pressure, params, u };
+    let structure = StructureGraph::on_nodes(g, md.asm.clone(), x, params, pressure_pa, options)?;
     Ok(DesignGraph { structure, height, width_deltas, geometry })
 }
 

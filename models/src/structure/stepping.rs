@@ -223,6 +223,19 @@ impl StructureGraph {
         pressure_pa: f64,
         options: &SolveOptions,
     ) -> Result<Self, StructureError> {
+        Self::check_params(&asm, params)?;
+        let problem = asm.problem();
+        let mut g = Graph::new();
+        let xs: Vec<f64> = problem.mesh.nodes_m.iter().flatten().copied().collect();
+        let x = g.input_with("x_m", Array::new([asm.n_nodes(), 3], xs));
+        Self::on_nodes(g, asm, x, params, pressure_pa, options)
+    }
+
+    /// Checks one parameter vector per region, each valid for its material.
+    ///
+    /// # Errors
+    /// [`StructureError::Mesh`] for a wrong count, [`StructureError::InvalidParameter`].
+    pub(crate) fn check_params(asm: &Assembly, params: &[Vec<f64>]) -> Result<(), StructureError> {
         let problem = asm.problem();
         if params.len() != problem.materials.len() {
             return Err(StructureError::Mesh(format!(
@@ -234,9 +247,22 @@ impl StructureGraph {
         for (m, p) in problem.materials.iter().zip(params) {
             m.validate(p)?;
         }
-        let mut g = Graph::new();
-        let xs: Vec<f64> = problem.mesh.nodes_m.iter().flatten().copied().collect();
-        let x = g.input_with("x_m", Array::new([asm.n_nodes(), 3], xs));
+        Ok(())
+    }
+
+    /// Completes a graph whose node coordinates `x` are already built: adds the pressure and
+    /// parameter inputs and the structure solve (parameters checked by the caller).
+    ///
+    /// # Errors
+    /// Graph errors.
+    pub(crate) fn on_nodes(
+        mut g: Graph,
+        asm: Arc<Assembly>,
+        x: VarId,
+        params: &[Vec<f64>],
+        pressure_pa: f64,
+        options: &SolveOptions,
+    ) -> Result<Self, StructureError> {
         let pressure = g.input_with("pressure_pa", Array::scalar(pressure_pa));
         let params: Vec<VarId> = params
             .iter()
@@ -270,17 +296,8 @@ impl StructureGraph {
         options: &SolveOptions,
         reference_height_m: f64,
     ) -> Result<(Self, VarId), StructureError> {
+        Self::check_params(&asm, params)?;
         let problem = asm.problem();
-        if params.len() != problem.materials.len() {
-            return Err(StructureError::Mesh(format!(
-                "{} parameter vectors for {} regions",
-                params.len(),
-                problem.materials.len()
-            )));
-        }
-        for (m, p) in problem.materials.iter().zip(params) {
-            m.validate(p)?;
-        }
         let mut g = Graph::new();
         let n = asm.n_nodes();
         let y0: Vec<f64> = problem.mesh.nodes_m.iter().flat_map(|x| [0.0, x[1], 0.0]).collect();
@@ -291,13 +308,6 @@ impl StructureGraph {
         let base = g.constant(Array::new([n, 3], base));
         let y = anguilla_ops::mul(&mut g, y0, ratio)?;
         let x = anguilla_ops::add(&mut g, base, y)?;
-        let pressure = g.input_with("pressure_pa", Array::scalar(pressure_pa));
-        let params: Vec<VarId> = params
-            .iter()
-            .enumerate()
-            .map(|(k, p)| g.input_with(&format!("params_{k}"), Array::vector(p.clone())))
-            .collect();
-        let u = structure_solve(&mut g, &asm, x, pressure, &params, options)?;
-        Ok((StructureGraph { graph: g, asm, x, pressure, params, u }, height))
+        Ok((Self::on_nodes(g, asm, x, params, pressure_pa, options)?, height))
     }
 }
