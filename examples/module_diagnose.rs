@@ -56,6 +56,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 cell_tags: vec![hex.cell_tags[c]],
                 facets: vec![],
                 clamp_nodes: vec![],
+                fill_cells: vec![],
                 refine: 0,
             };
             sub.min_corner_jacobian_at(&xd).0

@@ -90,6 +90,10 @@ pub struct BendingArgs {
     /// Pressurize only the z < 0 chamber (+P) instead of the paper's push–pull (+P / −P).
     #[arg(long)]
     pub one_chamber: bool,
+    /// Mesh the chamber cavities with a very soft third-medium fill, so the vacuum chamber's
+    /// walls cannot pass through each other (contact).
+    #[arg(long)]
+    pub contact: bool,
     /// Output directory.
     #[arg(long)]
     pub out: PathBuf,
@@ -231,6 +235,7 @@ fn bending(args: BendingArgs) -> Result<(), CliError> {
             refine: args.refine,
             element,
             push_pull: !args.one_chamber,
+            contact: args.contact,
             width_deltas_m,
             progress: true,
             ..BendingOptions::default()

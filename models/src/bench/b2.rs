@@ -80,6 +80,7 @@ pub fn b2_problem(cells: [usize; 3]) -> Result<(Arc<Assembly>, Vec<u32>), ModelE
         mesh,
         element: ElementKind::Hex8Full,
         materials: vec![Material::NEO_HOOKEAN],
+        constant_materials: vec![],
         loads: vec![PressureLoad { name: "top".into(), facets: top, sign: 1.0, follower: false }],
         fixed_dofs: vec![],
     };

@@ -6,7 +6,7 @@ use super::basis::{BasisMatrix, basis_matrix};
 use super::eel::{EelBody, EelBodyOptions, eel_body};
 use super::error::GeometryError;
 use super::ffd::Ffd;
-use super::mesh_fem::{HexMesh, module_mesh};
+use super::mesh_fem::{HexMesh, module_mesh_with_fill};
 use super::mesh_panel::{PanelMesh, PanelMeshOptions};
 use super::module::ModuleDimensions;
 use super::project::{ProjectOptions, project_points};
@@ -231,7 +231,7 @@ impl EelGeometry {
     /// The middle module's FEM mesh at `level`, projected into the body.
     ///
     /// # Errors
-    /// As [`module_mesh`]; [`GeometryError::InvalidMesh`] if a node lies farther than 0.1 mm
+    /// As [`module_mesh`](super::mesh_fem::module_mesh); [`GeometryError::InvalidMesh`] if a node lies farther than 0.1 mm
     /// from the body (the module does not fit it).
     pub fn module_mesh(
         &self,
@@ -239,7 +239,22 @@ impl EelGeometry {
         level: u32,
         budget_bytes: f64,
     ) -> Result<ModuleMesh, GeometryError> {
-        let mesh = module_mesh(dims, level, budget_bytes)?;
+        self.module_mesh_with_fill(dims, level, budget_bytes, false)
+    }
+
+    /// As [`module_mesh`](Self::module_mesh), with the chamber cavities meshed when `fill`
+    /// ([`module_mesh_with_fill`]).
+    ///
+    /// # Errors
+    /// As [`module_mesh`](Self::module_mesh).
+    pub fn module_mesh_with_fill(
+        &self,
+        dims: &ModuleDimensions,
+        level: u32,
+        budget_bytes: f64,
+        fill: bool,
+    ) -> Result<ModuleMesh, GeometryError> {
+        let mesh = module_mesh_with_fill(dims, level, budget_bytes, fill)?;
         let origin_m = MODULE_ORIGIN_M;
         let points: Vec<[f64; 3]> =
             mesh.nodes.iter().map(|p| [p[0] + origin_m[0], p[1] + origin_m[1], p[2] + origin_m[2]]).collect();

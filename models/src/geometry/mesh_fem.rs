@@ -95,6 +95,10 @@ pub struct HexMesh {
     pub facets: Vec<TaggedFacet>,
     /// The nodes of the clamp facets, sorted.
     pub clamp_nodes: Vec<usize>,
+    /// The chamber cavities as hexahedra (VTK order), for a third-medium contact model;
+    /// empty unless asked for ([`module_mesh_with_fill`]). Their nodes are in `nodes`, those
+    /// inside a cavity only when asked for.
+    pub fill_cells: Vec<[usize; 8]>,
     /// The refinement level it was built at.
     pub refine: u32,
 }
@@ -489,6 +493,21 @@ pub fn module_mesh_counts(
 /// [`GeometryError::MeshTooLarge`] (checked before allocating); [`GeometryError::InvalidMesh`]
 /// if a hexahedron comes out inverted (dimensions that do not fit the section).
 pub fn module_mesh(dims: &ModuleDimensions, level: u32, budget_bytes: f64) -> Result<HexMesh, GeometryError> {
+    module_mesh_with_fill(dims, level, budget_bytes, false)
+}
+
+/// As [`module_mesh`]; with `fill` the chamber cavities are also meshed, as
+/// [`HexMesh::fill_cells`] (the structured void cells; solid cells, tags and facets are the
+/// same as without).
+///
+/// # Errors
+/// As [`module_mesh`].
+pub fn module_mesh_with_fill(
+    dims: &ModuleDimensions,
+    level: u32,
+    budget_bytes: f64,
+    fill: bool,
+) -> Result<HexMesh, GeometryError> {
     let est = estimate_module_mesh(dims, level);
     if est.bytes > budget_bytes {
         return Err(GeometryError::MeshTooLarge {
@@ -570,10 +589,18 @@ pub fn module_mesh(dims: &ModuleDimensions, level: u32, budget_bytes: f64) -> Re
     let mut used = vec![false; (n_el_x + 1) * n2];
     let mut cells = Vec::new();
     let mut cell_tags = Vec::new();
+    let mut fill_cells = Vec::new();
     for e in 0..n_el_x {
         for q in 0..nq {
             let id = cell_id(e, q);
             if void[id] {
+                if fill {
+                    let h = hex(e, q);
+                    for &n in &h {
+                        used[n] = true;
+                    }
+                    fill_cells.push(h);
+                }
                 continue;
             }
             let h = hex(e, q);
@@ -595,7 +622,7 @@ pub fn module_mesh(dims: &ModuleDimensions, level: u32, budget_bytes: f64) -> Re
             nodes.push([xs[plane], y, z]);
         }
     }
-    for c in &mut cells {
+    for c in cells.iter_mut().chain(fill_cells.iter_mut()) {
         for n in c.iter_mut() {
             *n = new_node[*n];
         }
@@ -608,7 +635,7 @@ pub fn module_mesh(dims: &ModuleDimensions, level: u32, budget_bytes: f64) -> Re
         facets.iter().filter(|f| f.tag == FacetTag::Clamp).flat_map(|f| f.nodes).collect();
     clamp_nodes.sort_unstable();
     clamp_nodes.dedup();
-    let mesh = HexMesh { nodes, cells, cell_tags, facets, clamp_nodes, refine: level };
+    let mesh = HexMesh { nodes, cells, cell_tags, facets, clamp_nodes, fill_cells, refine: level };
     let (worst, cell) = mesh.min_corner_jacobian();
     if worst.is_nan() || worst <= 0.0 {
         return Err(GeometryError::InvalidMesh(format!(
@@ -760,6 +787,7 @@ mod tests {
             cell_tags: vec![CellTag::Soft],
             facets: faces.iter().map(|&f| TaggedFacet { nodes: f, cell: 0, tag: FacetTag::LeftChamber }).collect(),
             clamp_nodes: vec![],
+            fill_cells: vec![],
             refine: 0,
         };
         let v = mesh.volume_m3_at(&nodes);

@@ -45,7 +45,7 @@ pub use ffd::{Ffd, FfdAxis};
 pub use fit::{FitOptions, FitReport, fit_volume, parametric_grid, solve_normal_equations};
 pub use mesh_fem::{
     CellTag, DEFAULT_MESH_BUDGET_BYTES, FacetTag, HexMesh, LevelCounts, MeshEstimate, TaggedFacet,
-    estimate_module_mesh, module_mesh, module_mesh_counts,
+    estimate_module_mesh, module_mesh, module_mesh_counts, module_mesh_with_fill,
 };
 pub use mesh_panel::{PanelMesh, PanelMeshOptions};
 pub use model::{

@@ -247,18 +247,15 @@ impl Assembly {
         self.gather(c, inp.x, u_full, &mut xe, &mut ue);
         let region = self.problem.mesh.regions[c] as usize;
         let n = self.problem.mesh.shape.n_nodes();
-        prepare(
-            prep,
-            &self.rule,
-            n,
-            self.problem.element.mean_dilatation(),
-            &self.problem.materials[region],
-            inp.params[region],
-            &xe[..n],
-            &ue[..n],
-            need,
-        )
-        .map_err(|e| domain(e, c))
+        let (material, params) = match self.problem.materials.get(region) {
+            Some(m) => (m, inp.params[region]),
+            None => {
+                let (m, p) = &self.problem.constant_materials[region - self.problem.materials.len()];
+                (m, p.as_slice())
+            }
+        };
+        prepare(prep, &self.rule, n, self.problem.element.mean_dilatation(), material, params, &xe[..n], &ue[..n], need)
+            .map_err(|e| domain(e, c))
     }
 
     /// Facet node positions: deformed for follower loads, reference for dead loads.
@@ -457,7 +454,8 @@ impl Assembly {
         let mut dxe = [[0.0; 3]; MAX_NODES];
         for c in 0..mesh.n_cells() {
             let region = mesh.regions[c] as usize;
-            let dp = params_dot[region];
+            // Constant-material regions have no parameter tangents.
+            let dp = params_dot.get(region).copied().unwrap_or(&[]);
             let need = if dp.iter().any(|v| *v != 0.0) { Need::Sensitivity } else { Need::Tangent };
             self.prepare_cell(c, inp, u_full, &mut prep, need)?;
             self.gather(c, x_dot, du_full, &mut dxe, &mut due);

@@ -34,17 +34,32 @@ pub fn baseline_geometry() -> Result<Arc<EelGeometry>, GeometryError> {
 /// # Errors
 /// [`StructureError::Mesh`] for a level above [`MAX_MODULE_LEVEL`]; geometry errors.
 pub fn baseline_module_mesh(level: usize) -> Result<Arc<ModuleMesh>, StructureError> {
-    static MESHES: OnceLock<Mutex<HashMap<usize, Arc<ModuleMesh>>>> = OnceLock::new();
+    baseline_module_mesh_with_fill(level, false)
+}
+
+/// As [`baseline_module_mesh`], with the chamber cavities meshed when `fill` (for the
+/// third-medium contact fill, [`CONTACT_FILL`](super::CONTACT_FILL)).
+///
+/// # Errors
+/// As [`baseline_module_mesh`].
+pub fn baseline_module_mesh_with_fill(level: usize, fill: bool) -> Result<Arc<ModuleMesh>, StructureError> {
+    type Cache = Mutex<HashMap<(usize, bool), Arc<ModuleMesh>>>;
+    static MESHES: OnceLock<Cache> = OnceLock::new();
     if level > MAX_MODULE_LEVEL {
         return Err(StructureError::Mesh(format!("module: refinement level {level} is above {MAX_MODULE_LEVEL}")));
     }
     let cache = MESHES.get_or_init(|| Mutex::new(HashMap::new()));
-    if let Some(m) = cache.lock().expect("mesh cache").get(&level) {
+    if let Some(m) = cache.lock().expect("mesh cache").get(&(level, fill)) {
         return Ok(m.clone());
     }
     let geo = baseline_geometry()?;
-    let mesh = Arc::new(geo.module_mesh(&ModuleDimensions::default(), level as u32, DEFAULT_MESH_BUDGET_BYTES)?);
-    cache.lock().expect("mesh cache").insert(level, mesh.clone());
+    let mesh = Arc::new(geo.module_mesh_with_fill(
+        &ModuleDimensions::default(),
+        level as u32,
+        DEFAULT_MESH_BUDGET_BYTES,
+        fill,
+    )?);
+    cache.lock().expect("mesh cache").insert((level, fill), mesh.clone());
     Ok(mesh)
 }
 
@@ -69,6 +84,23 @@ pub fn design_module_nodes(
     prog.run()?;
     let v = prog.get(x)?;
     Ok(v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
+}
+
+/// Loads and contact of a [`ModuleDesign`].
+#[derive(Copy, Clone, Debug, PartialEq, Eq)]
+pub struct ModuleOptions {
+    /// The paper's push–pull (`+P` in the z < 0 chamber, `−P` in the other); otherwise only
+    /// the z < 0 chamber's `+P`.
+    pub push_pull: bool,
+    /// Mesh the chamber cavities with the third-medium contact fill
+    /// ([`CONTACT_FILL`](super::CONTACT_FILL)).
+    pub contact: bool,
+}
+
+impl Default for ModuleOptions {
+    fn default() -> Self {
+        ModuleOptions { push_pull: true, contact: false }
+    }
 }
 
 /// A module problem on the geometry model's mesh at one refinement level, with the nodes at a
@@ -112,13 +144,27 @@ impl ModuleDesign {
         design: &Design,
         push_pull: bool,
     ) -> Result<Self, StructureError> {
+        ModuleDesign::with_options(level, element, materials, design, &ModuleOptions { push_pull, contact: false })
+    }
+
+    /// As [`new`](Self::new) with the loads and the contact fill chosen by `options`.
+    ///
+    /// # Errors
+    /// As [`new`](Self::new).
+    pub fn with_options(
+        level: usize,
+        element: ElementKind,
+        materials: [Material; 2],
+        design: &Design,
+        options: &ModuleOptions,
+    ) -> Result<Self, StructureError> {
         let geometry = baseline_geometry()?;
         geometry.check_design(design)?;
-        let module = baseline_module_mesh(level)?;
+        let module = baseline_module_mesh_with_fill(level, options.contact)?;
         let mut problem = hex_mesh_problem(&module.mesh, element)?;
         problem.mesh.nodes_m = design_module_nodes(&geometry, &module, design)?;
         problem.materials = materials.to_vec();
-        if !push_pull {
+        if !options.push_pull {
             problem.loads.truncate(1);
         }
         let asm = Arc::new(Assembly::new(problem)?);

@@ -130,8 +130,12 @@ pub struct StructureProblem {
     pub mesh: FemMesh,
     /// The element technology (its shape must match the mesh).
     pub element: ElementKind,
-    /// One material per region.
+    /// One material per region whose parameters are inputs (regions `0..materials.len()`).
     pub materials: Vec<Material>,
+    /// Materials with constant parameters for the regions after those (`materials.len() + k`
+    /// takes `constant_materials[k]`): not inputs, no parameter derivatives — the module's
+    /// third-medium contact fill is one.
+    pub constant_materials: Vec<(Material, Vec<f64>)>,
     /// Pressure loads.
     pub loads: Vec<PressureLoad>,
     /// Nodes with all three displacement components fixed at zero.
@@ -163,8 +167,14 @@ impl StructureProblem {
         if let Some(bad) = m.cells.iter().find(|&&c| c >= n) {
             return Err(StructureError::Mesh(format!("a cell refers to node {bad} of {n}")));
         }
-        if let Some(r) = m.regions.iter().find(|&&r| r as usize >= self.materials.len()) {
-            return Err(StructureError::Mesh(format!("region {r} has no material ({} given)", self.materials.len())));
+        let n_regions = self.materials.len() + self.constant_materials.len();
+        if let Some(r) = m.regions.iter().find(|&&r| r as usize >= n_regions) {
+            return Err(StructureError::Mesh(format!("region {r} has no material ({n_regions} given)")));
+        }
+        for (k, (material, params)) in self.constant_materials.iter().enumerate() {
+            material.validate(params).map_err(|e| {
+                StructureError::Mesh(format!("constant material of region {}: {e}", self.materials.len() + k))
+            })?;
         }
         if m.nodes_m.iter().flatten().any(|v| !v.is_finite()) {
             return Err(StructureError::Mesh("node coordinates must be finite".into()));

@@ -42,17 +42,17 @@ mod vtu;
 
 pub use assemble::Assembly;
 pub use design::{
-    DesignGraph, ModuleDesign, baseline_geometry, baseline_module_mesh, design_module_nodes, module_design_graph,
-    reconstruction_error_m,
+    DesignGraph, ModuleDesign, ModuleOptions, baseline_geometry, baseline_module_mesh, baseline_module_mesh_with_fill,
+    design_module_nodes, module_design_graph, reconstruction_error_m,
 };
 pub use element::{CellShape, ElementKind};
 pub use error::StructureError;
 pub use material::homogeneous::{CouponMode, CouponPoint, coupon_curve};
 pub use material::{Law, MAX_PARAMS, Material, Tangent9};
 pub use module::{
-    BendingOptions, BendingPoint, BendingResult, DEFAULT_MODULE_LEVEL, MAX_MODULE_LEVEL, MODULE_HEIGHT_M,
-    MODULE_LENGTH_M, MODULE_WIDTH_M, SOFT_REGION, STIFF_REGION, baseline_parameters, hex_mesh_problem, module_hex_mesh,
-    module_problem, simulate_bending,
+    BendingOptions, BendingPoint, BendingResult, CONTACT_FILL, DEFAULT_MODULE_LEVEL, FILL_REGION, MAX_MODULE_LEVEL,
+    MODULE_HEIGHT_M, MODULE_LENGTH_M, MODULE_WIDTH_M, SOFT_REGION, STIFF_REGION, baseline_parameters, hex_mesh_problem,
+    module_hex_mesh, module_problem, simulate_bending,
 };
 pub use newton::{FemNewton, FemNewtonOptions};
 pub use op::{FemResidual, FemResidualJvp, FemResidualVjp, fem_residual};
@@ -66,6 +66,8 @@ pub use stepping::{
 };
 pub use vtu::solution_vtu;
 
+#[cfg(test)]
+mod contact_tests;
 #[cfg(test)]
 mod sphere_tests;
 #[cfg(test)]

@@ -56,6 +56,25 @@ pub const MODULE_LENGTH_M: f64 = 0.080;
 pub const SOFT_REGION: u16 = 0;
 /// The stiff (constraint-layer and end-wall) region.
 pub const STIFF_REGION: u16 = 1;
+/// The chamber cavities' contact fill (present when the mesh has
+/// [`fill_cells`](HexMesh::fill_cells)), with [`CONTACT_FILL`] as its constant material.
+pub const FILL_REGION: u16 = 2;
+
+/// The third-medium contact fill of the chamber cavities: compressible neo-Hookean with
+/// `E = 220 Pa` (10⁻³ of the baseline soft `E_s`) and `ν = 0.3`.
+///
+/// Why a filled cavity: under the push–pull vacuum the `−P` chamber collapses, and without
+/// contact its walls pass through each other (see the module docs). A very soft compressible
+/// solid meshed in the cavity (third-medium contact, Wriggers, Schröder & Auricchio 2013)
+/// costs nothing while the walls are apart — its stress is 10⁻³ of the elastomer's at equal
+/// strain — and its `−μ ln J + λ/2 (ln J)²` energy grows without bound as the cavity closes
+/// (`J → 0`), so the walls cannot meet or cross. It needs no contact search, keeps the
+/// residual smooth and the tangent symmetric, and its derivatives are the same element code's.
+/// With `E = 220 Pa` and `λ/μ = 1.5` the fill's pressure `≈ −λ ln J / J` reaches 45 kPa at
+/// `J ≈ 0.012`: the walls stop about 1 % of the gap apart. Before contact the fill resists the
+/// vacuum chamber's shrinking a little (the level-0 angle at 5 kPa is 0.4 % below the
+/// unfilled one).
+pub const CONTACT_FILL: (Material, [f64; 2]) = (Material::NEO_HOOKEAN, [220.0, 0.3]);
 
 /// The default refinement level of the module mesh (25 305 unknowns).
 pub const DEFAULT_MODULE_LEVEL: usize = 1;
@@ -78,8 +97,13 @@ pub fn hex_mesh_problem(mesh: &HexMesh, element: ElementKind) -> Result<Structur
             element.shape()
         )));
     }
-    let cells: Vec<u32> = mesh.cells.iter().flatten().map(|&n| n as u32).collect();
-    let regions = mesh.cell_tags.iter().map(|t| if t.is_stiff() { STIFF_REGION } else { SOFT_REGION }).collect();
+    let cells: Vec<u32> = mesh.cells.iter().chain(&mesh.fill_cells).flatten().map(|&n| n as u32).collect();
+    let regions = mesh
+        .cell_tags
+        .iter()
+        .map(|t| if t.is_stiff() { STIFF_REGION } else { SOFT_REGION })
+        .chain(mesh.fill_cells.iter().map(|_| FILL_REGION))
+        .collect();
     let fem = FemMesh { nodes_m: mesh.nodes.clone(), shape: CellShape::Hex8, cells, regions };
     let facets = |tag: FacetTag| -> Vec<Vec<u32>> {
         mesh.facets.iter().filter(|f| f.tag == tag).map(|f| f.nodes.iter().map(|&n| n as u32).collect()).collect()
@@ -97,6 +121,11 @@ pub fn hex_mesh_problem(mesh: &HexMesh, element: ElementKind) -> Result<Structur
         mesh: fem,
         element,
         materials: vec![Material::NEO_HOOKEAN, Material::NEO_HOOKEAN],
+        constant_materials: if mesh.fill_cells.is_empty() {
+            vec![]
+        } else {
+            vec![(CONTACT_FILL.0, CONTACT_FILL.1.to_vec())]
+        },
         loads: vec![
             PressureLoad { name: "left_chamber".into(), facets: left, sign: 1.0, follower: true },
             PressureLoad { name: "right_chamber".into(), facets: right, sign: -1.0, follower: true },
@@ -170,6 +199,9 @@ pub struct BendingOptions {
     /// The design's width deltas δ₁..δ₄ (m; δ₁ the top/bottom FFD rows, δ₄ mid-height),
     /// default zeros.
     pub width_deltas_m: [f64; 4],
+    /// Fill the chambers with the third-medium contact fill ([`CONTACT_FILL`]), so the
+    /// vacuum chamber's walls cannot pass through each other.
+    pub contact: bool,
     /// Print one progress line per pressure point to stderr (pressure, angle, load steps,
     /// Newton iterations, elapsed time).
     pub progress: bool,
@@ -190,6 +222,7 @@ impl Default for BendingOptions {
             solve: super::SolveOptions::default(),
             push_pull: true,
             width_deltas_m: [0.0; 4],
+            contact: false,
             progress: false,
             stepping: super::StepOptions::default(),
         }
@@ -230,12 +263,12 @@ pub struct BendingResult {
 /// cannot be reached; invalid parameters or mesh options otherwise.
 pub fn simulate_bending(options: &BendingOptions) -> Result<BendingResult, StructureError> {
     let design = crate::geometry::Design { height_m: options.height_m, width_deltas_m: options.width_deltas_m };
-    let md = super::ModuleDesign::with_loads(
+    let md = super::ModuleDesign::with_options(
         options.refine,
         options.element,
         [options.soft.0, options.stiff.0],
         &design,
-        options.push_pull,
+        &super::ModuleOptions { push_pull: options.push_pull, contact: options.contact },
     )?;
     let params = vec![options.soft.1.clone(), options.stiff.1.clone()];
     let mut dg = super::module_design_graph(&md, &params, 0.0, &options.solve)?;

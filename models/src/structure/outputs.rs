@@ -245,10 +245,22 @@ impl BendingAngle {
     /// fit (eigenvalues of `BᵀB` below 1e-12 of the largest are dropped, so the fit is defined on
     /// coarse meshes too).
     pub(crate) fn new(asm: &Assembly) -> Self {
-        let nodes = &asm.problem().mesh.nodes_m;
+        let problem = asm.problem();
+        let mesh = &problem.mesh;
+        let nodes = &mesh.nodes_m;
+        // The fit is to the structure's nodes: those of constant-material cells only (the
+        // contact fill inside the chambers) get weight zero.
+        let mut solid = vec![false; nodes.len()];
+        for c in 0..mesh.n_cells() {
+            if (mesh.regions[c] as usize) < problem.materials.len() {
+                for &n in mesh.cell(c) {
+                    solid[n as usize] = true;
+                }
+            }
+        }
         let mut lo = [f64::INFINITY; 3];
         let mut hi = [f64::NEG_INFINITY; 3];
-        for x in nodes {
+        for x in nodes.iter().zip(&solid).filter(|(_, s)| **s).map(|(x, _)| x) {
             for i in 0..3 {
                 lo[i] = lo[i].min(x[i]);
                 hi[i] = hi[i].max(x[i]);
@@ -264,7 +276,7 @@ impl BendingAngle {
             (bu, du, bv, bw)
         };
         let mut b = DMatrix::<f64>::zeros(nodes.len(), nb);
-        for (r, x) in nodes.iter().enumerate() {
+        for (r, x) in nodes.iter().enumerate().filter(|(r, _)| solid[*r]) {
             let (bu, _, bv, bw) = basis(x);
             for i in 0..dims[0] {
                 for j in 0..dims[1] {

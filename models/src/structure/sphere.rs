@@ -118,6 +118,7 @@ pub fn sphere_octant_problem(
         mesh,
         element,
         materials: vec![Material::NEO_HOOKEAN],
+        constant_materials: vec![],
         loads: vec![PressureLoad { name: "cavity".into(), facets: cavity, sign: 1.0, follower: true }],
         clamped_nodes: vec![],
         fixed_dofs,

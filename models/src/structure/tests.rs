@@ -19,6 +19,7 @@ fn small_problem(element: ElementKind, follower: bool) -> StructureProblem {
         mesh,
         element,
         materials: vec![Material::NEO_HOOKEAN],
+        constant_materials: vec![],
         loads: vec![PressureLoad { name: "top".into(), facets: top, sign: 1.0, follower }],
         clamped_nodes: clamped,
         fixed_dofs: vec![],
@@ -127,6 +128,7 @@ fn patch(element: ElementKind, material: Material) -> StructureProblem {
         mesh,
         element,
         materials: vec![material],
+        constant_materials: vec![],
         loads: vec![PressureLoad { name: "end".into(), facets: face, sign: 1.0, follower: false }],
         clamped_nodes: vec![],
         fixed_dofs: fixed,
@@ -196,6 +198,7 @@ fn cantilever(element: ElementKind, counts: [usize; 3], nu: f64) -> (f64, f64) {
         mesh,
         element,
         materials: vec![Material::NEO_HOOKEAN],
+        constant_materials: vec![],
         loads: vec![PressureLoad { name: "top".into(), facets: top, sign: 1.0, follower: false }],
         fixed_dofs: vec![],
     };
