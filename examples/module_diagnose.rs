@@ -3,13 +3,13 @@
 //! the cells with the smallest deformed corner Jacobian (where, which region, which side).
 //!
 //! ```sh
-//! cargo run --release --example module_diagnose -- 0 45 2.5   # level, stop (kPa), step (kPa)
+//! cargo run --release --example module_diagnose -- 0 45 2.5 1  # level, stop (kPa), step (kPa), contact fill (0/1)
 //! ```
 
 use anguilla::graph::Program;
 use anguilla::models::geometry::{CellTag, FacetTag};
 use anguilla::models::{
-    ElementKind, Material, ModuleDesign, OutputKind, SolveOptions, StepOptions, baseline_parameters,
+    ElementKind, Material, ModuleDesign, ModuleOptions, OutputKind, SolveOptions, StepOptions, baseline_parameters,
     module_design_graph, step_to,
 };
 
@@ -18,8 +18,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let level = args.first().copied().unwrap_or(0.0) as usize;
     let stop = args.get(1).copied().unwrap_or(45.0) * 1e3;
     let step = args.get(2).copied().unwrap_or(2.5) * 1e3;
+    let contact = args.get(3).copied().unwrap_or(0.0) != 0.0;
     let design = ModuleDesign::baseline_design()?;
-    let md = ModuleDesign::new(level, ElementKind::Hex8MeanDilatation, [Material::NEO_HOOKEAN; 2], &design)?;
+    let md = ModuleDesign::with_options(
+        level,
+        ElementKind::Hex8MeanDilatation,
+        [Material::NEO_HOOKEAN; 2],
+        &design,
+        &ModuleOptions { push_pull: true, contact },
+    )?;
     let hex = &md.module.mesh;
     let v0 = [
         hex.enclosed_volume_m3_at(&hex.nodes, FacetTag::LeftChamber),
