@@ -20,23 +20,27 @@
 //! the clamp: 3690, 24 990, …).
 //!
 //! # Load limit (paper's baseline, locking-free element)
-//! The push–pull module cannot be carried to 45 kPa by this model, and the reason is the
-//! model, not the solver (`examples/module_diagnose.rs`, level 0): the vacuum (−P) chamber
-//! collapses — its volume change reaches −16.4 cm³ of 17.34 cm³ at 40 kPa and −17.30 cm³ at
-//! the last converged 40.9 kPa — and with no contact between its walls the vacuum pulls them
-//! through each other, so an element inverts (`det F < 0`) and load stepping ends in
-//! [`StructureError::LoadNotCarried`]. Without the vacuum chamber (`push_pull = false`) the
-//! inflated chamber alone stops converging at 42.6 kPa (Newton stalls, no inversion) while
-//! its volume grows ever faster (+27 cm³ on 17.34 cm³ at 40 kPa in push–pull) — consistent
-//! with the neo-Hookean inflation limit point, which pressure control cannot pass (not
-//! proven: no arc-length continuation here). Finer meshes are softer (level 1 bends 31.1° at
-//! 20 kPa against 16.7° on level 0), so the limits are expected at lower pressures (level 1
-//! was not run past 20 kPa). What the paper's model most likely differed in (not run here):
-//! its P1 tetrahedra lock at ν = 0.499 — full integration ([`ElementKind::Hex8Full`], which
-//! locks the same way) carries 45 kPa at only 4.76° against 47° at 40 kPa locking free — and
-//! its load stepping returned the last converged state after ten sub-steps instead of
-//! failing (reference study §3.1). Carrying the baseline to 45 kPa needs self-contact in the
-//! vacuum chamber and a stiffening law (or volume control past the limit point).
+//! The push–pull module at the paper's baseline (neo-Hookean, `E_s = 0.22 MPa`) cannot be
+//! carried to 45 kPa by this model, and the reason is the model, not the solver
+//! (`examples/module_diagnose.rs`, level 0, 1 kPa steps):
+//! - Without contact the vacuum (−P) chamber collapses — its volume change reaches
+//!   −16.4 cm³ of 17.34 cm³ at 40 kPa — and the vacuum pulls its walls through each other,
+//!   so an element inverts at 40.9 kPa. The third-medium fill ([`CONTACT_FILL`],
+//!   [`BendingOptions::contact`]) stops this: the vacuum chamber then shrinks by only
+//!   −10.4 cm³ at 41.6 kPa, and the angle at 40 kPa is 38.7° instead of 47.2°.
+//! - With contact the inflated chamber sets the limit: its volume grows ever faster
+//!   (+1.23, +1.44, +1.70, +2.11, +3.16 cm³ per kPa from 36 to 41 kPa, then +5.95 cm³ over
+//!   the last 0.65 kPa), its skin bulging next to the clamp plane, and no state beyond
+//!   41.65 kPa converges — the neo-Hookean inflation limit point, which pressure control
+//!   cannot pass. The level-1 mesh is softer and stops at 27.1 kPa (40.7° at 25 kPa).
+//! - A strain-stiffening law removes the limit point: Gent with `J_m = 10` (same `E_s`, `ν_s`)
+//!   with contact carries 45 kPa at 37.96° on level 0.
+//!
+//! The paper's model differed in its element: P1 tetrahedra lock at ν = 0.499, and full
+//! integration ([`ElementKind::Hex8Full`], which locks the same way) carries 45 kPa at only
+//! 4.76° on level 0; `E_s = 0.22 MPa` was calibrated with that locking present. Its load
+//! stepping also returned the last converged state after ten sub-steps instead of failing
+//! (reference study §3.1).
 
 use super::StructureError;
 use super::element::{CellShape, ElementKind};
