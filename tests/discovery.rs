@@ -42,10 +42,9 @@ fn suite(base_seed: u64, label: &str, bending: usize) {
 
 #[test]
 fn hidden_effect_suite_on_committed_seeds() {
-    // DISCOVERY_CI_BENDING sets the number of bending trials through the FEM (0 by default:
-    // one bending discovery costs 7-12 CPU minutes in the dev profile and the bending trials
-    // do not yet name their causes reliably; they run in the audit).
-    let bending = std::env::var("DISCOVERY_CI_BENDING").ok().and_then(|s| s.parse().ok()).unwrap_or(0);
+    // Two bending trials through the FEM (a deadband and an angle offset; one bending discovery
+    // is a few CPU minutes in the dev profile); DISCOVERY_CI_BENDING=N runs N instead.
+    let bending = std::env::var("DISCOVERY_CI_BENDING").ok().and_then(|s| s.parse().ok()).unwrap_or(2);
     suite(0, "ci", bending);
 }
 

@@ -6,7 +6,7 @@
 use super::measured::{ModuleArgs, OutDir, leave_only_error, module_model, provenance, read_data};
 use super::{CliError, print_line};
 use anguilla::models::assimilation::{
-    BendingModel, DiscoverOptions, ExperimentKind, discover, report_json, report_markdown, write_plots,
+    BendingModel, DiscoverOptions, discover, report_json, report_markdown, write_plots,
 };
 use clap::Args;
 use serde_json::json;
@@ -33,8 +33,8 @@ pub struct DiscoverArgs {
     /// The module model of bending data.
     #[command(flatten)]
     pub module: ModuleArgs,
-    /// Refit only this many extensions, the best by their score tests [default: all for
-    /// coupons, 3 for bending data].
+    /// Refit only this many extensions, the best by their score tests [default: every
+    /// applicable one].
     #[arg(long, value_name = "N")]
     pub max_refits: Option<usize>,
     /// Seed of the parametric bootstrap.
@@ -90,30 +90,35 @@ fn execute(args: &DiscoverArgs) -> Result<(), String> {
     }
     let experiment = read_data(&args.data)?;
     let fem = module_model(&experiment, &args.module)?;
-    let bending = experiment.kind == ExperimentKind::Bending;
     let options = DiscoverOptions {
         noise_sd: args.noise_sd.map(|s| s * experiment.response_unit.to_si),
         nu: args.nu,
         incompressible: !args.compressible,
         seed: args.seed,
-        // Each refit of a bending extension is a finite-element fit: the best three by score.
-        max_refits: args.max_refits.or(bending.then_some(3)),
+        // Every applicable extension is refitted, bending ones too (seven finite-element
+        // fits): on bending data the score tests rank poorly — a deadband at its null is a
+        // pressure offset to first order, and strong effects tie every p-value near zero — so
+        // only the refits tell the candidates apart.
+        max_refits: args.max_refits,
         ..DiscoverOptions::default()
     };
     let model: Option<Arc<dyn BendingModel>> = fem.clone().map(|m| m as Arc<dyn BendingModel>);
     let d = discover(&experiment, model.as_ref(), &options).map_err(|e| e.to_string())?;
     // A log line (stderr, quiet when not a terminal).
     if let Some(m) = &fem
-        && std::io::IsTerminal::is_terminal(&std::io::stderr())
+        && (std::io::IsTerminal::is_terminal(&std::io::stderr()) || std::env::var_os("ANGUILLA_FEM_LOG").is_some())
     {
         let st = m.stats();
         eprintln!(
-            "discover: {} ({} sweeps, {} answered from the last result, {} pressure points, {} cold restarts, {:.1} s in the finite elements)",
+            "discover: {} ({} sweeps, {} failed, {} answered from the last result, {} pressure points, {} cold restarts, {} Newton iterations, {} factorizations, {:.1} s in the finite elements)",
             m.describe(),
             st.sweeps,
+            st.failed_sweeps,
             st.cached,
             st.points,
             st.cold_restarts,
+            st.newton_iterations,
+            st.factorizations,
             st.time.as_secs_f64()
         );
     }

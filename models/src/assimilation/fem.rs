@@ -72,6 +72,8 @@ pub struct FemBendingStats {
     pub sweeps: usize,
     /// Sweeps answered from the kept last result.
     pub cached: usize,
+    /// Sweeps that stopped at a pressure the module could not carry (or another solve error).
+    pub failed_sweeps: usize,
     /// Pressure points solved.
     pub points: usize,
     /// Programs compiled (one per design and soft law).
@@ -358,7 +360,21 @@ impl BendingModel for FemBending {
         for (k, &i) in order.iter().enumerate() {
             match s.solve_at(pressures_pa[i], k > 0 || same_params) {
                 Ok(fell_back) => cold += usize::from(fell_back),
-                Err(e) => return Err((i, e.to_string())),
+                Err(e) => {
+                    if std::env::var_os("ANGUILLA_FEM_LOG").is_some() {
+                        eprintln!(
+                            "fem sweep: {} {params:?} failed at {:.6e} Pa after {:.2} s: {e}",
+                            material.name(),
+                            pressures_pa[i],
+                            started.elapsed().as_secs_f64()
+                        );
+                    }
+                    if let Ok(mut st) = self.stats.lock() {
+                        st.failed_sweeps += 1;
+                        st.time += started.elapsed();
+                    }
+                    return Err((i, e.to_string()));
+                }
             }
             let read = |v: VarId| s.program.get(v).map(<[f64]>::to_vec).map_err(|e| (i, e.to_string()));
             out.angle_rad[i] = read(s.angle)?[0];
@@ -388,6 +404,39 @@ impl BendingModel for FemBending {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The score test of `gent` on bending data uses `∂θ/∂κ` at the null `κ = 1/J_m = 0`
+    /// (evaluated at the floor `κ = 1e-5`, `J_m = 1e5`, through `∂θ/∂J_m · ∂J_m/∂κ`): it must
+    /// be the slope of the angle in `κ` (a finite difference from the null to `κ = 0.02`),
+    /// negative (strain stiffening bends less) and not lost to cancellation at large `J_m`.
+    #[test]
+    fn gent_sensitivity_at_the_null_is_the_slope_in_kappa() {
+        use crate::assimilation::{BendingResponse, Extension, ModelSpec, Response, read_experiment, scales_for};
+        let text = "pressure_kpa,angle_deg\n0,0\n4,0\n8,0\n";
+        let e = read_experiment("bend.csv", text).unwrap();
+        let model: Arc<dyn BendingModel> = Arc::new(FemBending::new(FemBendingOptions::default()).unwrap());
+        let spec = ModelSpec {
+            extension: Some(Extension::Gent),
+            nu: 0.499,
+            incompressible: true,
+            scales: scales_for(&e, 0.22e6, 0.499),
+        };
+        let r = BendingResponse::new(spec, &e, model).unwrap();
+        let ln_e = 0.22e6f64.ln();
+        let (mut y0, mut j0) = (vec![0.0; 3], vec![0.0; 6]);
+        r.evaluate(&[ln_e, 0.0], &mut y0, Some(&mut j0)).unwrap();
+        let h = 0.02;
+        let mut y1 = vec![0.0; 3];
+        r.evaluate(&[ln_e, h], &mut y1, None).unwrap();
+        assert!(y0[0].abs() < 1e-12 && j0[1].abs() < 1e-12, "at rest: θ = {}, dθ/dκ = {}", y0[0], j0[1]);
+        for i in 1..3 {
+            let (slope, fd) = (j0[2 * i + 1], (y1[i] - y0[i]) / h);
+            assert!(slope < 0.0 && fd < 0.0, "row {i}: dθ/dκ = {slope:e}, finite difference {fd:e}");
+            // The angle is smooth in κ: the chord over [0, 0.02] matches the tangent at 0 to
+            // within the curvature's share (a few percent).
+            assert!((slope - fd).abs() <= 0.05 * fd.abs(), "row {i}: dθ/dκ = {slope:e}, finite difference {fd:e}");
+        }
+    }
 
     /// Sweep time and derivative accuracy of the coarse module (`--ignored --nocapture`).
     #[test]
