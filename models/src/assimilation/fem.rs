@@ -431,6 +431,7 @@ mod tests {
         assert!(y0[0].abs() < 1e-12 && j0[1].abs() < 1e-12, "at rest: θ = {}, dθ/dκ = {}", y0[0], j0[1]);
         for i in 1..3 {
             let (slope, fd) = (j0[2 * i + 1], (y1[i] - y0[i]) / h);
+            eprintln!("row {i}: dθ/dκ at the null {slope:e} rad, chord to κ = {h} {fd:e} rad");
             assert!(slope < 0.0 && fd < 0.0, "row {i}: dθ/dκ = {slope:e}, finite difference {fd:e}");
             // The angle is smooth in κ: the chord over [0, 0.02] matches the tangent at 0 to
             // within the curvature's share (a few percent).
