@@ -171,7 +171,7 @@ fn a_pressure_the_module_cannot_carry_is_one_clear_line_and_only_error_txt() {
 }
 
 #[test]
-#[ignore = "a full bending discovery (~25 min on the loaded 2-core machine before the real module mesh lands); not yet verified to name gent"]
+#[ignore = "fails on the shipped data: discover answers none (gent ΔAICc −5.7 at 0.2° noise; the Gent stiffening below 9 kPa is too weak to name); a full bending discovery, ~2 CPU-minutes"]
 fn discover_names_the_cause_of_the_worn_actuator_data() {
     let d = tmp("worn");
     let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/worn_actuator_bending.csv");
