@@ -34,12 +34,14 @@ fn files(dir: &Path) -> Vec<String> {
     v
 }
 
-/// Noise-free module angles (deg) of a neo-Hookean soft material at `pressures_pa`.
-fn angles_deg(e_pa: f64, height_m: f64, pressures_pa: &[f64]) -> Vec<f64> {
+/// Noise-free module angles (deg) of a neo-Hookean soft material at `pressures_pa`, at the
+/// design (`height_m`, `width_deltas_m`).
+fn angles_deg(e_pa: f64, height_m: f64, width_deltas_m: [f64; 4], pressures_pa: &[f64]) -> Vec<f64> {
     let options = BendingOptions {
         pressures_pa: pressures_pa.to_vec(),
         soft: (Material::NEO_HOOKEAN, vec![e_pa, 0.499]),
         height_m,
+        width_deltas_m,
         refine: 0,
         ..BendingOptions::default()
     };
@@ -53,7 +55,7 @@ fn calibrate_recovers_e_s_from_noise_free_fem_bending_data() {
     let d = tmp("recover");
     let e_true = 0.25e6;
     let started = std::time::Instant::now();
-    let theta = angles_deg(e_true, MODULE_HEIGHT_M, &PRESSURES_PA);
+    let theta = angles_deg(e_true, MODULE_HEIGHT_M, [0.0; 4], &PRESSURES_PA);
     let mut csv = String::from("# noise-free module bending, E_s = 0.25 MPa\npressure_kpa,angle_deg\n");
     for (p, t) in PRESSURES_PA.iter().zip(&theta) {
         csv.push_str(&format!("{},{t}\n", p / 1e3));
@@ -82,14 +84,15 @@ fn calibrate_recovers_e_s_from_noise_free_fem_bending_data() {
 }
 
 #[test]
-fn calibrate_through_two_designs_of_different_height() {
+fn calibrate_through_two_designs_of_different_height_and_width() {
     let d = tmp("designs");
     let e_true = 0.2e6;
     let tall = 1.2 * MODULE_HEIGHT_M;
+    let widths = [0.002, 0.0, -0.001, 0.001];
     let pressures = [3e3, 6e3, 9e3];
     let mut csv = String::from("pressure_kpa,angle_deg,design\n");
-    for (name, h) in [("base", MODULE_HEIGHT_M), ("tall", tall)] {
-        for (p, t) in pressures.iter().zip(angles_deg(e_true, h, &pressures)) {
+    for (name, h, w) in [("base", MODULE_HEIGHT_M, [0.0; 4]), ("tall", tall, widths)] {
+        for (p, t) in pressures.iter().zip(angles_deg(e_true, h, w, &pressures)) {
             csv.push_str(&format!("{},{t},{name}\n", p / 1e3));
         }
     }
@@ -98,7 +101,7 @@ fn calibrate_through_two_designs_of_different_height() {
     let designs = d.join("designs.toml");
     std::fs::write(
         &designs,
-        format!("[designs.base]\nheight_m = {MODULE_HEIGHT_M}\n\n[designs.tall]\nheight_m = {tall}\nwidth_deltas_m = [0.0, 0.0, 0.0, 0.0]\n"),
+        format!("[designs.base]\nheight_m = {MODULE_HEIGHT_M}\n\n[designs.tall]\nheight_m = {tall}\nwidth_deltas_m = {widths:?}\n"),
     )
     .unwrap();
     let out = d.join("out");
@@ -114,9 +117,14 @@ fn calibrate_through_two_designs_of_different_height() {
     let e = c["params"]["E"].as_f64().unwrap();
     assert!((e - e_true).abs() <= 1e-4 * e_true, "E = {e}");
     assert_eq!(c["bending_model"]["designs"]["tall"]["height_m"].as_f64(), Some(tall));
+    assert_eq!(c["bending_model"]["designs"]["tall"]["width_deltas_m"][0].as_f64(), Some(widths[0]));
 
-    // Width changes need the geometry model's mesh: a clear message, only error.txt.
-    std::fs::write(&designs, "[designs.base]\nheight_m = 0.06667\n[designs.tall]\nheight_m = 0.08\nwidth_deltas_m = [0.001, 0.0, 0.0, 0.0]\n").unwrap();
+    // A width delta outside the geometry's bounds: a message naming the design, only error.txt.
+    std::fs::write(
+        &designs,
+        "[designs.base]\nheight_m = 0.06667\n[designs.tall]\nheight_m = 0.08\nwidth_deltas_m = [0.5, 0.0, 0.0, 0.0]\n",
+    )
+    .unwrap();
     std::fs::write(out.join("calibration.json"), "{}").unwrap();
     let o = run(bin()
         .arg("calibrate")
@@ -127,7 +135,7 @@ fn calibrate_through_two_designs_of_different_height() {
         .arg(&out));
     assert_eq!(o.status.code(), Some(1));
     let stderr = String::from_utf8_lossy(&o.stderr);
-    assert!(stderr.contains("design 'tall': width_deltas_m"), "{stderr}");
+    assert!(stderr.contains("design 'tall': --width-deltas-m[1] = 0.5") && stderr.contains("outside"), "{stderr}");
     assert_eq!(files(&out), vec!["error.txt".to_string()]);
     // A design the file does not define names its line.
     std::fs::write(&designs, "[designs.base]\nheight_m = 0.06667\n").unwrap();

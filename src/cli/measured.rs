@@ -81,7 +81,7 @@ pub fn key_values(flag: &str, text: &str) -> Result<Vec<(String, f64)>, String> 
 #[derive(Debug, Clone, clap::Args)]
 pub struct ModuleArgs {
     /// Design definitions for bending data (TOML: `[designs.NAME] height_m = …,
-    /// width_deltas_m = [...]`; this build's module mesh takes the height only).
+    /// width_deltas_m = [...]`; each design moves the module mesh through the geometry model).
     #[arg(long, value_name = "F")]
     pub designs: Option<std::path::PathBuf>,
     /// Module mesh level for bending data (0 is the coarsest).

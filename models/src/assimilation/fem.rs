@@ -12,13 +12,15 @@
 //!
 //! `ANGUILLA_FEM_LOG=1` prints one line per sweep to stderr.
 //!
-//! Designs: the module model of this build takes the height alone (`BendingOptions`), so
-//! designs with nonzero width deltas are refused with a message naming them.
+//! Designs: each design's height and width deltas move the module mesh through the geometry
+//! model (nested solve → FFD → module nodes, [`ModuleDesign`]), the path `simulate bending`
+//! takes, so data simulated at a design and fitted at it use the same mesh.
 
 use super::bending::{BendingAngles, BendingModel};
+use crate::geometry::Design;
 use crate::structure::{
-    Assembly, ElementKind, FemNewtonOptions, MODULE_HEIGHT_M, Material, OutputKind, SolveOptions, StepOptions,
-    StructureError, StructureGraph, baseline_parameters, module_problem, step_to,
+    ElementKind, FemNewtonOptions, MODULE_HEIGHT_M, Material, ModuleDesign, ModuleOptions, OutputKind, SolveOptions,
+    StepOptions, StructureError, StructureGraph, baseline_parameters, step_to,
 };
 use anguilla_graph::{Program, VarId, derivative};
 use serde::{Deserialize, Serialize};
@@ -32,16 +34,25 @@ use std::time::{Duration, Instant};
 pub struct BendingDesign {
     /// Module height (m).
     pub height_m: f64,
-    /// The paper's four width variables (m); only zeros are supported by this build's mesh.
+    /// The paper's four width variables δ₁..δ₄ (m; none given means zeros).
     #[serde(default)]
     pub width_deltas_m: Vec<f64>,
+}
+
+/// The geometry model's design of a `[designs.NAME]` entry (missing width deltas are zeros).
+fn design_of(d: &BendingDesign) -> Design {
+    let mut width_deltas_m = [0.0; 4];
+    for (w, v) in width_deltas_m.iter_mut().zip(&d.width_deltas_m) {
+        *w = *v;
+    }
+    Design { height_m: d.height_m, width_deltas_m }
 }
 
 /// Options of [`FemBending`].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct FemBendingOptions {
-    /// Mesh refinement (`module_problem`'s level; 0 is the coarsest).
+    /// Mesh refinement (the module mesh's level; 0 is the coarsest).
     pub refine: usize,
     /// The paper's push–pull pressure (otherwise only the z < 0 chamber is pressurized).
     pub push_pull: bool,
@@ -134,8 +145,9 @@ impl FemBending {
     /// The model with `options`.
     ///
     /// # Errors
-    /// A design this build's module mesh cannot express (nonzero width deltas, a height that is
-    /// not positive), or stiff parameters that are not `[E_c, ν_c]`.
+    /// A design the geometry model cannot build (a height that is not positive, width deltas
+    /// that are not four values, either outside the geometry's bounds — named with the
+    /// design), or stiff parameters that are not `[E_c, ν_c]`.
     pub fn new(options: FemBendingOptions) -> Result<Self, String> {
         if options.stiff.len() != 2 {
             return Err(format!("stiff: expected [E_c, nu_c], got {} values", options.stiff.len()));
@@ -145,17 +157,16 @@ impl FemBending {
             if h > 0.0 && h.is_finite() { Ok(()) } else { Err(format!("{what}: height_m = {h} must be positive")) }
         };
         check_height("baseline design", options.height_m)?;
+        let geometry = crate::structure::baseline_geometry().map_err(|e| e.to_string())?;
+        geometry
+            .check_design(&Design { height_m: options.height_m, width_deltas_m: [0.0; 4] })
+            .map_err(|e| format!("baseline design: {e}"))?;
         for (name, d) in &options.designs {
             check_height(&format!("design '{name}'"), d.height_m)?;
-            if d.width_deltas_m.iter().any(|&w| w != 0.0) {
-                return Err(format!(
-                    "design '{name}': width_deltas_m = {:?}: the module mesh of this build expresses the height only (width changes need the geometry model's module mesh)",
-                    d.width_deltas_m
-                ));
-            }
             if !d.width_deltas_m.is_empty() && d.width_deltas_m.len() != 4 {
                 return Err(format!("design '{name}': width_deltas_m needs 4 values, got {}", d.width_deltas_m.len()));
             }
+            geometry.check_design(&design_of(d)).map_err(|e| format!("design '{name}': {e}"))?;
         }
         Ok(FemBending { options, sweeps: Mutex::new(Vec::new()), stats: Mutex::new(FemBendingStats::default()) })
     }
@@ -180,10 +191,10 @@ impl FemBending {
         st
     }
 
-    fn height_of(&self, design: Option<&str>) -> Result<f64, String> {
+    fn design(&self, design: Option<&str>) -> Result<Design, String> {
         match design {
-            None => Ok(self.options.height_m),
-            Some(name) => self.options.designs.get(name).map(|d| d.height_m).ok_or_else(|| {
+            None => Ok(Design { height_m: self.options.height_m, width_deltas_m: [0.0; 4] }),
+            Some(name) => self.options.designs.get(name).map(design_of).ok_or_else(|| {
                 let known: Vec<&str> = self.options.designs.keys().map(String::as_str).collect();
                 format!(
                     "design '{name}' is not defined (--designs defines {})",
@@ -194,14 +205,15 @@ impl FemBending {
     }
 
     fn build(&self, design: Option<&str>, material: &Material, params: &[f64]) -> Result<Sweep, String> {
-        let height = self.height_of(design)?;
-        let mut problem =
-            module_problem(self.options.refine, height, ElementKind::Hex8MeanDilatation).map_err(|e| e.to_string())?;
-        problem.materials = vec![*material, Material::NEO_HOOKEAN];
-        if !self.options.push_pull {
-            problem.loads.truncate(1);
-        }
-        let asm = Arc::new(Assembly::new(problem).map_err(|e| e.to_string())?);
+        let md = ModuleDesign::with_options(
+            self.options.refine,
+            ElementKind::Hex8MeanDilatation,
+            [*material, Material::NEO_HOOKEAN],
+            &self.design(design)?,
+            &ModuleOptions { push_pull: self.options.push_pull, contact: false },
+        )
+        .map_err(|e| e.to_string())?;
+        let asm = md.asm.clone();
         let solve = SolveOptions {
             newton: FemNewtonOptions { max_iterations: NEWTON_ITERATIONS, ..FemNewtonOptions::default() },
             ..SolveOptions::default()
