@@ -111,7 +111,7 @@ const WORN_E_PA: f64 = 0.12e6;
 /// Gent limit of the worn elastomer (strain stiffening).
 const WORN_JM: f64 = 2.0;
 /// Pressure levels (kPa) of one sweep.
-const WORN_LEVELS_KPA: [f64; 5] = [1.8, 3.6, 5.4, 7.2, 9.0];
+const WORN_LEVELS_KPA: [f64; 5] = [3.6, 7.2, 10.8, 14.4, 18.0];
 /// Sweeps.
 const WORN_SWEEPS: usize = 24;
 /// Noise s.d. (deg).
