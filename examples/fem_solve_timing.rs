@@ -8,7 +8,10 @@
 //! - `K`: mesh refinement (0: ≈1.4e4 unknowns, 1: ≈1e5, 2: ≈3e5; default 0);
 //! - `P_KPA`: target pressure in kPa (default 5);
 //! - `LINEAR`: `auto` (the structure's default, sparse LBLᵀ), `lu`, `llt`, `lblt` (default `auto`);
-//! - `--verbose`: Newton's per-iteration log;
+//! - `--verbose`: Newton's per-iteration log (with step sizes, decrements and times);
+//! - `--secant`: warm starts from the secant predictor instead of the last converged state;
+//! - `--full-attempts`: no early stop of diverging Newton attempts;
+//! - `--factor-at-solution`: factorize at each converged state (unused without an adjoint);
 //! - `--one-iteration`: a single Newton iteration at the target pressure from `u = 0` (one
 //!   factorization and one solve; the solve then reports non-convergence), to measure the fill,
 //!   the factorization time and the memory of meshes too large for the whole load path.
@@ -16,7 +19,7 @@
 //! Prints unknowns, tangent nonzeros, fill of the factor, load steps, Newton iterations,
 //! factorizations, time per factorization and per solve, total time, and peak RSS (`VmHWM`).
 
-use anguilla::graph::{Factorization, LinearError, LinearKind, LinearSolver, Program, SparsityPattern};
+use anguilla::graph::{Factorization, LinearError, LinearKind, LinearSolver, Predictor, Program, SparsityPattern};
 use anguilla::models::{
     Assembly, ElementKind, FemNewtonOptions, MODULE_HEIGHT_M, OutputKind, SolveOptions, StepOptions, StructureGraph,
     baseline_parameters, module_problem, step_to, structure_linear_solver,
@@ -137,6 +140,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let verbose = args.iter().any(|a| a == "--verbose");
     let one_iteration = args.iter().any(|a| a == "--one-iteration");
+    let flag = |name: &str| args.iter().any(|a| a == name);
     let positional: Vec<&String> = args.iter().filter(|a| !a.starts_with("--")).collect();
     let k: usize = positional.first().map(|s| s.parse()).transpose()?.unwrap_or(0);
     let pressure_kpa: f64 = positional.get(1).map(|s| s.parse()).transpose()?.unwrap_or(5.0);
@@ -159,8 +163,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         newton: FemNewtonOptions {
             verbose,
             max_iterations: if one_iteration { 1 } else { FemNewtonOptions::default().max_iterations },
+            stop_diverging: !flag("--full-attempts"),
+            factor_at_solution: flag("--factor-at-solution"),
             ..Default::default()
         },
+        predictor: if flag("--secant") { Predictor::Secant } else { Predictor::LastState },
         ..Default::default()
     };
     let mut sg = StructureGraph::new(asm.clone(), &baseline_parameters(), 0.0, &options)?;

@@ -147,6 +147,9 @@ pub enum FailureReason {
     NonFiniteResidual,
     /// The line search could not decrease the residual norm.
     LineSearchFailed,
+    /// The iteration was stopped early because it was moving away from a solution (the
+    /// solver's documented divergence test, e.g. a growing Newton decrement).
+    Diverged,
 }
 
 /// The report of a failed nonlinear solve: which operation, how far it got, and where it failed.
@@ -173,6 +176,7 @@ impl fmt::Display for SolveFailure {
             FailureReason::SingularJacobian => "singular Jacobian",
             FailureReason::NonFiniteResidual => "non-finite residual",
             FailureReason::LineSearchFailed => "line search failed",
+            FailureReason::Diverged => "diverged",
         };
         write!(f, "{}: {what} after {} iterations", self.operation, self.iterations)?;
         if let (Some(first), Some(last)) = (self.residual_history.first(), self.residual_history.last()) {

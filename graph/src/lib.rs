@@ -43,7 +43,7 @@ pub use check::{CheckEntry, CheckOptions, CheckReport, check_derivatives};
 pub use error::{EvalError, EvalErrorKind, FailureReason, GraphError, OpContext, SolveFailure};
 pub use graph::{Graph, Node, Reach, VarSource};
 pub use ids::{Id, IdVec, OpId, VarId};
-pub use implicit::{ImplicitOptions, color_columns, detect_sparsity, implicit};
+pub use implicit::{ImplicitOptions, Predictor, color_columns, detect_sparsity, implicit};
 pub use jacobian::{Jacobian, JacobianProgram, Mode};
 pub use linear::{Factorization, LinearError, LinearKind, LinearSolver, SparsityPattern};
 pub use marks::{Bounds, Constraint, DesignVariable, Objective};

@@ -30,6 +30,22 @@ use assemble::JacobianAssembler;
 use op::ImplicitSolve;
 use std::sync::{Arc, Mutex};
 
+/// Where a warm-started solve starts (with [`ImplicitOptions::warm_start`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Predictor {
+    /// The last converged state.
+    #[default]
+    LastState,
+    /// The secant through the last two converged states, extrapolated to the new parameters
+    /// when they lie on the line through the last two parameter vectors (as in a load sweep):
+    /// with `d₀ = p₁ − p₀` and `d₁ = p − p₁`, `y = y₁ + t·(y₁ − y₀)`, `t = d₁·d₀ / d₀·d₀`, for
+    /// `t` in `[−1, 4]`; the last state otherwise, and again from the last state when the solve
+    /// from the extrapolated state fails. A first-order predictor for path following that costs
+    /// no factorization; deterministic (it depends only on the converged states and
+    /// parameters).
+    Secant,
+}
+
 /// How an implicit operation is solved.
 #[derive(Clone, Debug)]
 pub struct ImplicitOptions {
@@ -42,6 +58,8 @@ pub struct ImplicitOptions {
     /// Start each solve from the last converged state of this program (reset with
     /// `Program::reset_state`); otherwise from the initial guess every time.
     pub warm_start: bool,
+    /// Where warm-started solves start.
+    pub predictor: Predictor,
     /// Print the solver's per-iteration log to stderr.
     pub log: bool,
     /// Lower bounds on the states, concatenated (`-inf` where unbounded).
@@ -51,13 +69,14 @@ pub struct ImplicitOptions {
 }
 
 impl ImplicitOptions {
-    /// Options with warm starts on, no log and no bounds.
+    /// Options with warm starts from the last state on, no log and no bounds.
     pub fn new(name: &str, solver: Arc<dyn NonlinearSolver>, linear: Arc<dyn LinearSolver>) -> Self {
         ImplicitOptions {
             name: name.to_string(),
             solver,
             linear,
             warm_start: true,
+            predictor: Predictor::LastState,
             log: false,
             lower: None,
             upper: None,

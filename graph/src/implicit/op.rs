@@ -8,8 +8,8 @@
 //!   residual sub-graph, inlined at `(y, p)`, so second derivatives work wherever the
 //!   residual's operations have second-order rules.
 
-use super::ImplicitDef;
 use super::state::{ImplicitState, System};
+use super::{ImplicitDef, Predictor};
 use crate::array::{ArrayMut, ArrayRef};
 use crate::autodiff::{jvp_blocked, vjp_blocked};
 use crate::error::{EvalError, GraphError};
@@ -88,12 +88,21 @@ impl Op for ImplicitSolve {
         let mut yv = std::mem::take(&mut st.y);
         yv.clear();
         yv.extend_from_slice(if warm { &st.warm } else { &def.guess });
+        let predicted = warm && def.options.predictor == Predictor::Secant && st.secant(&mut yv);
         let mut printer = |line: &IterationLog| eprintln!("{line}");
         let log: Option<&mut dyn FnMut(&IterationLog)> = if def.options.log { Some(&mut printer) } else { None };
         let mut solve_ctx = SolveContext { tight, log, reference_norm };
         st.solves += 1;
         let solver = def.options.solver.clone();
-        let result = solver.solve(&mut System { st: &mut *st }, &mut yv, &mut solve_ctx);
+        let mut result = solver.solve(&mut System { st: &mut *st }, &mut yv, &mut solve_ctx);
+        if predicted && result.is_err() {
+            // The extrapolation is a heuristic: when the solve from it fails (its state cannot
+            // be evaluated, or the iteration diverges), try the last converged state before
+            // reporting the failure.
+            yv.clear();
+            yv.extend_from_slice(&st.warm);
+            result = solver.solve(&mut System { st: &mut *st }, &mut yv, &mut solve_ctx);
+        }
         let outcome = match result {
             Ok(report) => {
                 st.iterations += report.iterations as u64;

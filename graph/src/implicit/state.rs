@@ -33,9 +33,15 @@ pub(crate) struct ImplicitState {
     factored_params: Vec<f64>,
     factored_valid: bool,
     pub(crate) params: Vec<f64>,
-    /// The last converged state, when `has_warm`.
+    /// The last converged state and its parameters, when `has_warm`.
     pub(crate) warm: Vec<f64>,
+    warm_params: Vec<f64>,
     pub(crate) has_warm: bool,
+    /// The converged state before `warm` (at other parameters) and its parameters, when
+    /// `has_previous`: the secant predictor's second point.
+    previous: Vec<f64>,
+    previous_params: Vec<f64>,
+    has_previous: bool,
     /// `‖R(guess)‖₂` at `reference_params`, the reference of relative tolerances for warm
     /// starts.
     reference: Option<f64>,
@@ -69,7 +75,11 @@ impl ImplicitState {
             factored_valid: false,
             params: Vec::new(),
             warm: Vec::new(),
+            warm_params: Vec::new(),
             has_warm: false,
+            previous: Vec::new(),
+            previous_params: Vec::new(),
+            has_previous: false,
             reference: None,
             reference_params: Vec::new(),
             y: Vec::new(),
@@ -144,11 +154,49 @@ impl ImplicitState {
         self.reference
     }
 
-    /// Remembers `y` as the warm start.
+    /// Remembers `y` (converged at the current parameters) as the warm start; the former warm
+    /// start becomes the secant's second point unless it was at the same parameters.
     pub(crate) fn keep_warm(&mut self, y: &[f64]) {
+        if self.has_warm && !bitwise_eq(&self.warm_params, &self.params) {
+            std::mem::swap(&mut self.previous, &mut self.warm);
+            std::mem::swap(&mut self.previous_params, &mut self.warm_params);
+            self.has_previous = true;
+        }
         self.warm.clear();
         self.warm.extend_from_slice(y);
+        self.warm_params.clear();
+        self.warm_params.extend_from_slice(&self.params);
         self.has_warm = true;
+    }
+
+    /// Overwrites `y` with the secant predictor at the current parameters
+    /// ([`Predictor::Secant`](super::Predictor::Secant)); returns false, leaving `y` alone, when
+    /// it does not apply.
+    pub(crate) fn secant(&self, y: &mut [f64]) -> bool {
+        if !(self.has_warm && self.has_previous) || self.previous_params.len() != self.params.len() {
+            return false;
+        }
+        let (p, p1, p0) = (&self.params, &self.warm_params, &self.previous_params);
+        let (mut d0d0, mut d1d0, mut d1d1) = (0.0, 0.0, 0.0);
+        for k in 0..p.len() {
+            let (d0, d1) = (p1[k] - p0[k], p[k] - p1[k]);
+            d0d0 += d0 * d0;
+            d1d0 += d1 * d0;
+            d1d1 += d1 * d1;
+        }
+        if !(d0d0 > 0.0 && d1d1 > 0.0) {
+            return false;
+        }
+        let t = d1d0 / d0d0;
+        // On the line through the last two parameter vectors (up to rounding)?
+        let off: f64 = (0..p.len()).map(|k| ((p[k] - p1[k]) - t * (p1[k] - p0[k])).powi(2)).sum();
+        if !(off <= 1e-18 * d1d1) || !(-1.0..=4.0).contains(&t) {
+            return false;
+        }
+        for ((yk, &w), &v) in y.iter_mut().zip(&self.warm).zip(&self.previous) {
+            *yk = w + t * (w - v);
+        }
+        true
     }
 
     fn assemble(&mut self, y: &[f64]) -> Result<(), EvalError> {
@@ -211,6 +259,7 @@ fn bitwise_eq(a: &[f64], b: &[f64]) -> bool {
 impl OpState for ImplicitState {
     fn reset(&mut self) {
         self.has_warm = false;
+        self.has_previous = false;
         self.factored_valid = false;
         self.reference = None;
         self.residual.reset_state();

@@ -435,3 +435,141 @@ fn local_and_colored_assembly_agree() {
         assert!((x - y).abs() < 1e-13);
     }
 }
+
+/// `y = √a`, a domain error for `a < 0` (to make states that cannot be evaluated); its rules
+/// decline, as the predictor tests take no derivatives.
+#[derive(Debug, Clone)]
+struct SqrtOrFail;
+
+impl Op for SqrtOrFail {
+    fn name(&self) -> &'static str {
+        "sqrt_or_fail"
+    }
+    fn infer(&self, inputs: &[Shape]) -> Result<Vec<Shape>, ShapeError> {
+        let [a] = crate::op::arity::<1>(self, inputs)?;
+        Ok(vec![a.clone()])
+    }
+    fn evaluate(&self, x: &[ArrayRef<'_>], y: &mut [ArrayMut<'_>], _: &mut EvalCtx<'_>) -> Result<(), EvalError> {
+        for (o, &a) in y[0].data.iter_mut().zip(x[0].data) {
+            if a < 0.0 {
+                return Err(EvalError::domain(format!("sqrt_or_fail: negative argument {a}")));
+            }
+            *o = a.sqrt();
+        }
+        Ok(())
+    }
+    fn jvp(&self, _: &mut Graph, at: &Site, _: &[Tangent]) -> Result<Vec<Tangent>, GraphError> {
+        Err(GraphError::NotDifferentiable {
+            op: self.name().into(),
+            op_id: Some(at.op()),
+            reason: "a test operation".into(),
+        })
+    }
+    fn vjp(&self, _: &mut Graph, at: &Site, _: &[Tangent], _: &[bool]) -> Result<Vec<Tangent>, GraphError> {
+        Err(GraphError::NotDifferentiable {
+            op: self.name().into(),
+            op_id: Some(at.op()),
+            reason: "a test operation".into(),
+        })
+    }
+    fn dependence(&self, _: usize, _: usize, _: &[Shape]) -> Dependence {
+        Dependence::Diagonal
+    }
+    fn local_jacobian(
+        &self,
+        _: usize,
+        _: usize,
+        x: &[ArrayRef<'_>],
+        _: &[ArrayRef<'_>],
+        values: &mut [f64],
+    ) -> Option<Result<(), EvalError>> {
+        for (v, &a) in values.iter_mut().zip(x[0].data) {
+            *v = 0.5 / a.sqrt();
+        }
+        Some(Ok(()))
+    }
+}
+
+/// `x·y − p = 0` (the solution `y = p/x` is linear along lines of constant `x`), with the
+/// given predictor.
+fn linear_path(g: &mut Graph, x: VarId, p: VarId, predictor: Predictor) -> VarId {
+    let mut opts = options("linear_path");
+    opts.predictor = predictor;
+    implicit(
+        g,
+        &[x, p],
+        &[Array::scalar(0.0)],
+        |s, y, q| {
+            let xy = times(s, q[0], y[0]);
+            let mp = s.apply1(Scale { factor: -1.0 }, &[q[1]])?;
+            Ok(vec![add(s, xy, mp)?])
+        },
+        opts,
+    )
+    .unwrap()[0]
+}
+
+/// Solves at `p` and returns `(y, Newton iterations of this solve)`.
+fn solve_at(prog: &mut Program, x: (VarId, f64), p: (VarId, f64), y: VarId) -> (f64, u64) {
+    let before = prog.counter("newton_iterations");
+    prog.set(x.0, &[x.1]).unwrap();
+    prog.set(p.0, &[p.1]).unwrap();
+    prog.run().unwrap();
+    (prog.get(y).unwrap()[0], prog.counter("newton_iterations") - before)
+}
+
+#[test]
+fn the_secant_predictor_follows_a_linear_path_without_iterations() {
+    for predictor in [Predictor::Secant, Predictor::LastState] {
+        let mut g = Graph::new();
+        let x = g.input_with("x", Array::scalar(2.0));
+        let p = g.input_with("p", Array::scalar(0.0));
+        let y = linear_path(&mut g, x, p, predictor);
+        let mut prog = Program::compile(&g, &[y]).unwrap();
+        solve_at(&mut prog, (x, 2.0), (p, 1.0), y);
+        solve_at(&mut prog, (x, 2.0), (p, 2.0), y);
+        // Doubling the increment: t = 2, and the extrapolation is the solution.
+        let (value, iterations) = solve_at(&mut prog, (x, 2.0), (p, 4.0), y);
+        assert!((value - 2.0).abs() < 1e-12, "{value}");
+        assert_eq!(iterations == 0, predictor == Predictor::Secant, "{predictor:?}: {iterations} iterations");
+        // Off the line through the last two parameter vectors: the last state is the start.
+        let (value, iterations) = solve_at(&mut prog, (x, 4.0), (p, 6.0), y);
+        assert!((value - 1.5).abs() < 1e-12, "{value}");
+        assert!(iterations >= 1);
+        // Repeating a solve at the same parameters keeps the history (no zero-length secant).
+        let (value, iterations) = solve_at(&mut prog, (x, 4.0), (p, 6.0), y);
+        assert_eq!((value, iterations), (1.5, 0));
+        // After a reset there is no history, and the first solve starts from the guess.
+        prog.reset_state();
+        let (value, _) = solve_at(&mut prog, (x, 4.0), (p, 8.0), y);
+        assert!((value - 2.0).abs() < 1e-12, "{value}");
+    }
+}
+
+#[test]
+fn the_secant_predictor_falls_back_to_the_last_state_when_its_state_cannot_be_evaluated() {
+    // √y − p = 0, y = p²: from p = 1, 0.8 to 0.2 the secant (t = 3) predicts y = −0.44.
+    let mut g = Graph::new();
+    let p = g.input_with("p", Array::scalar(1.0));
+    let mut opts = options("sqrt_path");
+    opts.predictor = Predictor::Secant;
+    let y = implicit(
+        &mut g,
+        &[p],
+        &[Array::scalar(1.0)],
+        |s, y, q| {
+            let root = s.apply1(SqrtOrFail, &[y[0]])?;
+            let mp = s.apply1(Scale { factor: -1.0 }, &[q[0]])?;
+            Ok(vec![add(s, root, mp)?])
+        },
+        opts,
+    )
+    .unwrap()[0];
+    let mut prog = Program::compile(&g, &[y]).unwrap();
+    for (pv, expected) in [(1.0, 1.0), (0.8, 0.64), (0.2, 0.04)] {
+        prog.set(p, &[pv]).unwrap();
+        prog.run().unwrap();
+        let value = prog.get(y).unwrap()[0];
+        assert!((value - expected).abs() < 1e-10, "p = {pv}: y = {value}");
+    }
+}

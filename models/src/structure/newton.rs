@@ -6,19 +6,34 @@
 //! Newton step that rotates elements changes `J` at second order, and `λ (ln J)` with
 //! `λ/μ ≈ 500` makes `‖R‖` at that step orders of magnitude larger than the load although the
 //! next iteration converges quadratically (PETSc's `basic` line search, which the paper used,
-//! is also the full step). Steps that diverge instead end in the iteration limit, and the load
-//! stepping of [`step_to`](super::step_to) halves the load increment.
+//! is also the full step).
+//!
+//! Diverging iterations are stopped early instead of running to the iteration limit (measured
+//! on the level-1 module, `examples/fem_solve_timing.rs`: failed attempts used 49 of the 81
+//! factorizations of a 0→10 kPa load path). The test watches the Newton decrement
+//! `δ_k = |Δu_kᵀ R(u_k)| = |R_kᵀ K_k⁻¹ R_k|` (J), the energy norm of the Newton step, rather
+//! than `‖R‖`: the volumetric part of a residual spike is weighted by the inverse of its large
+//! stiffness, so `δ` falls steadily while `‖R‖` jumps by orders of magnitude after a good step.
+//! On that load path every converging solve had `δ_k < δ_0` for `k ≥ 1`, every diverging one had
+//! `δ` growing past `δ_0` by its third or fourth iteration. So an attempt stops with
+//! [`FailureReason::Diverged`] at iteration `k ≥ 2` when `δ_k > δ_0` and `δ_k > δ_{k−1}` (above
+//! its start and still growing), and the load stepping of [`step_to`](super::step_to) halves
+//! the load increment.
 
 use anguilla_graph::{
     FailureReason, IterationLog, NonlinearSolver, NonlinearSystem, SolveContext, SolveFailure, SolveReport,
 };
 use serde::{Deserialize, Serialize};
+use std::fmt;
+use std::time::{Duration, Instant};
 
 /// Options of [`FemNewton`].
 ///
-/// Converged when `‖R‖₂ ≤ max(atol, rtol·‖R(u₀)‖₂)`; in tight mode (derivative checks) the
-/// target is `min(that, 1e-13·‖R(u₀)‖₂)`, and once `‖R‖₂ ≤ min(rtol, 1e-10)·‖R(u₀)‖₂` a step
-/// that no longer halves `‖R‖` counts as having reached the rounding floor.
+/// Converged when `‖R‖₂ ≤ max(atol, rtol·‖R₀‖₂)`; in tight mode (derivative checks) the
+/// target is `min(that, 1e-13·‖R₀‖₂)`, and once `‖R‖₂ ≤ min(rtol, 1e-10)·‖R₀‖₂` a step
+/// that no longer halves `‖R‖` counts as having reached the rounding floor. `R₀` is the
+/// residual at the cold start (the implicit operation's initial guess) when the solve is warm
+/// started ([`SolveContext::reference_norm`]), else at the starting point.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct FemNewtonOptions {
@@ -31,10 +46,14 @@ pub struct FemNewtonOptions {
     /// Smallest step fraction tried when trial states cannot be evaluated (dimensionless).
     pub min_step: f64,
     /// Factorize the tangent at the returned state when the last factorization was at an
-    /// earlier iterate, so the adjoint reuses the exact one (the implicit operation also does
-    /// this itself when an adjoint is attached).
+    /// earlier iterate. Off by default: inside an implicit operation (how the structure is
+    /// solved) the operation does this itself when an adjoint is attached, and otherwise the
+    /// factorization (one per load step) would go unused.
     pub factor_at_solution: bool,
-    /// Print the iteration table to stderr.
+    /// Stop an iteration whose Newton decrement `|Δuᵀ R|` grows past its first value (see the
+    /// module docs) with [`FailureReason::Diverged`] instead of running to `max_iterations`.
+    pub stop_diverging: bool,
+    /// Print the iteration table (with step sizes, decrements and times) to stderr.
     pub verbose: bool,
 }
 
@@ -45,7 +64,8 @@ impl Default for FemNewtonOptions {
             atol: 1e-9,
             rtol: 1e-10,
             min_step: 1.0 / 256.0,
-            factor_at_solution: true,
+            factor_at_solution: false,
+            stop_diverging: true,
             verbose: false,
         }
     }
@@ -60,6 +80,35 @@ pub struct FemNewton {
 
 fn norm2(v: &[f64]) -> f64 {
     v.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+
+/// Wall time spent so far in one solve's residual evaluations, tangent assemblies with
+/// factorizations, and linear solves (printed in verbose mode).
+#[derive(Default)]
+struct Timings {
+    residual: Duration,
+    factor: Duration,
+    solve: Duration,
+}
+
+impl fmt::Display for Timings {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "time: residuals {:.2} s, tangent + factorization {:.2} s, solves {:.2} s",
+            self.residual.as_secs_f64(),
+            self.factor.as_secs_f64(),
+            self.solve.as_secs_f64()
+        )
+    }
+}
+
+/// The divergence test of the module docs on the decrements `δ_0..δ_k` so far.
+fn diverging(decrements: &[f64]) -> bool {
+    match decrements {
+        [first, .., previous, last] if decrements.len() >= 3 => last > first && last > previous,
+        _ => false,
+    }
 }
 
 fn worst(r: &[f64]) -> Vec<(usize, f64)> {
@@ -113,10 +162,12 @@ impl NonlinearSolver for FemNewton {
             ));
         }
         history.push(norm);
-        let ordinary = o.atol.max(o.rtol * norm);
-        let goal = if ctx.tight { ordinary.min(1e-13 * norm) } else { ordinary };
+        // Relative to the cold start's residual, so a warm start aims where a cold one would.
+        let reference = ctx.relative_to(norm);
+        let ordinary = o.atol.max(o.rtol * reference);
+        let goal = if ctx.tight { ordinary.min(1e-13 * reference) } else { ordinary };
         // In tight mode the rounding floor is only accepted below the relative tolerance.
-        let floor_ok = o.rtol.min(1e-10) * norm;
+        let floor_ok = o.rtol.min(1e-10) * reference;
         let log = |ctx: &mut SolveContext<'_>, iteration: usize, norm: f64, step: f64| {
             let line = IterationLog { label: label.clone(), iteration, residual_norm: norm, step_length: step };
             if o.verbose {
@@ -132,6 +183,8 @@ impl NonlinearSolver for FemNewton {
         let mut r_trial = vec![0.0; n];
         let mut iterations = 0;
         let mut factorizations = 0;
+        let mut timer = Timings::default();
+        let mut decrements = Vec::new();
         let mut factored_at_y = false;
         while norm > goal {
             if iterations == o.max_iterations {
@@ -144,7 +197,10 @@ impl NonlinearSolver for FemNewton {
                 ));
             }
             factorizations += 1;
-            if let Err(e) = system.factor_jacobian(y) {
+            let started = Instant::now();
+            let factored = system.factor_jacobian(y);
+            timer.factor += started.elapsed();
+            if let Err(e) = factored {
                 return Err(fail(
                     FailureReason::SingularJacobian,
                     iterations,
@@ -155,13 +211,31 @@ impl NonlinearSolver for FemNewton {
             }
             factored_at_y = true;
             dy.copy_from_slice(&r);
-            if let Err(e) = system.solve(&mut dy) {
+            let started = Instant::now();
+            let solved = system.solve(&mut dy);
+            timer.solve += started.elapsed();
+            if let Err(e) = solved {
                 return Err(fail(
                     FailureReason::SingularJacobian,
                     iterations,
                     &history,
                     &r,
                     format!("solving with the tangent at iteration {iterations}: {e}"),
+                ));
+            }
+            let decrement = dy.iter().zip(&r).map(|(a, b)| a * b).sum::<f64>().abs();
+            decrements.push(decrement);
+            if o.stop_diverging && diverging(&decrements) {
+                let shown: Vec<String> = decrements.iter().map(|d| format!("{d:.3e}")).collect();
+                return Err(fail(
+                    FailureReason::Diverged,
+                    iterations,
+                    &history,
+                    &r,
+                    format!(
+                        "the Newton decrement |du.R| grew above its first value at iteration {iterations}: [{}] J",
+                        shown.join(", ")
+                    ),
                 ));
             }
             let step_inf = dy.iter().fold(0.0f64, |a, b| a.max(b.abs()));
@@ -175,7 +249,10 @@ impl NonlinearSolver for FemNewton {
                 for k in 0..n {
                     trial[k] = y[k] - alpha * dy[k];
                 }
-                match system.residual(&trial, &mut r_trial) {
+                let started = Instant::now();
+                let evaluated = system.residual(&trial, &mut r_trial);
+                timer.residual += started.elapsed();
+                match evaluated {
                     Ok(()) if r_trial.iter().all(|v| v.is_finite()) => break,
                     Ok(()) => last_error = "the residual is not finite".into(),
                     Err(e) => last_error = e.to_string(),
@@ -203,6 +280,13 @@ impl NonlinearSolver for FemNewton {
             iterations += 1;
             history.push(norm);
             log(ctx, iterations, norm, alpha);
+            if o.verbose {
+                eprintln!(
+                    "{label} iter {iterations:>3}  |du| = {:.3e} m  |du.R| = {:.3e} J  {timer}",
+                    alpha * norm2(&dy),
+                    decrements[decrements.len() - 1]
+                );
+            }
             if ctx.tight && norm <= floor_ok && norm > 0.5 * previous {
                 break; // tight mode: rounding stalls the decrease
             }
@@ -220,5 +304,136 @@ impl NonlinearSolver for FemNewton {
             }
         }
         Ok(SolveReport { iterations, residual_norm: norm, residual_history: history, factorizations })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use anguilla_graph::{EvalError, JacobianError, LinearError};
+    use std::ops::Range;
+
+    /// A two-unknown system with a dense Jacobian given by closures.
+    struct Toy {
+        residual: fn(&[f64], &mut [f64]),
+        jacobian: fn(&[f64]) -> [[f64; 2]; 2],
+        n: usize,
+        factor: [[f64; 2]; 2],
+    }
+
+    impl NonlinearSystem for Toy {
+        fn len(&self) -> usize {
+            self.n
+        }
+        fn label(&self) -> &str {
+            "toy"
+        }
+        fn residual(&mut self, y: &[f64], r: &mut [f64]) -> Result<(), EvalError> {
+            (self.residual)(y, r);
+            Ok(())
+        }
+        fn factor_jacobian(&mut self, y: &[f64]) -> Result<(), JacobianError> {
+            self.factor = (self.jacobian)(y);
+            Ok(())
+        }
+        fn solve(&mut self, rhs: &mut [f64]) -> Result<(), LinearError> {
+            let k = self.factor;
+            if self.n == 1 {
+                rhs[0] /= k[0][0];
+            } else {
+                let det = k[0][0] * k[1][1] - k[0][1] * k[1][0];
+                let (a, b) = (rhs[0], rhs[1]);
+                rhs[0] = (k[1][1] * a - k[0][1] * b) / det;
+                rhs[1] = (k[0][0] * b - k[1][0] * a) / det;
+            }
+            if rhs.iter().all(|v| v.is_finite()) { Ok(()) } else { Err(LinearError::NonFinite(String::new())) }
+        }
+        fn blocks(&self) -> Vec<Range<usize>> {
+            vec![0..self.n]
+        }
+        fn factor_block(&mut self, _: usize, y: &[f64]) -> Result<(), JacobianError> {
+            self.factor_jacobian(y)
+        }
+        fn solve_block(&mut self, _: usize, rhs: &mut [f64]) -> Result<(), LinearError> {
+            self.solve(rhs)
+        }
+    }
+
+    /// `R = atan(y)`: Newton from |y₀| > 1.39 overshoots further every iteration.
+    fn arctan() -> Toy {
+        Toy {
+            residual: |y, r| r[0] = y[0].atan(),
+            jacobian: |y| [[1.0 / (1.0 + y[0] * y[0]), 0.0], [0.0, 0.0]],
+            n: 1,
+            factor: [[0.0; 2]; 2],
+        }
+    }
+
+    const STIFF: f64 = 500.0;
+
+    /// The gradient of `Π = λ/2 (a − b²)² + μ/2 (b − 1)²` with `λ/μ = 500`: a stiff
+    /// constraint `a = b²` like near incompressibility. From `(0, 0)` the first Newton step
+    /// lands off the constraint, so `‖R‖` jumps ~1000-fold (and the decrement with it), and the
+    /// second step lands on the solution `(1, 1)`.
+    fn constrained() -> Toy {
+        Toy {
+            residual: |y, r| {
+                let c = y[0] - y[1] * y[1];
+                r[0] = STIFF * c;
+                r[1] = -2.0 * y[1] * STIFF * c + (y[1] - 1.0);
+            },
+            jacobian: |y| {
+                let c = y[0] - y[1] * y[1];
+                let off = -2.0 * y[1] * STIFF;
+                [[STIFF, off], [off, -2.0 * STIFF * c + 4.0 * y[1] * y[1] * STIFF + 1.0]]
+            },
+            n: 2,
+            factor: [[0.0; 2]; 2],
+        }
+    }
+
+    #[test]
+    fn a_diverging_iteration_stops_early_with_a_typed_reason() {
+        let newton = FemNewton::default();
+        let mut y = [3.0];
+        let failure = newton.solve(&mut arctan(), &mut y, &mut SolveContext::quiet(false)).unwrap_err();
+        assert_eq!(failure.reason, FailureReason::Diverged, "{failure}");
+        // δ = atan(y)²(1 + y²): 15.6, 195, 3.7e4 — stopped at the third factorization.
+        assert_eq!(failure.iterations, 2, "{failure}");
+        assert!(failure.to_string().contains("diverged"), "{failure}");
+        assert!(failure.detail.contains("Newton decrement"), "{failure}");
+        // Without the test the same iteration runs on until it can no longer solve.
+        let mut newton = FemNewton::default();
+        newton.options.stop_diverging = false;
+        let mut y = [3.0];
+        let failure = newton.solve(&mut arctan(), &mut y, &mut SolveContext::quiet(false)).unwrap_err();
+        assert_ne!(failure.reason, FailureReason::Diverged, "{failure}");
+        assert!(failure.iterations > 2, "{failure}");
+    }
+
+    #[test]
+    fn a_residual_spike_after_a_good_step_is_not_divergence() {
+        let newton = FemNewton::default();
+        let mut y = [0.0, 0.0];
+        let report = newton.solve(&mut constrained(), &mut y, &mut SolveContext::quiet(false)).unwrap();
+        let h = &report.residual_history;
+        assert!(h[1] > 100.0 * h[0], "{h:?}");
+        assert_eq!(report.iterations, 2, "{h:?}");
+        assert!((y[0] - 1.0).abs() < 1e-12 && (y[1] - 1.0).abs() < 1e-12, "{y:?}");
+        assert!(diverging(&[1.0, 5.0, 6.0]) && !diverging(&[1.0, 5.0]) && !diverging(&[1.0, 5.0, 0.5]));
+        assert!(!diverging(&[1.0, 0.5, 0.8]), "growing again, but still below its start");
+    }
+
+    #[test]
+    fn warm_starts_aim_at_the_cold_start_residual() {
+        // From a warm start whose residual is already below rtol·‖R(cold start)‖ no iteration
+        // is needed.
+        let newton = FemNewton::default();
+        let mut y = [1e-8];
+        let mut ctx = SolveContext { tight: false, log: None, reference_norm: Some(1e3) };
+        let report = newton.solve(&mut arctan(), &mut y, &mut ctx).unwrap();
+        assert_eq!(report.iterations, 0);
+        let report = newton.solve(&mut arctan(), &mut y, &mut SolveContext::quiet(false)).unwrap();
+        assert!(report.iterations >= 1);
     }
 }

@@ -8,7 +8,7 @@ use super::assemble::Assembly;
 use super::newton::{FemNewton, FemNewtonOptions};
 use super::op::fem_residual;
 use anguilla_graph::{
-    Array, EvalError, Graph, GraphError, ImplicitOptions, LinearKind, LinearSolver, Program, VarId, implicit,
+    Array, EvalError, Graph, GraphError, ImplicitOptions, LinearKind, LinearSolver, Predictor, Program, VarId, implicit,
 };
 use anguilla_solvers::linear_solver;
 use std::collections::HashMap;
@@ -29,6 +29,12 @@ pub struct SolveOptions {
     pub log: bool,
     /// Start each solve from the last converged state.
     pub warm_start: bool,
+    /// Where warm-started solves start: by default the last converged state. The secant
+    /// predictor ([`Predictor::Secant`]) cost more factorizations than it saved on the level-1
+    /// module from 0 to 10 kPa (50 against 40 with the same load steps: its extrapolated
+    /// states, a linear extrapolation of rotating walls, start the iteration with a large
+    /// volumetric residual and diverged where the last state converged).
+    pub predictor: Predictor,
 }
 
 impl Default for SolveOptions {
@@ -39,6 +45,7 @@ impl Default for SolveOptions {
             linear_solver: None,
             log: false,
             warm_start: true,
+            predictor: Predictor::LastState,
         }
     }
 }
@@ -95,6 +102,7 @@ pub fn structure_solve(
     let mut opts = ImplicitOptions::new("structure", Arc::new(FemNewton { options: options.newton.clone() }), linear);
     opts.log = options.log;
     opts.warm_start = options.warm_start;
+    opts.predictor = options.predictor;
     let mut inputs = vec![x, pressure];
     inputs.extend_from_slice(params);
     let asm2 = asm.clone();

@@ -58,6 +58,7 @@ fn reason_name(r: &FailureReason) -> &'static str {
         FailureReason::SingularJacobian => "singular_jacobian",
         FailureReason::NonFiniteResidual => "non_finite_residual",
         FailureReason::LineSearchFailed => "line_search_failed",
+        FailureReason::Diverged => "diverged",
     }
 }
 
@@ -66,6 +67,7 @@ fn reason_from(name: &str) -> FailureReason {
         "singular_jacobian" => FailureReason::SingularJacobian,
         "non_finite_residual" => FailureReason::NonFiniteResidual,
         "line_search_failed" => FailureReason::LineSearchFailed,
+        "diverged" => FailureReason::Diverged,
         _ => FailureReason::NotConverged,
     }
 }
