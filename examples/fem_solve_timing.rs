@@ -1,17 +1,19 @@
-//! Where the time of a structural solve of the actuator module goes: the stand-in module
-//! (`module_problem(k, …)`, hex8 mean dilatation, baseline materials, push–pull follower
-//! pressure) loaded from 0 to a pressure by `step_to`, with every factorization and solve of the
-//! tangent timed.
+//! Where the time of a structural solve of the actuator module goes: the module on the
+//! geometry model's mesh (`module_problem(k, …)`, hex8 mean dilatation, baseline materials,
+//! push–pull follower pressure) loaded from 0 to a pressure (or through a sweep) by `step_to`,
+//! with every factorization and solve of the tangent timed.
 //!
 //! `cargo run --release --example fem_solve_timing -- [K] [P_KPA] [LINEAR] [--verbose]`
 //!
-//! - `K`: mesh refinement (0: ≈1.4e4 unknowns, 1: ≈1e5, 2: ≈3e5; default 0);
-//! - `P_KPA`: target pressure in kPa (default 5);
+//! - `K`: the module mesh level (0: 3 690 unknowns, 1: 24 990, 2: 179 130; default 0);
+//! - `P_KPA`: target pressure in kPa (default 5), or a sweep `START:STOP:STEP` (kPa, one load
+//!   stepping per point as `anguilla simulate bending` runs it, a line per point);
 //! - `LINEAR`: `auto` (the structure's default, sparse LBLᵀ), `lu`, `llt`, `lblt` (default `auto`);
 //! - `--verbose`: Newton's per-iteration log (with step sizes, decrements and times);
 //! - `--secant`: warm starts from the secant predictor instead of the last converged state;
 //! - `--full-attempts`: no early stop of diverging Newton attempts;
 //! - `--factor-at-solution`: factorize at each converged state (unused without an adjoint);
+//! - `--chord`: chord steps with `chord_contraction = 0.1` (off by default, see `FemNewton`);
 //! - `--one-iteration`: a single Newton iteration at the target pressure from `u = 0` (one
 //!   factorization and one solve; the solve then reports non-convergence), to measure the fill,
 //!   the factorization time and the memory of meshes too large for the whole load path.
@@ -143,7 +145,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let flag = |name: &str| args.iter().any(|a| a == name);
     let positional: Vec<&String> = args.iter().filter(|a| !a.starts_with("--")).collect();
     let k: usize = positional.first().map(|s| s.parse()).transpose()?.unwrap_or(0);
-    let pressure_kpa: f64 = positional.get(1).map(|s| s.parse()).transpose()?.unwrap_or(5.0);
+    // One pressure, or a sweep `start:stop:step` (kPa, stop included) like the CLI's.
+    let pressures_kpa: Vec<f64> = match positional.get(1).map(|s| s.as_str()) {
+        None => vec![5.0],
+        Some(spec) if spec.contains(':') => {
+            let v: Vec<f64> = spec.split(':').map(|x| x.parse()).collect::<Result<_, _>>()?;
+            let [start, stop, step] = v[..] else { return Err(format!("bad sweep {spec:?}").into()) };
+            let n = ((stop - start) / step + 1e-9).floor() as usize;
+            (0..=n).map(|k| start + step * k as f64).collect()
+        }
+        Some(p) => vec![p.parse()?],
+    };
+    let pressure_kpa = *pressures_kpa.last().expect("one pressure");
     let kind = match positional.get(2).map(|s| s.as_str()).unwrap_or("auto") {
         "auto" => None,
         "lu" => Some(LinearKind::SparseLu),
@@ -164,6 +177,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             verbose,
             max_iterations: if one_iteration { 1 } else { FemNewtonOptions::default().max_iterations },
             stop_diverging: !flag("--full-attempts"),
+            chord_contraction: if flag("--chord") { 0.1 } else { 0.0 },
             factor_at_solution: flag("--factor-at-solution"),
             ..Default::default()
         },
@@ -184,13 +198,41 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     let (t_solve, c_solve) = (Instant::now(), cpu_from("/proc/self/stat"));
     let result = if one_iteration {
-        program.set(sg.pressure, &[pressure_kpa * 1e3])?;
+        program.set(sg.pressure, &[pressures_kpa[0] * 1e3])?;
         if let Err(e) = program.run() {
             eprintln!("one iteration: {}", e.to_string().lines().next().unwrap_or(""));
         }
         Ok(anguilla::models::StepReport::default())
     } else {
-        step_to(&mut program, sg.pressure, 0.0, pressure_kpa * 1e3, &StepOptions::default())
+        // One `step_to` per pressure point, as `anguilla simulate bending` runs a sweep.
+        let mut at = 0.0;
+        let mut all = anguilla::models::StepReport::default();
+        let mut outcome = Ok(());
+        for &kpa in &pressures_kpa {
+            let factors_before = stats.lock().unwrap().factors.len();
+            match step_to(&mut program, sg.pressure, at, kpa * 1e3, &StepOptions::default()) {
+                Ok(r) => {
+                    let factors = stats.lock().unwrap().factors.len() - factors_before;
+                    eprintln!(
+                        "point {kpa:>6.2} kPa: angle {:>9.4} deg, {} load steps ({} failed), {factors} factorizations, \
+                         {:.1} s wall, {:.1} s cpu so far",
+                        program.get(angle)?[0].to_degrees(),
+                        r.converged_pa.len(),
+                        r.failures,
+                        t_solve.elapsed().as_secs_f64(),
+                        cpu_from("/proc/self/stat").saturating_sub(c_solve).as_secs_f64()
+                    );
+                    all.converged_pa.extend(r.converged_pa);
+                    all.failures += r.failures;
+                    at = kpa * 1e3;
+                }
+                Err(e) => {
+                    outcome = Err(e);
+                    break;
+                }
+            }
+        }
+        outcome.map(|()| all)
     };
     let (t_solve, c_solve) = (t_solve.elapsed(), cpu_from("/proc/self/stat").saturating_sub(c_solve));
     let s = stats.lock().unwrap();

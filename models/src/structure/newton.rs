@@ -19,6 +19,17 @@
 //! [`FailureReason::Diverged`] at iteration `k ≥ 2` when `δ_k > δ_0` and `δ_k > δ_{k−1}` (above
 //! its start and still growing), and the load stepping of [`step_to`](super::step_to) halves
 //! the load increment.
+//!
+//! Chord steps (modified Newton: the kept factorization `K_j` reused while it contracts) are
+//! available and off by default: at each iterate the step `K_j⁻¹ R` is tried first and taken
+//! when its decrement `|Rᵀ K_j⁻¹ R|` — in the metric of the same `K_j` as the last step's, so
+//! the two compare — is at most `chord_contraction` of the last step's; otherwise, or when its
+//! state cannot be evaluated, the tangent is factorized anew. Measured on the level-1 module
+//! from 0 to 10 kPa with `chord_contraction = 0.1` they cost more than they saved (65
+//! factorizations and 12 failed load steps against 40 and 4): an early chord step that passes
+//! the test can land where the fresh tangent's decrement is three times the first, so the
+//! attempt diverges, and in the quadratic tail the old tangent contracts `‖R‖` only ~3× per
+//! step (15 chord steps, at a tenth of a factorization each, for two Newton iterations).
 
 use anguilla_graph::{
     FailureReason, IterationLog, NonlinearSolver, NonlinearSystem, SolveContext, SolveFailure, SolveReport,
@@ -37,7 +48,7 @@ use std::time::{Duration, Instant};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct FemNewtonOptions {
-    /// Maximum iterations (factorizations of the tangent).
+    /// Maximum iterations (Newton and chord steps).
     pub max_iterations: usize,
     /// Absolute tolerance on `‖R‖₂` (N).
     pub atol: f64,
@@ -53,6 +64,12 @@ pub struct FemNewtonOptions {
     /// Stop an iteration whose Newton decrement `|Δuᵀ R|` grows past its first value (see the
     /// module docs) with [`FailureReason::Diverged`] instead of running to `max_iterations`.
     pub stop_diverging: bool,
+    /// Take a chord step (the kept factorization, no new tangent) when its decrement
+    /// `|Δuᵀ R|` in the kept factor's metric is at most this fraction of the last step's (see
+    /// the module docs); 0 (the default) turns chord steps off. Never in tight mode.
+    pub chord_contraction: f64,
+    /// Most chord steps in one solve.
+    pub max_chord_steps: usize,
     /// Print the iteration table (with step sizes, decrements and times) to stderr.
     pub verbose: bool,
 }
@@ -66,6 +83,8 @@ impl Default for FemNewtonOptions {
             min_step: 1.0 / 256.0,
             factor_at_solution: false,
             stop_diverging: true,
+            chord_contraction: 0.0,
+            max_chord_steps: 20,
             verbose: false,
         }
     }
@@ -76,6 +95,10 @@ impl Default for FemNewtonOptions {
 pub struct FemNewton {
     /// The options.
     pub options: FemNewtonOptions,
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 fn norm2(v: &[f64]) -> f64 {
@@ -186,6 +209,11 @@ impl NonlinearSolver for FemNewton {
         let mut timer = Timings::default();
         let mut decrements = Vec::new();
         let mut factored_at_y = false;
+        // A factorization from this solve is kept; the decrement of the last step in its metric.
+        let mut have_factor = false;
+        let mut last_decrement = f64::INFINITY;
+        let mut chord_steps = 0;
+        let mut no_chord = false;
         while norm > goal {
             if iterations == o.max_iterations {
                 return Err(fail(
@@ -196,56 +224,73 @@ impl NonlinearSolver for FemNewton {
                     format!("|R| = {norm:.3e} N after {iterations} iterations, target {goal:.3e} N"),
                 ));
             }
-            factorizations += 1;
-            let started = Instant::now();
-            let factored = system.factor_jacobian(y);
-            timer.factor += started.elapsed();
-            if let Err(e) = factored {
-                return Err(fail(
-                    FailureReason::SingularJacobian,
-                    iterations,
-                    &history,
-                    &r,
-                    format!("factorizing the tangent at iteration {iterations}: {e}"),
-                ));
+            // A chord step with the kept factorization when it still contracts fast enough.
+            let mut chord = false;
+            let mut decrement = 0.0;
+            if have_factor && !no_chord && !ctx.tight && o.chord_contraction > 0.0 && chord_steps < o.max_chord_steps {
+                dy.copy_from_slice(&r);
+                let started = Instant::now();
+                let solved = system.solve(&mut dy);
+                timer.solve += started.elapsed();
+                if solved.is_ok() {
+                    decrement = dot(&dy, &r).abs();
+                    chord = decrement <= o.chord_contraction * last_decrement;
+                }
             }
-            factored_at_y = true;
-            dy.copy_from_slice(&r);
-            let started = Instant::now();
-            let solved = system.solve(&mut dy);
-            timer.solve += started.elapsed();
-            if let Err(e) = solved {
-                return Err(fail(
-                    FailureReason::SingularJacobian,
-                    iterations,
-                    &history,
-                    &r,
-                    format!("solving with the tangent at iteration {iterations}: {e}"),
-                ));
-            }
-            let decrement = dy.iter().zip(&r).map(|(a, b)| a * b).sum::<f64>().abs();
-            decrements.push(decrement);
-            if o.stop_diverging && diverging(&decrements) {
-                let shown: Vec<String> = decrements.iter().map(|d| format!("{d:.3e}")).collect();
-                return Err(fail(
-                    FailureReason::Diverged,
-                    iterations,
-                    &history,
-                    &r,
-                    format!(
-                        "the Newton decrement |du.R| grew above its first value at iteration {iterations}: [{}] J",
-                        shown.join(", ")
-                    ),
-                ));
-            }
-            let step_inf = dy.iter().fold(0.0f64, |a, b| a.max(b.abs()));
-            let y_inf = y.iter().fold(0.0f64, |a, b| a.max(b.abs()));
-            if norm <= floor_ok && step_inf <= 4.0 * f64::EPSILON * y_inf {
-                break; // tight mode: the step is below the rounding of u
+            no_chord = false;
+            if !chord {
+                factorizations += 1;
+                let started = Instant::now();
+                let factored = system.factor_jacobian(y);
+                timer.factor += started.elapsed();
+                if let Err(e) = factored {
+                    return Err(fail(
+                        FailureReason::SingularJacobian,
+                        iterations,
+                        &history,
+                        &r,
+                        format!("factorizing the tangent at iteration {iterations}: {e}"),
+                    ));
+                }
+                factored_at_y = true;
+                have_factor = true;
+                dy.copy_from_slice(&r);
+                let started = Instant::now();
+                let solved = system.solve(&mut dy);
+                timer.solve += started.elapsed();
+                if let Err(e) = solved {
+                    return Err(fail(
+                        FailureReason::SingularJacobian,
+                        iterations,
+                        &history,
+                        &r,
+                        format!("solving with the tangent at iteration {iterations}: {e}"),
+                    ));
+                }
+                decrement = dot(&dy, &r).abs();
+                decrements.push(decrement);
+                if o.stop_diverging && diverging(&decrements) {
+                    let shown: Vec<String> = decrements.iter().map(|d| format!("{d:.3e}")).collect();
+                    return Err(fail(
+                        FailureReason::Diverged,
+                        iterations,
+                        &history,
+                        &r,
+                        format!(
+                            "the Newton decrement |du.R| grew above its first value at iteration {iterations}: [{}] J",
+                            shown.join(", ")
+                        ),
+                    ));
+                }
+                let step_inf = dy.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+                let y_inf = y.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+                if norm <= floor_ok && step_inf <= 4.0 * f64::EPSILON * y_inf {
+                    break; // tight mode: the step is below the rounding of u
+                }
             }
             let mut alpha = 1.0;
             let mut last_error;
-            loop {
+            let evaluable = loop {
                 for k in 0..n {
                     trial[k] = y[k] - alpha * dy[k];
                 }
@@ -253,9 +298,12 @@ impl NonlinearSolver for FemNewton {
                 let evaluated = system.residual(&trial, &mut r_trial);
                 timer.residual += started.elapsed();
                 match evaluated {
-                    Ok(()) if r_trial.iter().all(|v| v.is_finite()) => break,
+                    Ok(()) if r_trial.iter().all(|v| v.is_finite()) => break true,
                     Ok(()) => last_error = "the residual is not finite".into(),
                     Err(e) => last_error = e.to_string(),
+                }
+                if chord {
+                    break false; // a fresh tangent instead of a shorter chord step
                 }
                 alpha *= 0.5;
                 if alpha < o.min_step {
@@ -271,20 +319,26 @@ impl NonlinearSolver for FemNewton {
                         ),
                     ));
                 }
+            };
+            if !evaluable {
+                no_chord = true;
+                continue;
             }
             y.copy_from_slice(&trial);
             std::mem::swap(&mut r, &mut r_trial);
             let previous = norm;
             norm = norm2(&r);
             factored_at_y = false;
+            last_decrement = decrement;
             iterations += 1;
+            chord_steps += chord as usize;
             history.push(norm);
             log(ctx, iterations, norm, alpha);
             if o.verbose {
                 eprintln!(
-                    "{label} iter {iterations:>3}  |du| = {:.3e} m  |du.R| = {:.3e} J  {timer}",
+                    "{label} iter {iterations:>3}  {}  |du| = {:.3e} m  |du.R| = {decrement:.3e} J  {timer}",
+                    if chord { "chord " } else { "newton" },
                     alpha * norm2(&dy),
-                    decrements[decrements.len() - 1]
                 );
             }
             if ctx.tight && norm <= floor_ok && norm > 0.5 * previous {
@@ -422,6 +476,24 @@ mod tests {
         assert!((y[0] - 1.0).abs() < 1e-12 && (y[1] - 1.0).abs() < 1e-12, "{y:?}");
         assert!(diverging(&[1.0, 5.0, 6.0]) && !diverging(&[1.0, 5.0]) && !diverging(&[1.0, 5.0, 0.5]));
         assert!(!diverging(&[1.0, 0.5, 0.8]), "growing again, but still below its start");
+    }
+
+    #[test]
+    fn chord_steps_replace_factorizations_once_the_iteration_contracts() {
+        let mut y = [0.5];
+        let mut newton = FemNewton::default();
+        newton.options.chord_contraction = 0.1;
+        let with = newton.solve(&mut arctan(), &mut y, &mut SolveContext::quiet(false)).unwrap();
+        assert!(y[0].abs() <= 1e-9, "{y:?}");
+        assert!(with.factorizations < with.iterations, "{with:?}");
+        let mut y = [0.5];
+        let without = FemNewton::default().solve(&mut arctan(), &mut y, &mut SolveContext::quiet(false)).unwrap();
+        assert_eq!(without.factorizations, without.iterations, "{without:?}");
+        assert!(with.factorizations < without.factorizations, "{with:?} against {without:?}");
+        // Tight mode (derivative checks) takes Newton steps only.
+        let mut y = [0.5];
+        let tight = newton.solve(&mut arctan(), &mut y, &mut SolveContext::quiet(true)).unwrap();
+        assert_eq!(tight.factorizations, tight.iterations, "{tight:?}");
     }
 
     #[test]
