@@ -20,23 +20,27 @@
 //! the clamp: 3690, 24 990, …).
 //!
 //! # Load limit (paper's baseline, locking-free element)
-//! The push–pull module cannot be carried to 45 kPa by this model, and the reason is the
-//! model, not the solver (`examples/module_diagnose.rs`, level 0): the vacuum (−P) chamber
-//! collapses — its volume change reaches −16.4 cm³ of 17.34 cm³ at 40 kPa and −17.30 cm³ at
-//! the last converged 40.9 kPa — and with no contact between its walls the vacuum pulls them
-//! through each other, so an element inverts (`det F < 0`) and load stepping ends in
-//! [`StructureError::LoadNotCarried`]. Without the vacuum chamber (`push_pull = false`) the
-//! inflated chamber alone stops converging at 42.6 kPa (Newton stalls, no inversion) while
-//! its volume grows ever faster (+27 cm³ on 17.34 cm³ at 40 kPa in push–pull) — consistent
-//! with the neo-Hookean inflation limit point, which pressure control cannot pass (not
-//! proven: no arc-length continuation here). Finer meshes are softer (level 1 bends 31.1° at
-//! 20 kPa against 16.7° on level 0), so the limits are expected at lower pressures (level 1
-//! was not run past 20 kPa). What the paper's model most likely differed in (not run here):
-//! its P1 tetrahedra lock at ν = 0.499 — full integration ([`ElementKind::Hex8Full`], which
-//! locks the same way) carries 45 kPa at only 4.76° against 47° at 40 kPa locking free — and
-//! its load stepping returned the last converged state after ten sub-steps instead of
-//! failing (reference study §3.1). Carrying the baseline to 45 kPa needs self-contact in the
-//! vacuum chamber and a stiffening law (or volume control past the limit point).
+//! The push–pull module at the paper's baseline (neo-Hookean, `E_s = 0.22 MPa`) cannot be
+//! carried to 45 kPa by this model, and the reason is the model, not the solver
+//! (`examples/module_diagnose.rs`, level 0, 1 kPa steps):
+//! - Without contact the vacuum (−P) chamber collapses — its volume change reaches
+//!   −16.4 cm³ of 17.34 cm³ at 40 kPa — and the vacuum pulls its walls through each other,
+//!   so an element inverts at 40.9 kPa. The third-medium fill ([`CONTACT_FILL`],
+//!   [`BendingOptions::contact`]) stops this: the vacuum chamber then shrinks by only
+//!   −10.4 cm³ at 41.6 kPa, and the angle at 40 kPa is 38.7° instead of 47.2°.
+//! - With contact the inflated chamber sets the limit: its volume grows ever faster
+//!   (+1.23, +1.44, +1.70, +2.11, +3.16 cm³ per kPa from 36 to 41 kPa, then +5.95 cm³ over
+//!   the last 0.65 kPa), its skin bulging next to the clamp plane, and no state beyond
+//!   41.65 kPa converges — the neo-Hookean inflation limit point, which pressure control
+//!   cannot pass. The level-1 mesh is softer and stops at 27.1 kPa (40.7° at 25 kPa).
+//! - A strain-stiffening law removes the limit point: Gent with `J_m = 10` (same `E_s`, `ν_s`)
+//!   with contact carries 45 kPa at 37.96° on level 0.
+//!
+//! The paper's model differed in its element: P1 tetrahedra lock at ν = 0.499, and full
+//! integration ([`ElementKind::Hex8Full`], which locks the same way) carries 45 kPa at only
+//! 4.76° on level 0; `E_s = 0.22 MPa` was calibrated with that locking present. Its load
+//! stepping also returned the last converged state after ten sub-steps instead of failing
+//! (reference study §3.1).
 
 use super::StructureError;
 use super::element::{CellShape, ElementKind};
@@ -56,6 +60,25 @@ pub const MODULE_LENGTH_M: f64 = 0.080;
 pub const SOFT_REGION: u16 = 0;
 /// The stiff (constraint-layer and end-wall) region.
 pub const STIFF_REGION: u16 = 1;
+/// The chamber cavities' contact fill (present when the mesh has
+/// [`fill_cells`](HexMesh::fill_cells)), with [`CONTACT_FILL`] as its constant material.
+pub const FILL_REGION: u16 = 2;
+
+/// The third-medium contact fill of the chamber cavities: compressible neo-Hookean with
+/// `E = 220 Pa` (10⁻³ of the baseline soft `E_s`) and `ν = 0.3`.
+///
+/// Why a filled cavity: under the push–pull vacuum the `−P` chamber collapses, and without
+/// contact its walls pass through each other (see the module docs). A very soft compressible
+/// solid meshed in the cavity (third-medium contact, Wriggers, Schröder & Auricchio 2013)
+/// costs nothing while the walls are apart — its stress is 10⁻³ of the elastomer's at equal
+/// strain — and its `−μ ln J + λ/2 (ln J)²` energy grows without bound as the cavity closes
+/// (`J → 0`), so the walls cannot meet or cross. It needs no contact search, keeps the
+/// residual smooth and the tangent symmetric, and its derivatives are the same element code's.
+/// With `E = 220 Pa` and `λ/μ = 1.5` the fill's pressure `≈ −λ ln J / J` reaches 45 kPa at
+/// `J ≈ 0.012`: the walls stop about 1 % of the gap apart. Before contact the fill resists the
+/// vacuum chamber's shrinking a little (the level-0 angle at 5 kPa is 0.4 % below the
+/// unfilled one).
+pub const CONTACT_FILL: (Material, [f64; 2]) = (Material::NEO_HOOKEAN, [220.0, 0.3]);
 
 /// The default refinement level of the module mesh (25 305 unknowns).
 pub const DEFAULT_MODULE_LEVEL: usize = 1;
@@ -78,8 +101,13 @@ pub fn hex_mesh_problem(mesh: &HexMesh, element: ElementKind) -> Result<Structur
             element.shape()
         )));
     }
-    let cells: Vec<u32> = mesh.cells.iter().flatten().map(|&n| n as u32).collect();
-    let regions = mesh.cell_tags.iter().map(|t| if t.is_stiff() { STIFF_REGION } else { SOFT_REGION }).collect();
+    let cells: Vec<u32> = mesh.cells.iter().chain(&mesh.fill_cells).flatten().map(|&n| n as u32).collect();
+    let regions = mesh
+        .cell_tags
+        .iter()
+        .map(|t| if t.is_stiff() { STIFF_REGION } else { SOFT_REGION })
+        .chain(mesh.fill_cells.iter().map(|_| FILL_REGION))
+        .collect();
     let fem = FemMesh { nodes_m: mesh.nodes.clone(), shape: CellShape::Hex8, cells, regions };
     let facets = |tag: FacetTag| -> Vec<Vec<u32>> {
         mesh.facets.iter().filter(|f| f.tag == tag).map(|f| f.nodes.iter().map(|&n| n as u32).collect()).collect()
@@ -97,6 +125,11 @@ pub fn hex_mesh_problem(mesh: &HexMesh, element: ElementKind) -> Result<Structur
         mesh: fem,
         element,
         materials: vec![Material::NEO_HOOKEAN, Material::NEO_HOOKEAN],
+        constant_materials: if mesh.fill_cells.is_empty() {
+            vec![]
+        } else {
+            vec![(CONTACT_FILL.0, CONTACT_FILL.1.to_vec())]
+        },
         loads: vec![
             PressureLoad { name: "left_chamber".into(), facets: left, sign: 1.0, follower: true },
             PressureLoad { name: "right_chamber".into(), facets: right, sign: -1.0, follower: true },
@@ -170,6 +203,9 @@ pub struct BendingOptions {
     /// The design's width deltas δ₁..δ₄ (m; δ₁ the top/bottom FFD rows, δ₄ mid-height),
     /// default zeros.
     pub width_deltas_m: [f64; 4],
+    /// Fill the chambers with the third-medium contact fill ([`CONTACT_FILL`]), so the
+    /// vacuum chamber's walls cannot pass through each other.
+    pub contact: bool,
     /// Print one progress line per pressure point to stderr (pressure, angle, load steps,
     /// Newton iterations, elapsed time).
     pub progress: bool,
@@ -190,6 +226,7 @@ impl Default for BendingOptions {
             solve: super::SolveOptions::default(),
             push_pull: true,
             width_deltas_m: [0.0; 4],
+            contact: false,
             progress: false,
             stepping: super::StepOptions::default(),
         }
@@ -230,12 +267,12 @@ pub struct BendingResult {
 /// cannot be reached; invalid parameters or mesh options otherwise.
 pub fn simulate_bending(options: &BendingOptions) -> Result<BendingResult, StructureError> {
     let design = crate::geometry::Design { height_m: options.height_m, width_deltas_m: options.width_deltas_m };
-    let md = super::ModuleDesign::with_loads(
+    let md = super::ModuleDesign::with_options(
         options.refine,
         options.element,
         [options.soft.0, options.stiff.0],
         &design,
-        options.push_pull,
+        &super::ModuleOptions { push_pull: options.push_pull, contact: options.contact },
     )?;
     let params = vec![options.soft.1.clone(), options.stiff.1.clone()];
     let mut dg = super::module_design_graph(&md, &params, 0.0, &options.solve)?;
