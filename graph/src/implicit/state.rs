@@ -190,7 +190,7 @@ impl ImplicitState {
         let t = d1d0 / d0d0;
         // On the line through the last two parameter vectors (up to rounding)?
         let off: f64 = (0..p.len()).map(|k| ((p[k] - p1[k]) - t * (p1[k] - p0[k])).powi(2)).sum();
-        if !(off <= 1e-18 * d1d1) || !(-1.0..=4.0).contains(&t) {
+        if off.is_nan() || off > 1e-18 * d1d1 || !(-1.0..=4.0).contains(&t) {
             return false;
         }
         for ((yk, &w), &v) in y.iter_mut().zip(&self.warm).zip(&self.previous) {

@@ -403,7 +403,7 @@ mod tests {
             if rhs.iter().all(|v| v.is_finite()) { Ok(()) } else { Err(LinearError::NonFinite(String::new())) }
         }
         fn blocks(&self) -> Vec<Range<usize>> {
-            vec![0..self.n]
+            std::iter::once(0..self.n).collect()
         }
         fn factor_block(&mut self, _: usize, y: &[f64]) -> Result<(), JacobianError> {
             self.factor_jacobian(y)
