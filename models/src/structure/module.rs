@@ -283,6 +283,7 @@ pub fn simulate_bending(options: &BendingOptions) -> Result<BendingResult, Struc
     let mut at = 0.0;
     let mut points = Vec::with_capacity(options.pressures_pa.len());
     let mut steps = 0;
+    let mut next_increment = None;
     let started = std::time::Instant::now();
     if options.progress {
         eprintln!(
@@ -298,7 +299,13 @@ pub fn simulate_bending(options: &BendingOptions) -> Result<BendingResult, Struc
             return Err(StructureError::Mesh(format!("pressure {p} Pa is not finite")));
         }
         let iterations_before = program.counter("newton_iterations");
-        let report = match super::step_to(&mut program, sg.pressure, at, p, &options.stepping) {
+        // Each point starts from the increment the previous one ended with, so a point past
+        // the previous one's difficulties does not begin by failing the whole span again.
+        let stepping = super::StepOptions {
+            first_increment_pa: options.stepping.first_increment_pa.or(next_increment),
+            ..options.stepping.clone()
+        };
+        let report = match super::step_to(&mut program, sg.pressure, at, p, &stepping) {
             Ok(r) => r,
             Err(e) => {
                 if options.progress {
@@ -312,6 +319,7 @@ pub fn simulate_bending(options: &BendingOptions) -> Result<BendingResult, Struc
             }
         };
         steps += report.converged_pa.len();
+        next_increment = Some(report.next_increment_pa).filter(|&d| d > 0.0);
         at = p;
         let point = BendingPoint { pressure_pa: p, angle_rad: program.get(angle)?[0], work_j: program.get(work)?[0] };
         if options.progress {

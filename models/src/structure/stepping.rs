@@ -123,11 +123,16 @@ pub struct StepOptions {
     pub min_fraction: f64,
     /// Most solve attempts before giving up.
     pub max_attempts: usize,
+    /// The first increment tried (Pa, magnitude), when smaller than the whole distance: a
+    /// caller stepping through several targets passes the last report's
+    /// [`next_increment_pa`](StepReport::next_increment_pa), so each target does not begin by
+    /// failing the increments the previous one already had to halve.
+    pub first_increment_pa: Option<f64>,
 }
 
 impl Default for StepOptions {
     fn default() -> Self {
-        StepOptions { min_fraction: 1.0 / 1024.0, max_attempts: 80 }
+        StepOptions { min_fraction: 1.0 / 1024.0, max_attempts: 80, first_increment_pa: None }
     }
 }
 
@@ -138,6 +143,9 @@ pub struct StepReport {
     pub converged_pa: Vec<f64>,
     /// Failed attempts (each followed by a halved increment).
     pub failures: usize,
+    /// The increment (Pa, magnitude) stepping would have tried next: the last successful one
+    /// doubled.
+    pub next_increment_pa: f64,
 }
 
 /// Runs `program` (whose implicit structure solve warm-starts from its last converged state)
@@ -158,7 +166,10 @@ pub fn step_to(
     let span = target_pa - from_pa;
     let min_inc = options.min_fraction * span.abs();
     let mut at = from_pa;
-    let mut inc = span;
+    let mut inc = match options.first_increment_pa {
+        Some(first) if first > 0.0 && first < span.abs() => first.max(min_inc) * span.signum(),
+        _ => span,
+    };
     let mut report = StepReport::default();
     let mut last_failure = String::new();
     let mut attempts = 0;
@@ -166,6 +177,7 @@ pub fn step_to(
         program.set(pressure, &[target_pa])?;
         program.run()?;
         report.converged_pa.push(target_pa);
+        report.next_increment_pa = options.first_increment_pa.unwrap_or(0.0);
         return Ok(report);
     }
     while (target_pa - at).abs() > 0.0 {
@@ -194,6 +206,7 @@ pub fn step_to(
             }
         }
     }
+    report.next_increment_pa = inc.abs();
     Ok(report)
 }
 

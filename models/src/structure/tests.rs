@@ -372,7 +372,7 @@ fn load_stepping_ends_in_a_typed_error_when_no_increment_converges() {
         SolveOptions { newton: FemNewtonOptions { max_iterations: 1, ..Default::default() }, ..Default::default() };
     let sg = StructureGraph::new(asm, &[p], 0.0, &solve).unwrap();
     let mut program = Program::compile(&sg.graph, &[sg.u]).unwrap();
-    let options = StepOptions { min_fraction: 1.0 / 64.0, max_attempts: 40 };
+    let options = StepOptions { min_fraction: 1.0 / 64.0, max_attempts: 40, first_increment_pa: None };
     match step_to(&mut program, sg.pressure, 0.0, 2e4, &options) {
         Err(e @ StructureError::LoadNotCarried { .. }) => {
             let StructureError::LoadNotCarried { reached_pa, target_pa, ref last_failure, .. } = e else {
