@@ -32,9 +32,15 @@
 //!   (+1.23, +1.44, +1.70, +2.11, +3.16 cm³ per kPa from 36 to 41 kPa, then +5.95 cm³ over
 //!   the last 0.65 kPa), its skin bulging next to the clamp plane, and no state beyond
 //!   41.65 kPa converges — the neo-Hookean inflation limit point, which pressure control
-//!   cannot pass. The level-1 mesh is softer and stops at 27.1 kPa (40.7° at 25 kPa).
-//! - A strain-stiffening law removes the limit point: Gent with `J_m = 10` (same `E_s`, `ν_s`)
+//!   cannot pass.
+//! - A strain-stiffening law removes that limit point: Gent with `J_m = 10` (same `E_s`, `ν_s`)
 //!   with contact carries 45 kPa at 37.96° on level 0.
+//! - The level-1 mesh stops near 27 kPa whatever the law: 27.10 kPa neo-Hookean (40.7° at
+//!   25 kPa; dV/dP of the inflated chamber rising from 1.25 to 2.61 cm³/kPa over 20–27 kPa) and
+//!   27.61 kPa with Gent `J_m = 10` (37.5° at 25 kPa), Newton stagnating at `‖R‖ ≈ 3·10⁻³ N`
+//!   with decrements of 10⁻⁸ J — a nearly singular tangent. Since stiffening does not move
+//!   it, this is not (only) the inflation fold; a bifurcation such as buckling of the vacuum
+//!   chamber's walls or of the skin is the likely cause, not established here.
 //!
 //! The paper's model differed in its element: P1 tetrahedra lock at ν = 0.499, and full
 //! integration ([`ElementKind::Hex8Full`], which locks the same way) carries 45 kPa at only

@@ -387,6 +387,24 @@ fn load_stepping_ends_in_a_typed_error_when_no_increment_converges() {
 }
 
 #[test]
+fn load_stepping_starts_from_the_given_increment_and_reports_the_next_one() {
+    let asm = Arc::new(Assembly::new(small_problem(ElementKind::Hex8MeanDilatation, true)).unwrap());
+    let (_, p) = nh(0.22e6, 0.45);
+    let sg = StructureGraph::new(asm, &[p], 0.0, &SolveOptions::default()).unwrap();
+    let mut program = Program::compile(&sg.graph, &[sg.u]).unwrap();
+    let options = StepOptions { first_increment_pa: Some(500.0), ..StepOptions::default() };
+    let report = step_to(&mut program, sg.pressure, 0.0, 2e3, &options).unwrap();
+    // 0.5 kPa, then doubled: 1.5 kPa, then the target.
+    assert_eq!(report.converged_pa, vec![500.0, 1500.0, 2e3], "{report:?}");
+    assert_eq!(report.failures, 0);
+    assert_eq!(report.next_increment_pa, 4e3);
+    // Without it the whole span is tried first: from rest it fails once and is halved.
+    program.reset_state();
+    let report = step_to(&mut program, sg.pressure, 0.0, 2e3, &StepOptions::default()).unwrap();
+    assert_eq!((report.converged_pa, report.failures), (vec![1e3, 2e3], 1));
+}
+
+#[test]
 fn inverted_elements_are_domain_errors_of_the_residual() {
     let asm = Arc::new(Assembly::new(small_problem(ElementKind::Hex8Full, false)).unwrap());
     let (_, p) = nh(0.22e6, 0.45);
