@@ -38,9 +38,10 @@
 //! - The level-1 mesh stops near 27 kPa whatever the law: 27.10 kPa neo-Hookean (40.7° at
 //!   25 kPa; dV/dP of the inflated chamber rising from 1.25 to 2.61 cm³/kPa over 20–27 kPa) and
 //!   27.61 kPa with Gent `J_m = 10` (37.5° at 25 kPa), Newton stagnating at `‖R‖ ≈ 3·10⁻³ N`
-//!   with decrements of 10⁻⁸ J — a nearly singular tangent. Since stiffening does not move
-//!   it, this is not (only) the inflation fold; a bifurcation such as buckling of the vacuum
-//!   chamber's walls or of the skin is the likely cause, not established here.
+//!   with decrements of 10⁻⁸ J — a nearly singular tangent. On both levels the most
+//!   distorted cells sit in the inflated chamber's skin next to the clamp plane (x ≈ 39–41 mm,
+//!   z ≈ −18.5 mm): a local bulge there, which the finer mesh resolves and which `J_m = 10`
+//!   does not stiffen at those stretches, is the likely cause (not established here).
 //!
 //! The paper's model differed in its element: P1 tetrahedra lock at ν = 0.499, and full
 //! integration ([`ElementKind::Hex8Full`], which locks the same way) carries 45 kPa at only
