@@ -5,20 +5,15 @@
 
 mod discovery_harness;
 
+use cli_common::{bin, files, json, run};
 use discovery_harness::truth::{self, Law, Mode};
 use serde_json::Value;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_anguilla"))
-}
+mod cli_common;
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("anguilla-assim-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn tmp(name: &str) -> std::path::PathBuf {
+    cli_common::tmp("assim", name)
 }
 
 /// Noise-free coupon data of `law` in three modes, stress in Pa at full precision.
@@ -31,21 +26,6 @@ fn coupon_csv(law: Law) -> String {
         }
     }
     s
-}
-
-fn run(cmd: &mut Command) -> Output {
-    cmd.output().expect("run anguilla")
-}
-
-fn json(path: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
-}
-
-fn files(dir: &Path) -> Vec<String> {
-    let mut v: Vec<String> =
-        std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
-    v.sort();
-    v
 }
 
 #[test]

@@ -4,34 +4,13 @@
 //! with one clear line and nothing but `error.txt` in `--out`.
 
 use anguilla::models::{BendingOptions, MODULE_HEIGHT_M, Material, simulate_bending};
-use serde_json::Value;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use cli_common::{bin, files, json, run};
+use std::path::Path;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_anguilla"))
-}
+mod cli_common;
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("anguilla-bending-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn run(cmd: &mut Command) -> Output {
-    cmd.output().expect("run anguilla")
-}
-
-fn json(path: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
-}
-
-fn files(dir: &Path) -> Vec<String> {
-    let mut v: Vec<String> =
-        std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
-    v.sort();
-    v
+fn tmp(name: &str) -> std::path::PathBuf {
+    cli_common::tmp("bending", name)
 }
 
 /// Noise-free module angles (deg) of a neo-Hookean soft material at `pressures_pa`, at the
