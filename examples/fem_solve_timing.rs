@@ -14,6 +14,7 @@
 //! - `--full-attempts`: no early stop of diverging Newton attempts;
 //! - `--factor-at-solution`: factorize at each converged state (unused without an adjoint);
 //! - `--chord`: chord steps with `chord_contraction = 0.1` (off by default, see `FemNewton`);
+//! - `--full-integration`: the fully integrated hex8 (locking, stiff) instead of mean dilatation;
 //! - `--one-iteration`: a single Newton iteration at the target pressure from `u = 0` (one
 //!   factorization and one solve; the solve then reports non-convergence), to measure the fill,
 //!   the factorization time and the memory of meshes too large for the whole load path.
@@ -166,7 +167,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
 
     let t_build = Instant::now();
-    let problem = module_problem(k, MODULE_HEIGHT_M, ElementKind::Hex8MeanDilatation)?;
+    let element = if flag("--full-integration") { ElementKind::Hex8Full } else { ElementKind::Hex8MeanDilatation };
+    let problem = module_problem(k, MODULE_HEIGHT_M, element)?;
     let asm = Arc::new(Assembly::new(problem)?);
     let stats = Arc::new(Mutex::new(Stats::default()));
     let inner = structure_linear_solver(kind);

@@ -6,7 +6,11 @@
 //! cargo run --release --example module_convergence            # levels 0 1 2 at 20 kPa
 //! cargo run --release --example module_convergence -- 20 0 1  # pressure (kPa), then levels
 //! STEPS=1 cargo run --release --example module_convergence -- 2 0 1 2  # one load step
+//! CONTACT=0 cargo run --release --example module_convergence   # without the contact fill
 //! ```
+//! The chambers carry the contact fill by default: without it the level-1 state at 20 kPa is
+//! an unstable equilibrium (the tangent has a negative eigenvalue, see
+//! `examples/module_tangent_modes.rs`), which is no state to converge to.
 //! Progress (per pressure point: pressure, angle, load steps, Newton iterations, elapsed
 //! time) goes to stderr, the table to stdout.
 
@@ -19,6 +23,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         if args.len() > 1 { args[1..].iter().map(|a| a.parse()).collect::<Result<_, _>>()? } else { vec![0, 1, 2] };
     // Load points per run (the last one is the pressure studied); `STEPS=1` solves it at once.
     let n_steps: usize = std::env::var("STEPS").ok().map(|v| v.parse()).transpose()?.unwrap_or(4);
+    let contact = std::env::var("CONTACT").map_or(true, |v| v != "0");
     let mut rows = Vec::new();
     for &level in &levels {
         let started = std::time::Instant::now();
@@ -27,6 +32,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             pressures_pa: (1..=n_steps).map(|k| kpa * 1e3 * k as f64 / n_steps as f64).collect(),
             refine: level,
             progress: true,
+            contact,
             ..BendingOptions::default()
         };
         let r = simulate_bending(&options)?;

@@ -207,6 +207,45 @@ impl Assembly {
         &self.params_len
     }
 
+    /// The CSR pattern of `∂R/∂u` over the unknowns: row starts (`n_free + 1`) and column of
+    /// each stored entry, in the order of [`tangent_values`](Self::tangent_values).
+    pub fn tangent_pattern(&self) -> (&[usize], &[usize]) {
+        (&self.row_starts, &self.cols)
+    }
+
+    /// The tangent `∂R/∂u` (N/m) at the unknowns `u_free`, node coordinates `x` (m, `3·n_nodes`),
+    /// pressure and one parameter vector per region, in the CSR order of
+    /// [`tangent_pattern`](Self::tangent_pattern). For diagnostics (stability, eigenmodes); the
+    /// solve assembles into its own storage.
+    ///
+    /// # Errors
+    /// [`StructureError::Mesh`] for wrong lengths; [`StructureError::Domain`] for an inverted
+    /// cell; [`StructureError::InvalidParameter`] for invalid parameters.
+    pub fn tangent_values(
+        &self,
+        u_free: &[f64],
+        x: &[f64],
+        pressure_pa: f64,
+        params: &[&[f64]],
+    ) -> Result<Vec<f64>, StructureError> {
+        if u_free.len() != self.n_free() || x.len() != 3 * self.n_nodes() || params.len() != self.params_len.len() {
+            return Err(StructureError::Mesh(format!(
+                "tangent_values: {} unknowns, {} coordinates, {} parameter vectors for {} unknowns, {} nodes, {} regions",
+                u_free.len(),
+                x.len(),
+                params.len(),
+                self.n_free(),
+                self.n_nodes(),
+                self.params_len.len()
+            )));
+        }
+        let inp = Inputs { u: u_free, x, pressure_pa, params };
+        let mut u_full = vec![0.0; 3 * self.n_nodes()];
+        let mut values = vec![0.0; self.nnz()];
+        self.tangent(&inp, &mut u_full, &mut values)?;
+        Ok(values)
+    }
+
     /// The full nodal displacement (`3·n_nodes`, clamped components zero) from the unknowns.
     pub fn expand(&self, u_free: &[f64], full: &mut [f64]) {
         full.iter_mut().for_each(|v| *v = 0.0);

@@ -38,10 +38,23 @@
 //! - The level-1 mesh stops near 27 kPa whatever the law: 27.10 kPa neo-Hookean (40.7° at
 //!   25 kPa; dV/dP of the inflated chamber rising from 1.25 to 2.61 cm³/kPa over 20–27 kPa) and
 //!   27.61 kPa with Gent `J_m = 10` (37.5° at 25 kPa), Newton stagnating at `‖R‖ ≈ 3·10⁻³ N`
-//!   with decrements of 10⁻⁸ J — a nearly singular tangent. On both levels the most
-//!   distorted cells sit in the inflated chamber's skin next to the clamp plane (x ≈ 39–41 mm,
-//!   z ≈ −18.5 mm): a local bulge there, which the finer mesh resolves and which `J_m = 10`
-//!   does not stiffen at those stretches, is the likely cause (not established here).
+//!   with decrements of 10⁻⁸ J — a nearly singular tangent.
+//! - The tangent's eigenvalues say why (`examples/module_tangent_modes.rs`: the four
+//!   eigenvalues nearest zero by subspace inverse iteration with the `LBLᵀ` factor, level 1,
+//!   neo-Hookean). The softest global mode (the free ends swinging) stays near 0.25 N/m from
+//!   20 to 29.5 kPa. Without contact, at 29.59 kPa (the last converged state) one eigenvalue has
+//!   fallen to 0.033 N/m: a smooth mode (non-affine share 0.001 per cell, as smooth as the
+//!   displacement itself, so not an hourglass mode of the element) in the inflated chamber's
+//!   skin at x = 40.4 mm, z = −18.5 mm, next to the clamp plane. With the growing chamber
+//!   compliance this is a limit point of a local bulge: a property of the model at this
+//!   resolution, which pressure control cannot pass. Without contact the state at 20 kPa even
+//!   has a negative eigenvalue (−0.010 N/m, a mode in the vacuum chamber's skin at
+//!   z = +18.5 mm by the clamp plane): the walls sucked in by the vacuum buckle, and that
+//!   equilibrium is unstable (by 26 kPa the path has moved to a stable state and the negative
+//!   eigenvalue is gone; the 20 kPa convergence study therefore uses contact). With contact the fill supports those walls, every eigenvalue at
+//!   20, 26 and 27 kPa is positive, and at the 27.10 kPa stop the mode nearest zero
+//!   (0.035 N/m) lies in the fill of the vacuum chamber (x = 58.9 mm), where the squeezed fill
+//!   and the wall it holds lose stiffness together.
 //!
 //! The paper's model differed in its element: P1 tetrahedra lock at ν = 0.499, and full
 //! integration ([`ElementKind::Hex8Full`], which locks the same way) carries 45 kPa at only

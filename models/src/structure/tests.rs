@@ -74,6 +74,26 @@ fn assembled_tangent_is_the_residual_jacobian_with_follower_load() {
 }
 
 #[test]
+fn public_tangent_values_are_the_assembled_tangent_and_wrong_lengths_are_refused() {
+    let asm = Assembly::new(small_problem(ElementKind::Hex8MeanDilatation, true)).unwrap();
+    let xs: Vec<f64> = asm.problem().mesh.nodes_m.iter().flatten().copied().collect();
+    let (_, p) = nh(0.22e6, 0.49);
+    let params = [&p[..]];
+    let u = test_u(asm.n_free(), 2e-4);
+    let inp = Inputs { u: &u, x: &xs, pressure_pa: 3e4, params: &params };
+    let nn = 3 * asm.n_nodes();
+    let mut values = vec![0.0; asm.nnz()];
+    asm.tangent(&inp, &mut vec![0.0; nn], &mut values).unwrap();
+    assert_eq!(asm.tangent_values(&u, &xs, 3e4, &params).unwrap(), values);
+    let (rows, cols) = asm.tangent_pattern();
+    assert_eq!((rows.len(), cols.len()), (asm.n_free() + 1, asm.nnz()));
+    let err = asm.tangent_values(&u[1..], &xs, 3e4, &params).unwrap_err().to_string();
+    assert!(err.contains("tangent_values") && err.contains("unknowns"), "{err}");
+    let bad = [0.22e6, 0.5];
+    assert!(matches!(asm.tangent_values(&u, &xs, 3e4, &[&bad[..]]), Err(StructureError::InvalidParameter { .. })));
+}
+
+#[test]
 fn residual_rules_pass_the_derivative_check() {
     let asm = Arc::new(Assembly::new(small_problem(ElementKind::Hex8MeanDilatation, true)).unwrap());
     let (_, p) = nh(0.22e6, 0.3);
@@ -422,8 +442,8 @@ fn inverted_elements_are_domain_errors_of_the_residual() {
     assert!(err.to_string().contains("fem_residual") && err.to_string().contains("inverted"), "{err}");
 }
 
-fn module_angle_deg(level: usize, pressures_pa: Vec<f64>) -> f64 {
-    let options = BendingOptions { pressures_pa, refine: level, progress: true, ..BendingOptions::default() };
+fn module_angle_deg(level: usize, pressures_pa: Vec<f64>, contact: bool) -> f64 {
+    let options = BendingOptions { pressures_pa, refine: level, progress: true, contact, ..BendingOptions::default() };
     simulate_bending(&options).unwrap().points.last().unwrap().angle_rad.to_degrees()
 }
 
@@ -435,21 +455,22 @@ fn module_angle_deg(level: usize, pressures_pa: Vec<f64>) -> f64 {
 #[test]
 fn module_angle_converges_under_refinement_at_low_pressure() {
     let started = std::time::Instant::now();
-    let a0 = module_angle_deg(0, vec![2e3]);
-    let a1 = module_angle_deg(1, vec![2e3]);
+    let a0 = module_angle_deg(0, vec![2e3], false);
+    let a1 = module_angle_deg(1, vec![2e3], false);
     eprintln!("2 kPa: level 0 {a0:.5} deg, level 1 {a1:.5} deg ({:.1} s)", started.elapsed().as_secs_f64());
     assert!(a0 > 0.0 && a1 > a0, "{a0} {a1}");
     assert!((a1 - a0) < 0.5 * a1, "{a0} {a1}");
 }
 
-/// The same at 20 kPa (release: `cargo test --release -p anguilla-models
-/// module_angle_converges_at_20 -- --ignored --nocapture`).
+/// The same at 20 kPa, with the contact fill (without it the level-1 state there is unstable)
+/// (release: `cargo test --release -p anguilla-models module_angle_converges_at_20 --
+/// --ignored --nocapture`).
 #[test]
 #[ignore]
 fn module_angle_converges_at_20_kpa() {
     let steps: Vec<f64> = (1..=4).map(|k| 5e3 * k as f64).collect();
-    let a0 = module_angle_deg(0, steps.clone());
-    let a1 = module_angle_deg(1, steps);
+    let a0 = module_angle_deg(0, steps.clone(), true);
+    let a1 = module_angle_deg(1, steps, true);
     eprintln!("20 kPa: level 0 {a0:.5} deg, level 1 {a1:.5} deg");
     assert!(a0 > 0.0 && a1 > a0 && (a1 - a0) < 0.5 * a1, "{a0} {a1}");
 }
