@@ -93,8 +93,8 @@ pub enum LinearKind {
     /// solves).
     SparseLlt,
     /// Sparse symmetric-indefinite `LBLᵀ` of the symmetric part `(A + Aᵀ)/2` with a symmetric
-    /// (AMD) ordering; plain and transposed solves with `A` itself are refined to a backward
-    /// error near machine precision (GMRES preconditioned by the factor), with a fallback to
+    /// ordering (AMD, or nested dissection when its factor is smaller); plain and transposed
+    /// solves with `A` itself are refined to a backward error near machine precision (GMRES preconditioned by the factor), with a fallback to
     /// sparse LU for matrices the factor cannot serve. For matrices that are symmetric or
     /// nearly so (finite-element tangents, with or without follower loads).
     SparseLblt,

@@ -167,11 +167,11 @@ impl Response for BendingResponse {
                     }
                 }
                 Some(Extension::PressureBias) => {
-                    // p_obs = g p + p_b, so p = (p_obs − p_b)/g.
-                    let g = 1.0 + z[1];
+                    // p_obs = g p + p_b with g = e^{z₁}, so p = (p_obs − p_b)/g.
+                    let g = z[1].exp();
                     let v = (r.x - z[2]) / g;
                     dpe[i][2] = -1.0 / g;
-                    (v, -v / g)
+                    (v, -v)
                 }
                 _ => (r.x, 0.0),
             };
@@ -185,7 +185,7 @@ impl Response for BendingResponse {
         designs.sort();
         designs.dedup();
         let (k, offset) = match extension {
-            Some(Extension::AngleBias) => (1.0 + z[1], z[2]),
+            Some(Extension::AngleBias) => (z[1].exp(), z[2]),
             _ => (1.0, 0.0),
         };
         for design in designs {
@@ -210,7 +210,7 @@ impl Response for BendingResponse {
                         *v = k * d;
                     }
                     if extension == Some(Extension::AngleBias) {
-                        row[1] = theta;
+                        row[1] = k * theta;
                         row[2] = 1.0;
                     }
                 }

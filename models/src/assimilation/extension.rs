@@ -10,8 +10,8 @@
 //! | `mullins` | `inv_r = 1/r` (0, boundary); `ln_m` (nuisance: undefined under the null) | Ogden–Roxburgh softening with `β = 0`, `m = W_s e^{ln_m}` |
 //! | `viscoelastic` | `g` (0, boundary); `ln_tau` (nuisance) | one Prony term on the nominal stress: `P = Pₑ + g ∫ e^{−(t−s)/τ} dPₑ`, `τ = T e^{ln_tau}` |
 //! | `deadband` | `p0_pa` (0, boundary) | `p_eff = s ln(1 + e^{(p − p₀)/s})`, `s = p₀/8` (→ `max(0, p)` at the null) |
-//! | `angle_bias` | `k_minus_1`, `offset_rad` (0, 0) | `θ_obs = kθ + θ₀` |
-//! | `pressure_bias` | `g_minus_1`, `offset_pa` (0, 0) | `p_obs = g p + p_b` |
+//! | `angle_bias` | `ln_k`, `offset_rad` (0, 0) | `θ_obs = kθ + θ₀`, `k = e^{ln_k}` |
+//! | `pressure_bias` | `ln_g`, `offset_pa` (0, 0) | `p_obs = g p + p_b`, `g = e^{ln_g}` |
 //!
 //! `W_s` is the largest base strain energy density of the data at the baseline modulus, `T`
 //! the time span of the data. The first four change the material law (coupons and bending);
@@ -69,8 +69,10 @@ const MOONEY_RIVLIN: &[ParamInfo] = &[p("c01_fraction", -0.6, 0.95, 0.0, false)]
 const MULLINS: &[ParamInfo] = &[p("inv_r", 0.0, 0.99, 0.0, false), p("ln_m", -7.0, 2.0, -1.5, true)];
 const VISCOELASTIC: &[ParamInfo] = &[p("g", 0.0, 10.0, 0.0, false), p("ln_tau", -7.0, 2.5, -2.0, true)];
 const DEADBAND: &[ParamInfo] = &[p("p0_pa", 0.0, f64::INFINITY, 0.0, false)];
-const ANGLE_BIAS: &[ParamInfo] = &[p("k_minus_1", -0.9, 5.0, 0.0, false), p("offset_rad", -1.0, 1.0, 0.0, false)];
-const PRESSURE_BIAS: &[ParamInfo] = &[p("g_minus_1", -0.9, 5.0, 0.0, false), p("offset_pa", -1e5, 1e5, 0.0, false)];
+// Gains as logarithms: with `ln E` they make the valley of equal `k/E` (or `g·E`) a straight
+// line, which Levenberg–Marquardt crosses in a step rather than creeping along a curve.
+const ANGLE_BIAS: &[ParamInfo] = &[p("ln_k", -2.3, 1.8, 0.0, false), p("offset_rad", -1.0, 1.0, 0.0, false)];
+const PRESSURE_BIAS: &[ParamInfo] = &[p("ln_g", -2.3, 1.8, 0.0, false), p("offset_pa", -1e5, 1e5, 0.0, false)];
 
 impl Extension {
     /// All extensions, in report order.

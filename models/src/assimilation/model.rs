@@ -134,11 +134,11 @@ impl ModelSpec {
             }
             Some(Extension::Deadband) => out.push(("p0_pa".into(), z[1])),
             Some(Extension::AngleBias) => {
-                out.push(("k".into(), 1.0 + z[1]));
+                out.push(("k".into(), z[1].exp()));
                 out.push(("offset_deg".into(), z[2].to_degrees()));
             }
             Some(Extension::PressureBias) => {
-                out.push(("g".into(), 1.0 + z[1]));
+                out.push(("g".into(), z[1].exp()));
                 out.push(("offset_pa".into(), z[2]));
             }
         }

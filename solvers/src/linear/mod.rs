@@ -30,6 +30,7 @@
 
 mod dense;
 mod krylov;
+mod ordering;
 mod sparse;
 mod structure;
 mod symmetric;

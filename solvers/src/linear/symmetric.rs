@@ -10,9 +10,16 @@
 //! (sparse LU with COLAMD: 0.30 s); 67 974 unknowns, factor 7.3e7 entries, peak RSS 1.3 GB
 //! for the whole solve (sparse LU: not finished after 16 minutes, 5.4 GB); 216 060 unknowns,
 //! factor 4.1e8 entries (3.3 GB), 45 s, peak RSS 5.8 GB.
+//!
+//! Above [`ordering::LEAF`] unknowns the symbolic analysis is also run with a nested-dissection
+//! ordering (`ordering`) and the smaller factor kept. On the module's level-2 tangent (179 130
+//! unknowns) it gives 2.51e8 factor entries against AMD's 3.04e8 (17 % fewer), one
+//! factorization 21.8 s (28.5 s with a 3.6 %-smaller dissection of coarser pieces); on level 1
+//! (24 990 unknowns) AMD stays smaller (1.38e7 against 1.41e7) and is kept.
 
 use super::dense::not_factorized;
 use super::krylov::{RefineOptions, RefineReport, RefineWork, refine};
+use super::ordering;
 use super::sparse::SparseLu;
 use super::structure::{check_rhs, check_solution, check_values, guarded};
 use anguilla_graph::{Factorization, LinearError, SparsityPattern};
@@ -66,7 +73,8 @@ impl Factor {
 }
 
 /// Sparse `LBLᵀ` (Bunch–Kaufman pivoting within supernodes, faer's intranode kernel) of the
-/// symmetric part `M = (A + Aᵀ)/2` with an AMD ordering, and solves with `A` or `Aᵀ` to a
+/// symmetric part `M = (A + Aᵀ)/2` with an AMD or nested-dissection ordering (whichever
+/// gives the smaller factor), and solves with `A` or `Aᵀ` to a
 /// normwise backward error of ~32ε by GMRES-accelerated iterative refinement preconditioned
 /// by `M⁻¹`.
 ///
@@ -166,8 +174,20 @@ impl SparseLblt {
                 supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SUPERNODAL,
                 ..Default::default()
             };
-            factorize_symbolic_cholesky(lower.as_ref(), Side::Lower, SymmetricOrdering::Amd, params)
-                .map_err(|e| LinearError::Singular(format!("{LBLT}: symbolic analysis failed: {e:?}")))
+            let analyse = |ordering| {
+                factorize_symbolic_cholesky(lower.as_ref(), Side::Lower, ordering, params)
+                    .map_err(|e| LinearError::Singular(format!("{LBLT}: symbolic analysis failed: {e:?}")))
+            };
+            let amd = analyse(SymmetricOrdering::Amd)?;
+            if n <= ordering::LEAF {
+                return Ok(amd);
+            }
+            // Nested dissection as well, keeping the ordering with the smaller factor.
+            let fwd = ordering::nested_dissection(&lower_pattern_of(lower.as_ref()));
+            let mut inv = vec![0usize; n];
+            fwd.iter().enumerate().for_each(|(k, &v)| inv[v] = k);
+            let nd = analyse(SymmetricOrdering::Custom(PermRef::new_checked(&fwd, &inv, n)))?;
+            Ok(if nd.len_val() < amd.len_val() { nd } else { amd })
         })?;
         let par = Par::Seq;
         let req = symbolic
@@ -285,6 +305,12 @@ impl SparseLblt {
         })?;
         self.probe()
     }
+}
+
+/// The lower-triangle pattern as a [`SparsityPattern`] (the orderings read `A + Aᵀ` from it).
+fn lower_pattern_of(lower: faer::sparse::SymbolicSparseColMatRef<'_, usize>) -> SparsityPattern {
+    let n = lower.ncols();
+    SparsityPattern { nrows: n, ncols: n, col_starts: lower.col_ptr().to_vec(), row_indices: lower.row_idx().to_vec() }
 }
 
 fn norms(pattern: &SparsityPattern, values: &[f64]) -> [f64; 2] {
