@@ -102,8 +102,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let mut basis: Vec<Vec<f64>> = (0..N_MODES)
             .map(|m| (0..n).map(|i| (((i * 7919 + m * 104_729) % 1000) as f64 / 1000.0) - 0.5).collect())
             .collect();
-        let mut values = vec![0.0; N_MODES];
-        let mut residuals = vec![0.0; N_MODES];
+        let mut values = [0.0; N_MODES];
+        let mut residuals = [0.0; N_MODES];
         for _sweep in 0..30 {
             for v in basis.iter_mut() {
                 factor.solve_in_place(v)?;

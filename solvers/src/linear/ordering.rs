@@ -304,9 +304,9 @@ mod tests {
         let mut x = b.clone();
         lblt.solve_in_place(&mut x).unwrap();
         let mut r = b.clone();
-        for c in 0..n {
+        for (c, xc) in x.iter().enumerate() {
             for k in p.col_starts[c]..p.col_starts[c + 1] {
-                r[p.row_indices[k]] -= values[k] * x[c];
+                r[p.row_indices[k]] -= values[k] * xc;
             }
         }
         let rn = r.iter().map(|v| v * v).sum::<f64>().sqrt();
