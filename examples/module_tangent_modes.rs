@@ -133,10 +133,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         let norm_k = k.iter().map(|v| v.abs()).fold(0.0, f64::max);
         println!("\nP {:.3} kPa  (max |K_ij| {:.3e} N/m)", reached / 1e3, norm_k);
-        let rough_u = roughness(&asm, &md, &u);
+        let rough_u = roughness(&asm, &u);
         println!("  displacement field: roughness {:.3}", rough_u.0);
         for m in 0..N_MODES {
-            let (rough, peak_cell, share) = roughness(&asm, &md, &basis[m]);
+            let (rough, peak_cell, share) = roughness(&asm, &basis[m]);
             let c = asm.problem().mesh.cell(peak_cell);
             let cen: [f64; 3] = std::array::from_fn(|i| {
                 c.iter().map(|&v| asm.problem().mesh.nodes_m[v as usize][i]).sum::<f64>() / c.len() as f64 * 1e3
@@ -196,14 +196,13 @@ fn region_name(md: &ModuleDesign, cell: usize) -> &'static str {
 
 /// Mode-weighted non-affine share of a nodal field over the cells, the cell where the field is
 /// largest, and the share of `Σ‖φ_c‖²` in the 20 largest cells.
-fn roughness(asm: &anguilla::models::Assembly, md: &ModuleDesign, u_free: &[f64]) -> (f64, usize, f64) {
+fn roughness(asm: &anguilla::models::Assembly, u_free: &[f64]) -> (f64, usize, f64) {
     let mesh = &asm.problem().mesh;
     let mut full = vec![0.0; 3 * asm.n_nodes()];
     asm.expand(u_free, &mut full);
     let mut total = 0.0;
     let mut non_affine = 0.0;
     let mut per_cell: Vec<(f64, usize)> = Vec::with_capacity(mesh.n_cells());
-    let _ = md;
     for c in 0..mesh.n_cells() {
         let nodes = mesh.cell(c);
         let centre: [f64; 3] = std::array::from_fn(|i| {
