@@ -81,7 +81,7 @@ pub struct BendingArgs {
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true, default_value = "0,0,0,0")]
     pub width_deltas_m: Vec<f64>,
     /// FEM mesh: the geometry model's module mesh at this level — 0 (3 789 unknowns), 1
-    /// (25 305, the default), 2 (180 297, the paper's ≈2e5; needs more than 14 GB of memory).
+    /// (25 305, the default), 2 (180 297, the paper's ≈2e5; about 5 GB of memory, an hour or more).
     #[arg(long, default_value_t = DEFAULT_MODULE_LEVEL)]
     pub refine: usize,
     /// Element: hex8-mean-dilatation (locking free, default) or hex8 (full integration).
