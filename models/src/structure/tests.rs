@@ -42,6 +42,10 @@ fn assembled_tangent_is_the_residual_jacobian_with_follower_load() {
         let nn = 3 * asm.n_nodes();
         let mut values = vec![0.0; asm.nnz()];
         asm.tangent(&inp, &mut vec![0.0; nn], &mut values).unwrap();
+        // The public diagnostic accessors give the same matrix.
+        assert_eq!(asm.tangent_values(&u, &xs, 3e4, &params).unwrap(), values);
+        let (rows, cols) = asm.tangent_pattern();
+        assert_eq!((rows.len(), cols.len()), (asm.n_free() + 1, asm.nnz()));
         let h = 1e-9;
         let scale = values.iter().map(|v| v.abs()).fold(0.0, f64::max);
         let mut asym = 0.0f64;
@@ -74,20 +78,12 @@ fn assembled_tangent_is_the_residual_jacobian_with_follower_load() {
 }
 
 #[test]
-fn public_tangent_values_are_the_assembled_tangent_and_wrong_lengths_are_refused() {
+fn public_tangent_values_refuse_wrong_lengths_and_invalid_parameters() {
     let asm = Assembly::new(small_problem(ElementKind::Hex8MeanDilatation, true)).unwrap();
     let xs: Vec<f64> = asm.problem().mesh.nodes_m.iter().flatten().copied().collect();
-    let (_, p) = nh(0.22e6, 0.49);
-    let params = [&p[..]];
     let u = test_u(asm.n_free(), 2e-4);
-    let inp = Inputs { u: &u, x: &xs, pressure_pa: 3e4, params: &params };
-    let nn = 3 * asm.n_nodes();
-    let mut values = vec![0.0; asm.nnz()];
-    asm.tangent(&inp, &mut vec![0.0; nn], &mut values).unwrap();
-    assert_eq!(asm.tangent_values(&u, &xs, 3e4, &params).unwrap(), values);
-    let (rows, cols) = asm.tangent_pattern();
-    assert_eq!((rows.len(), cols.len()), (asm.n_free() + 1, asm.nnz()));
-    let err = asm.tangent_values(&u[1..], &xs, 3e4, &params).unwrap_err().to_string();
+    let (_, p) = nh(0.22e6, 0.49);
+    let err = asm.tangent_values(&u[1..], &xs, 3e4, &[&p[..]]).unwrap_err().to_string();
     assert!(err.contains("tangent_values") && err.contains("unknowns"), "{err}");
     let bad = [0.22e6, 0.5];
     assert!(matches!(asm.tangent_values(&u, &xs, 3e4, &[&bad[..]]), Err(StructureError::InvalidParameter { .. })));
