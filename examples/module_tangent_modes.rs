@@ -117,14 +117,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let eig = SymmetricEigen::new((&h + h.transpose()) * 0.5);
             let mut order: Vec<usize> = (0..N_MODES).collect();
             order.sort_by(|&a, &b| eig.eigenvalues[a].abs().total_cmp(&eig.eigenvalues[b].abs()));
-            let rotated: Vec<Vec<f64>> = order
-                .iter()
-                .map(|&m| (0..n).map(|i| (0..N_MODES).map(|j| basis[j][i] * eig.eigenvectors[(j, m)]).sum()).collect())
-                .collect();
-            let krot: Vec<Vec<f64>> = order
-                .iter()
-                .map(|&m| (0..n).map(|i| (0..N_MODES).map(|j| kb[j][i] * eig.eigenvectors[(j, m)]).sum()).collect())
-                .collect();
+            // Ritz vectors (and their products with K), nearest zero first.
+            let rotate = |vectors: &[Vec<f64>]| -> Vec<Vec<f64>> {
+                order
+                    .iter()
+                    .map(|&m| {
+                        (0..n).map(|i| (0..N_MODES).map(|j| vectors[j][i] * eig.eigenvectors[(j, m)]).sum()).collect()
+                    })
+                    .collect()
+            };
+            let rotated = rotate(&basis);
+            let krot = rotate(&kb);
             for (m, &o) in order.iter().enumerate() {
                 values[m] = eig.eigenvalues[o];
                 residuals[m] = (0..n).map(|i| (krot[m][i] - values[m] * rotated[m][i]).powi(2)).sum::<f64>().sqrt();
