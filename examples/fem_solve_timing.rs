@@ -15,6 +15,8 @@
 //! - `--factor-at-solution`: factorize at each converged state (unused without an adjoint);
 //! - `--chord`: chord steps with `chord_contraction = 0.1` (off by default, see `FemNewton`);
 //! - `--full-integration`: the fully integrated hex8 (locking, stiff) instead of mean dilatation;
+//! - `--tight-intermediate`: load steps before a target solved to Newton's full tolerance
+//!   (`StepOptions::intermediate_rtol = None`) instead of the default 1e-6;
 //! - `--one-iteration`: a single Newton iteration at the target pressure from `u = 0` (one
 //!   factorization and one solve; the solve then reports non-convergence), to measure the fill,
 //!   the factorization time and the memory of meshes too large for the whole load path.
@@ -208,11 +210,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     } else {
         // One `step_to` per pressure point, as `anguilla simulate bending` runs a sweep.
         let mut at = 0.0;
+        let stepping = StepOptions {
+            intermediate_rtol: if flag("--tight-intermediate") {
+                None
+            } else {
+                StepOptions::default().intermediate_rtol
+            },
+            ..StepOptions::default()
+        };
         let mut all = anguilla::models::StepReport::default();
         let mut outcome = Ok(());
         for &kpa in &pressures_kpa {
             let factors_before = stats.lock().unwrap().factors.len();
-            match step_to(&mut program, sg.pressure, at, kpa * 1e3, &StepOptions::default()) {
+            match step_to(&mut program, sg.pressure, at, kpa * 1e3, &stepping) {
                 Ok(r) => {
                     let factors = stats.lock().unwrap().factors.len() - factors_before;
                     eprintln!(

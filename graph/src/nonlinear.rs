@@ -117,12 +117,26 @@ pub struct SolveContext<'a> {
     /// and a cold solve aim at the same residual and a warm start at a converged state stops
     /// at once instead of chasing the rounding floor.
     pub reference_norm: Option<f64>,
+    /// A looser relative tolerance the solve may stop at ([`RunSettings::relaxed_rtol`]);
+    /// solvers take it through [`rtol`](Self::rtol).
+    ///
+    /// [`RunSettings::relaxed_rtol`]: crate::RunSettings::relaxed_rtol
+    pub relaxed_rtol: Option<f64>,
 }
 
 impl SolveContext<'_> {
     /// A context without logging.
     pub fn quiet(tight: bool) -> Self {
-        SolveContext { tight, log: None, reference_norm: None }
+        SolveContext { tight, log: None, reference_norm: None, relaxed_rtol: None }
+    }
+
+    /// The relative tolerance a solver whose own is `own` aims at: the relaxed one when set,
+    /// looser and the solve not tight, else `own`.
+    pub fn rtol(&self, own: f64) -> f64 {
+        match self.relaxed_rtol {
+            Some(relaxed) if !self.tight && relaxed > own => relaxed,
+            _ => own,
+        }
     }
 
     /// The norm relative tolerances refer to: the reference norm when given, else `start`.

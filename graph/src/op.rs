@@ -41,6 +41,11 @@ impl StateKey {
 pub struct RunSettings {
     /// Solves converge to ~1e-13 relative instead of their own tolerance (derivative checks).
     pub tight_solves: bool,
+    /// Solves may stop at this tolerance relative to their reference residual when it is
+    /// looser than their own: for states only passed through on the way to a later one (the
+    /// intermediate load steps of a continuation), whose accuracy does not reach the result.
+    /// Ignored by tight solves.
+    pub relaxed_rtol: Option<f64>,
     /// Where to look for non-finite values.
     pub check_finite: FiniteCheck,
     /// Thread budget for kernels.
@@ -49,7 +54,7 @@ pub struct RunSettings {
 
 impl Default for RunSettings {
     fn default() -> Self {
-        RunSettings { tight_solves: false, check_finite: FiniteCheck::Outputs, par: Par::Seq }
+        RunSettings { tight_solves: false, relaxed_rtol: None, check_finite: FiniteCheck::Outputs, par: Par::Seq }
     }
 }
 

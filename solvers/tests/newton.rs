@@ -79,7 +79,7 @@ fn arctan_from_far_diverges_undamped_and_converges_with_line_search() {
     let mut y = [10.0];
     let report = {
         let mut sink = collect_log(&mut log);
-        let mut ctx = SolveContext { tight: false, log: Some(&mut sink), reference_norm: None };
+        let mut ctx = SolveContext { tight: false, log: Some(&mut sink), reference_norm: None, relaxed_rtol: None };
         Newton::default().solve(&mut arctan_system(), &mut y, &mut ctx).unwrap()
     };
     assert!((y[0] - 1f64.tan()).abs() < 1e-10, "y = {}", y[0]);
@@ -104,7 +104,7 @@ fn failed_trial_evaluation_shortens_the_step() {
     let mut y = [10.0];
     {
         let mut sink = collect_log(&mut log);
-        let mut ctx = SolveContext { tight: false, log: Some(&mut sink), reference_norm: None };
+        let mut ctx = SolveContext { tight: false, log: Some(&mut sink), reference_norm: None, relaxed_rtol: None };
         Newton::default().solve(&mut system, &mut y, &mut ctx).unwrap();
     }
     assert!((y[0] - 1f64.exp()).abs() < 1e-10);
@@ -320,4 +320,24 @@ fn bratu_beyond_the_turning_point_fails_with_a_typed_error() {
 fn bratu_320_squared_with_cholesky() {
     let (_, report) = solve_bratu(320, 6.0, LinearKind::SparseLlt);
     assert!(report.residual_norm <= 1e-10 * report.residual_history[0]);
+}
+
+#[test]
+fn a_relaxed_tolerance_stops_newton_early_except_in_tight_mode() {
+    let own = Newton::default();
+    let solve = |relaxed: Option<f64>, tight: bool| {
+        let mut y = [1.0];
+        let mut ctx = SolveContext { tight, log: None, reference_norm: None, relaxed_rtol: relaxed };
+        let report = own.solve(&mut arctan_system(), &mut y, &mut ctx).unwrap();
+        (report.iterations, report.residual_norm / report.residual_history[0])
+    };
+    let (full_its, full_rel) = solve(None, false);
+    let (relaxed_its, relaxed_rel) = solve(Some(1e-3), false);
+    assert!(full_rel <= 1e-9, "{full_rel:e}"); // atol 1e-10 against |R0| = 0.21
+    // Stopped at the looser target, above the solver's own, in fewer iterations.
+    assert!(relaxed_rel <= 1e-3 && relaxed_rel > 1e-9, "{relaxed_rel:e}");
+    assert!(relaxed_its < full_its, "{relaxed_its} vs {full_its}");
+    // A relaxed tolerance tighter than the solver's own changes nothing, nor does one in tight mode.
+    assert_eq!(solve(Some(1e-14), false), (full_its, full_rel));
+    assert_eq!(solve(Some(1e-3), true), solve(None, true));
 }

@@ -80,8 +80,9 @@ pub struct BendingArgs {
     /// sections; d1 the top/bottom rows, d4 mid-height), each within [−0.4·w0/2, w0/2].
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true, default_value = "0,0,0,0")]
     pub width_deltas_m: Vec<f64>,
-    /// FEM mesh: the geometry model's module mesh at this level — 0 (3 789 unknowns), 1
-    /// (25 305, the default), 2 (180 297, the paper's ≈2e5; about 5 GB of memory, an hour or more).
+    /// FEM mesh: the geometry model's module mesh at this level — 0 (3 690 unknowns; 3 696
+    /// with --contact), 1 (24 990; 26 280, the default), 2 (179 130; 197 748, the paper's ≈2e5;
+    /// about 5 GB of memory and hours with --contact).
     #[arg(long, default_value_t = DEFAULT_MODULE_LEVEL)]
     pub refine: usize,
     /// Element: hex8-mean-dilatation (locking free, default) or hex8 (full integration).
@@ -94,6 +95,9 @@ pub struct BendingArgs {
     /// walls cannot pass through each other (contact).
     #[arg(long)]
     pub contact: bool,
+    /// Print Newton's iteration table (residual, step length, decrement, times) to stderr.
+    #[arg(long)]
+    pub verbose: bool,
     /// Output directory.
     #[arg(long)]
     pub out: PathBuf,
@@ -228,7 +232,7 @@ fn bending(args: BendingArgs) -> Result<(), CliError> {
         let element: ElementKind =
             args.element.parse().map_err(|e: String| CliError::error(format!("--element: {e}")))?;
         let pressures_kpa = parse_range(&args.pressures_kpa, "--pressures-kpa")?;
-        let options = BendingOptions {
+        let mut options = BendingOptions {
             pressures_pa: pressures_kpa.iter().map(|p| p * 1e3).collect(),
             soft,
             height_m: args.height_m,
@@ -240,6 +244,7 @@ fn bending(args: BendingArgs) -> Result<(), CliError> {
             progress: true,
             ..BendingOptions::default()
         };
+        options.solve.newton.verbose = args.verbose;
         let started = std::time::Instant::now();
         let result = simulate_bending(&options).map_err(|e| CliError::error(format!("simulate bending: {e}")))?;
         eprintln!(

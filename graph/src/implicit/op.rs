@@ -80,6 +80,7 @@ impl Op for ImplicitSolve {
     fn evaluate(&self, x: &[ArrayRef<'_>], y: &mut [ArrayMut<'_>], ctx: &mut EvalCtx<'_>) -> Result<(), EvalError> {
         let def = &self.def;
         let tight = ctx.settings.tight_solves;
+        let relaxed_rtol = ctx.settings.relaxed_rtol;
         let st = state(ctx, &def.label)?;
         set_params_from(st, x, tight)?;
         let warm = def.options.warm_start && st.has_warm;
@@ -91,7 +92,7 @@ impl Op for ImplicitSolve {
         let predicted = warm && def.options.predictor == Predictor::Secant && st.secant(&mut yv);
         let mut printer = |line: &IterationLog| eprintln!("{line}");
         let log: Option<&mut dyn FnMut(&IterationLog)> = if def.options.log { Some(&mut printer) } else { None };
-        let mut solve_ctx = SolveContext { tight, log, reference_norm };
+        let mut solve_ctx = SolveContext { tight, log, reference_norm, relaxed_rtol };
         st.solves += 1;
         let solver = def.options.solver.clone();
         let mut result = solver.solve(&mut System { st: &mut *st }, &mut yv, &mut solve_ctx);

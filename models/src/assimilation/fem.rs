@@ -132,10 +132,12 @@ impl std::fmt::Debug for FemBending {
 }
 
 /// A warm start from other parameters gets a few halvings before the cold fallback takes over.
-const WARM_STEPS: StepOptions = StepOptions { min_fraction: 1.0 / 8.0, max_attempts: 6, first_increment_pa: None };
+const WARM_STEPS: StepOptions =
+    StepOptions { min_fraction: 1.0 / 8.0, max_attempts: 6, first_increment_pa: None, intermediate_rtol: Some(1e-6) };
 
 /// Load stepping within one span of [`Sweep::step`]: increments down to 1/16 of it.
-const STEPS: StepOptions = StepOptions { min_fraction: 1.0 / 16.0, max_attempts: 24, first_increment_pa: None };
+const STEPS: StepOptions =
+    StepOptions { min_fraction: 1.0 / 16.0, max_attempts: 24, first_increment_pa: None, intermediate_rtol: Some(1e-6) };
 
 /// Newton iterations per solve: warm starts converge in 2–4, a cold start at 10 kPa in about
 /// 8; a diverging solve stops early and its increment is halved.

@@ -44,7 +44,8 @@ use std::time::{Duration, Instant};
 /// target is `min(that, 1e-13·‖R₀‖₂)`, and once `‖R‖₂ ≤ min(rtol, 1e-10)·‖R₀‖₂` a step
 /// that no longer halves `‖R‖` counts as having reached the rounding floor. `R₀` is the
 /// residual at the cold start (the implicit operation's initial guess) when the solve is warm
-/// started ([`SolveContext::reference_norm`]), else at the starting point.
+/// started ([`SolveContext::reference_norm`]), else at the starting point. A looser
+/// [`SolveContext::relaxed_rtol`] (intermediate load steps) replaces `rtol` outside tight mode.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct FemNewtonOptions {
@@ -187,7 +188,7 @@ impl NonlinearSolver for FemNewton {
         history.push(norm);
         // Relative to the cold start's residual, so a warm start aims where a cold one would.
         let reference = ctx.relative_to(norm);
-        let ordinary = o.atol.max(o.rtol * reference);
+        let ordinary = o.atol.max(ctx.rtol(o.rtol) * reference);
         let goal = if ctx.tight { ordinary.min(1e-13 * reference) } else { ordinary };
         // In tight mode the rounding floor is only accepted below the relative tolerance.
         let floor_ok = o.rtol.min(1e-10) * reference;
@@ -502,7 +503,7 @@ mod tests {
         // is needed.
         let newton = FemNewton::default();
         let mut y = [1e-8];
-        let mut ctx = SolveContext { tight: false, log: None, reference_norm: Some(1e3) };
+        let mut ctx = SolveContext { tight: false, log: None, reference_norm: Some(1e3), relaxed_rtol: None };
         let report = newton.solve(&mut arctan(), &mut y, &mut ctx).unwrap();
         assert_eq!(report.iterations, 0);
         let report = newton.solve(&mut arctan(), &mut y, &mut SolveContext::quiet(false)).unwrap();

@@ -128,11 +128,26 @@ pub struct StepOptions {
     /// [`next_increment_pa`](StepReport::next_increment_pa), so each target does not begin by
     /// failing the increments the previous one already had to halve.
     pub first_increment_pa: Option<f64>,
+    /// Tolerance, relative to the cold start's residual, of the solves at the load steps
+    /// before the target ([`RunSettings::relaxed_rtol`]); the target is solved to Newton's own
+    /// tolerance. `None` solves every step to it. Measured on the level-1 module with the
+    /// fully integrated element from 0 to 35 kPa in one call: 1e-6 took 46 factorizations
+    /// against 51 (23.4 s against 26.1 s), same steps, failures and angle to the printed
+    /// digits; an intermediate state is only a starting point, and Newton converges
+    /// quadratically from it to the next one.
+    ///
+    /// [`RunSettings::relaxed_rtol`]: anguilla_graph::RunSettings::relaxed_rtol
+    pub intermediate_rtol: Option<f64>,
 }
 
 impl Default for StepOptions {
     fn default() -> Self {
-        StepOptions { min_fraction: 1.0 / 1024.0, max_attempts: 80, first_increment_pa: None }
+        StepOptions {
+            min_fraction: 1.0 / 1024.0,
+            max_attempts: 80,
+            first_increment_pa: None,
+            intermediate_rtol: Some(1e-6),
+        }
     }
 }
 
@@ -150,7 +165,8 @@ pub struct StepReport {
 
 /// Runs `program` (whose implicit structure solve warm-starts from its last converged state)
 /// at pressures from `from_pa` to `target_pa`: the whole increment first, halved on failure
-/// (restarting from the last converged state), doubled again after each success.
+/// (restarting from the last converged state), doubled again after each success. The steps
+/// before the target are solved to [`StepOptions::intermediate_rtol`].
 ///
 /// # Errors
 /// [`StructureError::LoadNotCarried`] when the increment falls below
@@ -193,7 +209,11 @@ pub fn step_to(
         attempts += 1;
         let next = if (target_pa - at).abs() <= inc.abs() { target_pa } else { at + inc };
         program.set(pressure, &[next])?;
-        match program.run() {
+        let relaxed = if next == target_pa { None } else { options.intermediate_rtol };
+        let kept = std::mem::replace(&mut program.settings_mut().relaxed_rtol, relaxed);
+        let run = program.run();
+        program.settings_mut().relaxed_rtol = kept;
+        match run {
             Ok(()) => {
                 at = next;
                 report.converged_pa.push(next);

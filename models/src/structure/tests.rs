@@ -388,7 +388,12 @@ fn load_stepping_ends_in_a_typed_error_when_no_increment_converges() {
         SolveOptions { newton: FemNewtonOptions { max_iterations: 1, ..Default::default() }, ..Default::default() };
     let sg = StructureGraph::new(asm, &[p], 0.0, &solve).unwrap();
     let mut program = Program::compile(&sg.graph, &[sg.u]).unwrap();
-    let options = StepOptions { min_fraction: 1.0 / 64.0, max_attempts: 40, first_increment_pa: None };
+    let options = StepOptions {
+        min_fraction: 1.0 / 64.0,
+        max_attempts: 40,
+        first_increment_pa: None,
+        intermediate_rtol: Some(1e-6),
+    };
     match step_to(&mut program, sg.pressure, 0.0, 2e4, &options) {
         Err(e @ StructureError::LoadNotCarried { .. }) => {
             let StructureError::LoadNotCarried { reached_pa, target_pa, ref last_failure, .. } = e else {
@@ -418,6 +423,31 @@ fn load_stepping_starts_from_the_given_increment_and_reports_the_next_one() {
     program.reset_state();
     let report = step_to(&mut program, sg.pressure, 0.0, 2e3, &StepOptions::default()).unwrap();
     assert_eq!((report.converged_pa, report.failures), (vec![1e3, 2e3], 1));
+}
+
+#[test]
+fn intermediate_load_steps_are_solved_loosely_and_the_target_to_full_tolerance() {
+    let asm = Arc::new(Assembly::new(small_problem(ElementKind::Hex8MeanDilatation, true)).unwrap());
+    let (_, p) = nh(0.22e6, 0.45);
+    let sg = StructureGraph::new(asm, &[p], 0.0, &SolveOptions::default()).unwrap();
+    let mut program = Program::compile(&sg.graph, &[sg.u]).unwrap();
+    let mut run = |intermediate_rtol: Option<f64>| {
+        program.reset_state();
+        let before = program.counter("newton_iterations");
+        let options = StepOptions { first_increment_pa: Some(500.0), intermediate_rtol, ..StepOptions::default() };
+        let report = step_to(&mut program, sg.pressure, 0.0, 4e3, &options).unwrap();
+        assert_eq!(program.settings_mut().relaxed_rtol, None, "the setting is restored");
+        (report.converged_pa, program.counter("newton_iterations") - before, program.get(sg.u).unwrap().to_vec())
+    };
+    let (full_steps, full_its, full_u) = run(None);
+    let (loose_steps, loose_its, loose_u) = run(Some(1e-4));
+    assert_eq!(loose_steps, full_steps);
+    assert!(full_steps.len() >= 3, "{full_steps:?}");
+    assert!(loose_its < full_its, "{loose_its} vs {full_its} Newton iterations");
+    // Both targets are converged to Newton's 1e-10 relative: the states agree to about that.
+    let scale = full_u.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+    let diff = full_u.iter().zip(&loose_u).fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
+    assert!(diff <= 1e-8 * scale, "max |du| {diff:e} m of {scale:e} m");
 }
 
 #[test]

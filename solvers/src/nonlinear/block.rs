@@ -240,7 +240,7 @@ fn run(
         }
     };
     monitor.record(ctx, 0, norm, 0.0, "");
-    let target = Target::new(o.atol, o.rtol, ctx.tight, ctx.relative_to(norm));
+    let target = Target::new(o.atol, ctx.rtol(o.rtol), ctx.tight, ctx.relative_to(norm));
     let block_goal = target.goal / (blocks.len() as f64).sqrt();
     let rule = StepRule {
         armijo: true,

@@ -111,7 +111,7 @@ impl NonlinearSolver for BracketedSearch {
             }
         };
         monitor.record(ctx, 0, norm0, 0.0, "");
-        let target = Target::new(o.atol, o.rtol, ctx.tight, ctx.relative_to(norm0));
+        let target = Target::new(o.atol, ctx.rtol(o.rtol), ctx.tight, ctx.relative_to(norm0));
         let element_goal = target.goal / (n.max(1) as f64).sqrt();
         let fixed_tolerance = 1e-6 * element_goal;
 

@@ -130,7 +130,7 @@ impl NonlinearSolver for Newton {
             }
         };
         monitor.record(ctx, 0, norm, 0.0, "");
-        let target = Target::new(o.atol, o.rtol, ctx.tight, ctx.relative_to(norm));
+        let target = Target::new(o.atol, ctx.rtol(o.rtol), ctx.tight, ctx.relative_to(norm));
         let rule = StepRule {
             armijo: o.line_search == LineSearch::Armijo,
             sufficient_decrease: o.sufficient_decrease,
@@ -152,7 +152,7 @@ impl NonlinearSolver for Newton {
                     "the target is |R| <= {:.3e} (atol {:.1e}, rtol {:.1e} x |R0| {:.3e})",
                     target.goal,
                     o.atol,
-                    if ctx.tight { super::common::TIGHT_RTOL } else { o.rtol },
+                    if ctx.tight { super::common::TIGHT_RTOL } else { ctx.rtol(o.rtol) },
                     ctx.relative_to(monitor.history[0])
                 );
                 return Err(monitor.fail(FailureReason::NotConverged, iterations, Some(&r), detail));

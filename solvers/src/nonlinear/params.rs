@@ -36,7 +36,8 @@ pub enum BoundEnforcement {
 /// Convergence: `‖R‖₂ ≤ max(atol, rtol · ‖R(y₀)‖₂)`. With `SolveContext::tight` (derivative
 /// checks) the target becomes `min(that, 1e-13 · ‖R(y₀)‖₂)`; if rounding stops progress before
 /// that (the step is below the resolution of `y`, or no step length decreases `‖R‖`) while the
-/// ordinary target is met, the solve counts as converged.
+/// ordinary target is met, the solve counts as converged. A looser `SolveContext::relaxed_rtol`
+/// (a continuation's intermediate states) replaces `rtol` outside tight mode.
 ///
 /// # Examples
 /// ```
