@@ -158,13 +158,15 @@ pub struct StepReport {
     pub converged_pa: Vec<f64>,
     /// Failed attempts (each followed by a halved increment).
     pub failures: usize,
+    /// The pressures (Pa) of the failed attempts, in order.
+    pub failed_pa: Vec<f64>,
     /// The increment (Pa, magnitude) stepping would have tried next: the last successful one
     /// doubled.
     pub next_increment_pa: f64,
 }
 
 /// Runs `program` (whose implicit structure solve warm-starts from its last converged state)
-/// at pressures from `from_pa` to `target_pa`: the whole increment first, halved on failure
+/// at pressures from `from_pa` to `target_pa`: the whole increment first, the failed step halved
 /// (restarting from the last converged state), doubled again after each success. The steps
 /// before the target are solved to [`StepOptions::intermediate_rtol`].
 ///
@@ -222,7 +224,10 @@ pub fn step_to(
             Err(e) => {
                 last_failure = describe(&e);
                 report.failures += 1;
-                inc *= 0.5;
+                report.failed_pa.push(next);
+                // Half the step that failed, which is shorter than `inc` when the step was cut
+                // to the target: halving `inc` could retry the same step from the same state.
+                inc = 0.5 * (next - at);
             }
         }
     }

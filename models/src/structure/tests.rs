@@ -426,6 +426,24 @@ fn load_stepping_starts_from_the_given_increment_and_reports_the_next_one() {
 }
 
 #[test]
+fn a_failed_step_cut_to_the_target_is_halved_not_retried() {
+    // Newton limited to 8 iterations, so only short steps converge. From 3.75 kPa the doubled
+    // increment (2.5 kPa) is cut to the 1.25 kPa left; that step fails, and the next attempt is
+    // half of it (4.375 kPa). Halving the 2.5 kPa instead would retry the same step from the
+    // same state, which fails again.
+    let asm = Arc::new(Assembly::new(small_problem(ElementKind::Hex8MeanDilatation, true)).unwrap());
+    let (_, p) = nh(0.22e6, 0.45);
+    let solve =
+        SolveOptions { newton: FemNewtonOptions { max_iterations: 8, ..Default::default() }, ..Default::default() };
+    let sg = StructureGraph::new(asm, &[p], 0.0, &solve).unwrap();
+    let mut program = Program::compile(&sg.graph, &[sg.u]).unwrap();
+    let report = step_to(&mut program, sg.pressure, 0.0, 5e3, &StepOptions::default()).unwrap();
+    assert_eq!(report.converged_pa, vec![625.0, 1250.0, 1875.0, 2500.0, 3750.0, 4375.0, 5e3], "{report:?}");
+    assert_eq!(report.failed_pa, vec![5e3, 2500.0, 1250.0, 1875.0, 2500.0, 3125.0, 5e3], "{report:?}");
+    assert_eq!(report.failures, report.failed_pa.len());
+}
+
+#[test]
 fn intermediate_load_steps_are_solved_loosely_and_the_target_to_full_tolerance() {
     let asm = Arc::new(Assembly::new(small_problem(ElementKind::Hex8MeanDilatation, true)).unwrap());
     let (_, p) = nh(0.22e6, 0.45);
