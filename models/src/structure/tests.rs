@@ -378,16 +378,23 @@ fn module_design_derivatives_pass_the_derivative_check() {
     assert!(report.passed, "{report}");
 }
 
+/// The small follower-loaded problem's structure graph and program, for the load-stepping
+/// tests: Newton limited to `max_iterations` when given.
+fn stepping_program(max_iterations: Option<usize>) -> (StructureGraph, Program) {
+    let asm = Arc::new(Assembly::new(small_problem(ElementKind::Hex8MeanDilatation, true)).unwrap());
+    let (_, p) = nh(0.22e6, 0.45);
+    let defaults = FemNewtonOptions::default();
+    let newton = FemNewtonOptions { max_iterations: max_iterations.unwrap_or(defaults.max_iterations), ..defaults };
+    let sg = StructureGraph::new(asm, &[p], 0.0, &SolveOptions { newton, ..Default::default() }).unwrap();
+    let program = Program::compile(&sg.graph, &[sg.u]).unwrap();
+    (sg, program)
+}
+
 #[test]
 fn load_stepping_ends_in_a_typed_error_when_no_increment_converges() {
     // One Newton iteration per solve cannot reach 1e-10 relative on a nonlinear response, so
     // every increment fails until the increment limit: a typed error, not a hang.
-    let asm = Arc::new(Assembly::new(small_problem(ElementKind::Hex8MeanDilatation, true)).unwrap());
-    let (_, p) = nh(0.22e6, 0.45);
-    let solve =
-        SolveOptions { newton: FemNewtonOptions { max_iterations: 1, ..Default::default() }, ..Default::default() };
-    let sg = StructureGraph::new(asm, &[p], 0.0, &solve).unwrap();
-    let mut program = Program::compile(&sg.graph, &[sg.u]).unwrap();
+    let (sg, mut program) = stepping_program(Some(1));
     let options = StepOptions {
         min_fraction: 1.0 / 64.0,
         max_attempts: 40,
@@ -409,10 +416,7 @@ fn load_stepping_ends_in_a_typed_error_when_no_increment_converges() {
 
 #[test]
 fn load_stepping_starts_from_the_given_increment_and_reports_the_next_one() {
-    let asm = Arc::new(Assembly::new(small_problem(ElementKind::Hex8MeanDilatation, true)).unwrap());
-    let (_, p) = nh(0.22e6, 0.45);
-    let sg = StructureGraph::new(asm, &[p], 0.0, &SolveOptions::default()).unwrap();
-    let mut program = Program::compile(&sg.graph, &[sg.u]).unwrap();
+    let (sg, mut program) = stepping_program(None);
     let options = StepOptions { first_increment_pa: Some(500.0), ..StepOptions::default() };
     let report = step_to(&mut program, sg.pressure, 0.0, 2e3, &options).unwrap();
     // 0.5 kPa, then doubled: 1.5 kPa, then the target.
@@ -431,12 +435,7 @@ fn a_failed_step_cut_to_the_target_is_halved_not_retried() {
     // increment (2.5 kPa) is cut to the 1.25 kPa left; that step fails, and the next attempt is
     // half of it (4.375 kPa). Halving the 2.5 kPa instead would retry the same step from the
     // same state, which fails again.
-    let asm = Arc::new(Assembly::new(small_problem(ElementKind::Hex8MeanDilatation, true)).unwrap());
-    let (_, p) = nh(0.22e6, 0.45);
-    let solve =
-        SolveOptions { newton: FemNewtonOptions { max_iterations: 8, ..Default::default() }, ..Default::default() };
-    let sg = StructureGraph::new(asm, &[p], 0.0, &solve).unwrap();
-    let mut program = Program::compile(&sg.graph, &[sg.u]).unwrap();
+    let (sg, mut program) = stepping_program(Some(8));
     let report = step_to(&mut program, sg.pressure, 0.0, 5e3, &StepOptions::default()).unwrap();
     assert_eq!(report.converged_pa, vec![625.0, 1250.0, 1875.0, 2500.0, 3750.0, 4375.0, 5e3], "{report:?}");
     assert_eq!(report.failed_pa, vec![5e3, 2500.0, 1250.0, 1875.0, 2500.0, 3125.0, 5e3], "{report:?}");
@@ -445,10 +444,7 @@ fn a_failed_step_cut_to_the_target_is_halved_not_retried() {
 
 #[test]
 fn intermediate_load_steps_are_solved_loosely_and_the_target_to_full_tolerance() {
-    let asm = Arc::new(Assembly::new(small_problem(ElementKind::Hex8MeanDilatation, true)).unwrap());
-    let (_, p) = nh(0.22e6, 0.45);
-    let sg = StructureGraph::new(asm, &[p], 0.0, &SolveOptions::default()).unwrap();
-    let mut program = Program::compile(&sg.graph, &[sg.u]).unwrap();
+    let (sg, mut program) = stepping_program(None);
     let mut run = |intermediate_rtol: Option<f64>| {
         program.reset_state();
         let before = program.counter("newton_iterations");
