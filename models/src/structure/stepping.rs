@@ -131,10 +131,11 @@ pub struct StepOptions {
     /// Tolerance, relative to the cold start's residual, of the solves at the load steps
     /// before the target ([`RunSettings::relaxed_rtol`]); the target is solved to Newton's own
     /// tolerance. `None` solves every step to it. Measured on the level-1 module with the
-    /// fully integrated element from 0 to 35 kPa in one call: 1e-6 took 46 factorizations
-    /// against 51 (23.4 s against 26.1 s), same steps, failures and angle to the printed
-    /// digits; an intermediate state is only a starting point, and Newton converges
-    /// quadratically from it to the next one.
+    /// fully integrated element from 0 to 35 kPa in one call (`examples/fem_solve_timing.rs`,
+    /// `--tight-intermediate` for `None`): 1e-6 took 46 factorizations against 51 (22.8–23.2 s
+    /// against 25.0–26.0 s), with the same steps and failures and the angle equal to 7 digits;
+    /// an intermediate state is only a starting point, and Newton converges quadratically from
+    /// it to the next one.
     ///
     /// [`RunSettings::relaxed_rtol`]: anguilla_graph::RunSettings::relaxed_rtol
     pub intermediate_rtol: Option<f64>,
@@ -156,7 +157,7 @@ impl Default for StepOptions {
 pub struct StepReport {
     /// The pressures (Pa) at which a solve converged, in order (the target last).
     pub converged_pa: Vec<f64>,
-    /// Failed attempts (each followed by a halved increment).
+    /// Failed attempts (each followed by an attempt at half the failed step).
     pub failures: usize,
     /// The pressures (Pa) of the failed attempts, in order.
     pub failed_pa: Vec<f64>,
