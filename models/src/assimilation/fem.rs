@@ -19,8 +19,8 @@
 use super::bending::{BendingAngles, BendingModel};
 use crate::geometry::Design;
 use crate::structure::{
-    ElementKind, FemNewtonOptions, MODULE_HEIGHT_M, Material, ModuleDesign, ModuleOptions, OutputKind, SolveOptions,
-    StepOptions, StructureError, StructureGraph, baseline_parameters, step_to,
+    ElementKind, FemNewtonOptions, INTERMEDIATE_RTOL, MODULE_HEIGHT_M, Material, ModuleDesign, ModuleOptions,
+    OutputKind, SolveOptions, StepOptions, StructureError, StructureGraph, baseline_parameters, step_to,
 };
 use anguilla_graph::{Program, VarId, derivative};
 use serde::{Deserialize, Serialize};
@@ -132,12 +132,20 @@ impl std::fmt::Debug for FemBending {
 }
 
 /// A warm start from other parameters gets a few halvings before the cold fallback takes over.
-const WARM_STEPS: StepOptions =
-    StepOptions { min_fraction: 1.0 / 8.0, max_attempts: 6, first_increment_pa: None, intermediate_rtol: Some(1e-6) };
+const WARM_STEPS: StepOptions = StepOptions {
+    min_fraction: 1.0 / 8.0,
+    max_attempts: 6,
+    first_increment_pa: None,
+    intermediate_rtol: Some(INTERMEDIATE_RTOL),
+};
 
 /// Load stepping within one span of [`Sweep::step`]: increments down to 1/16 of it.
-const STEPS: StepOptions =
-    StepOptions { min_fraction: 1.0 / 16.0, max_attempts: 24, first_increment_pa: None, intermediate_rtol: Some(1e-6) };
+const STEPS: StepOptions = StepOptions {
+    min_fraction: 1.0 / 16.0,
+    max_attempts: 24,
+    first_increment_pa: None,
+    intermediate_rtol: Some(INTERMEDIATE_RTOL),
+};
 
 /// Newton iterations per solve: warm starts converge in 2–4, a cold start at 10 kPa in about
 /// 8; a diverging solve stops early and its increment is halved.

@@ -62,7 +62,8 @@ pub use outputs::{
 };
 pub use sphere::{sphere_layer_nodes, sphere_octant_problem};
 pub use stepping::{
-    SolveOptions, StepOptions, StepReport, StructureGraph, step_to, structure_linear_solver, structure_solve,
+    INTERMEDIATE_RTOL, SolveOptions, StepOptions, StepReport, StructureGraph, step_to, structure_linear_solver,
+    structure_solve,
 };
 pub use vtu::solution_vtu;
 

@@ -116,6 +116,9 @@ pub fn structure_solve(
     Ok(outs[0])
 }
 
+/// The default [`StepOptions::intermediate_rtol`].
+pub const INTERMEDIATE_RTOL: f64 = 1e-6;
+
 /// Options of [`step_to`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct StepOptions {
@@ -147,7 +150,7 @@ impl Default for StepOptions {
             min_fraction: 1.0 / 1024.0,
             max_attempts: 80,
             first_increment_pa: None,
-            intermediate_rtol: Some(1e-6),
+            intermediate_rtol: Some(INTERMEDIATE_RTOL),
         }
     }
 }

@@ -399,7 +399,7 @@ fn load_stepping_ends_in_a_typed_error_when_no_increment_converges() {
         min_fraction: 1.0 / 64.0,
         max_attempts: 40,
         first_increment_pa: None,
-        intermediate_rtol: Some(1e-6),
+        intermediate_rtol: Some(INTERMEDIATE_RTOL),
     };
     match step_to(&mut program, sg.pressure, 0.0, 2e4, &options) {
         Err(e @ StructureError::LoadNotCarried { .. }) => {
