@@ -9,7 +9,11 @@
 //!
 //! ```sh
 //! cargo run --release --example module_tangent_modes -- 1 nh 1 10,20,25,27  # level, law (nh|gent), contact (0/1), pressures kPa
+//! cargo run --release --example module_tangent_modes -- 2 nh 1 1:18:1,18.5,19,19.5,20 18.5  # analyse from 18.5 kPa on
 //! ```
+//! Pressures are a comma-separated list of values or `start:stop:step` ranges; the optional fifth
+//! argument skips the analysis (but not the load step) below that pressure, so a fine load path
+//! costs only its Newton solves.
 //! Writes `target/tangent_mode_<kPa>.vtu` (the lowest mode as a displacement field, scaled to
 //! 2 mm) for each pressure.
 
@@ -29,12 +33,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let level: usize = args.first().map_or(Ok(1), |a| a.parse())?;
     let law = args.get(1).map_or("nh", String::as_str);
     let contact = args.get(2).is_some_and(|a| a != "0");
-    let pressures: Vec<f64> = args
-        .get(3)
-        .map_or("10,20,25", String::as_str)
-        .split(',')
-        .map(|p| p.parse::<f64>().map(|v| v * 1e3))
-        .collect::<Result<_, _>>()?;
+    let pressures = parse_pressures_kpa(args.get(3).map_or("10,20,25", String::as_str))?;
+    let analyse_from_pa = args.get(4).map_or(Ok(0.0), |a| a.parse::<f64>().map(|v| v * 1e3))?;
+    let started = std::time::Instant::now();
     let mut params = baseline_parameters();
     let soft = match law {
         "nh" => Material::NEO_HOOKEAN,
@@ -77,6 +78,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
             Err(e) => return Err(e.to_string().into()),
         };
+        println!("reached {:.4} kPa at {:.0} s", reached / 1e3, started.elapsed().as_secs_f64());
+        if reached < analyse_from_pa && reached == target {
+            at = reached;
+            continue;
+        }
         let u = prog.get(sg.u)?.to_vec();
         let x = prog.get(sg.x)?.to_vec();
         let param_values: Vec<Vec<f64>> =
@@ -167,6 +173,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
     }
     Ok(())
+}
+
+/// `"1:3:1,3.5"` → [1, 2, 3, 3.5] kPa, in Pa.
+fn parse_pressures_kpa(list: &str) -> Result<Vec<f64>, Box<dyn std::error::Error>> {
+    let mut out = Vec::new();
+    for item in list.split(',') {
+        let parts: Vec<f64> = item.split(':').map(str::parse).collect::<Result<_, _>>()?;
+        match parts[..] {
+            [p] => out.push(p * 1e3),
+            [start, stop, step] if step > 0.0 => {
+                let count = ((stop - start) / step + 1e-9).floor() as usize;
+                out.extend((0..=count).map(|i| (start + i as f64 * step) * 1e3));
+            }
+            _ => return Err(format!("pressure item {item:?}: expected a value or start:stop:step").into()),
+        }
+    }
+    Ok(out)
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {

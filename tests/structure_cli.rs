@@ -130,3 +130,35 @@ fn bending_runs_a_design_through_the_geometry_model() {
     assert!(rows[1][1] > 0.0 && rows[2][1] > rows[1][1], "{csv}");
     assert!(dir.join("peak.vtu").exists() && dir.join("bending.svg").exists());
 }
+
+#[test]
+fn bending_resumes_from_its_checkpoint_to_the_same_csv() {
+    let (through, first, resumed) = (out_dir("through"), out_dir("first-half"), out_dir("resumed"));
+    let bending = |pressures: &str, dir: &std::path::Path, extra: &[&str]| {
+        let mut args = vec!["simulate", "bending", "--pressures-kpa", pressures, "--refine", "0"];
+        args.extend_from_slice(extra);
+        args.extend_from_slice(&["--out", dir.to_str().unwrap()]);
+        anguilla(&args)
+    };
+    assert!(bending("2:6:2", &through, &[]).status.success());
+    let o = bending("2:4:2", &first, &["--checkpoint", "--max-newton-iterations", "30"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let checkpoint = first.join("checkpoint.json");
+    let o = bending("2:6:2", &resumed, &["--resume", checkpoint.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let csv = |dir: &std::path::Path| std::fs::read_to_string(dir.join("bending.csv")).unwrap();
+    assert_eq!(csv(&resumed), csv(&through));
+    assert_eq!(csv(&resumed).lines().count(), 4);
+
+    let o = bending("2:6:2", &out_dir("other-loading"), &["--one-chamber", "--resume", checkpoint.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("push-pull loading is true there, false here"), "{err}");
+    let o = bending("2:6:2", &out_dir("no-file"), &["--resume", "no-such-checkpoint.json"]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("--resume") && err.contains("no-such-checkpoint.json"), "{err}");
+    let o = bending("2:6:2", &out_dir("zero-iterations"), &["--max-newton-iterations", "0"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--max-newton-iterations"));
+}

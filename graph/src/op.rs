@@ -108,6 +108,15 @@ pub trait OpState: Any + Send {
     fn counters(&self) -> Vec<(&'static str, u64)> {
         Vec::new()
     }
+    /// The label of the operation whose warm start this state keeps, if it keeps one.
+    fn warm_start_label(&self) -> Option<&str> {
+        None
+    }
+    /// Makes `y` the warm start of the next run (a converged state saved from an earlier
+    /// program, to resume a load path); `Err` with a message for a wrong length.
+    fn set_warm_start(&mut self, _y: &[f64]) -> Result<(), String> {
+        Err("this operation keeps no warm start".into())
+    }
 }
 
 /// How one output of an operation depends on one input, element by element.

@@ -314,6 +314,30 @@ impl Program {
         self.counters().into_iter().find(|(n, _)| *n == name).map(|(_, v)| v).unwrap_or(0)
     }
 
+    /// Makes `y` the warm start of the implicit operation labelled `label` for the next run:
+    /// a converged state saved from an earlier program (with the same graph), so a long load
+    /// path resumes where it stopped instead of starting again from the initial guess.
+    ///
+    /// # Errors
+    /// [`EvalError`] (input) when no operation of this program has that label, or `y` has the
+    /// wrong length.
+    pub fn set_warm_start(&mut self, label: &str, y: &[f64]) -> Result<(), EvalError> {
+        let mut labels = Vec::new();
+        for s in &mut self.states {
+            match s.warm_start_label() {
+                Some(l) if l == label => {
+                    return s.set_warm_start(y).map_err(|e| EvalError::input(format!("warm start of {label:?}: {e}")));
+                }
+                Some(l) => labels.push(l.to_string()),
+                None => {}
+            }
+        }
+        Err(EvalError::input(format!(
+            "warm start of {label:?}: no implicit operation has this label (the program has [{}])",
+            labels.join(", ")
+        )))
+    }
+
     /// Forgets warm starts and other state carried between runs, so the next run depends on
     /// its inputs alone.
     pub fn reset_state(&mut self) {

@@ -27,12 +27,12 @@ pub use bench::{
 };
 pub use error::ModelError;
 pub use structure::{
-    Assembly, BendingOptions, BendingPoint, BendingResult, CONTACT_FILL, CellShape, CouponMode, CouponPoint,
-    DEFAULT_MODULE_LEVEL, DesignGraph, ElementKind, FILL_REGION, FemMesh, FemNewton, FemNewtonOptions, FemResidual,
-    FemResidualJvp, FemResidualVjp, Law, MAX_MODULE_LEVEL, MAX_PARAMS, MODULE_HEIGHT_M, MODULE_LENGTH_M,
+    Assembly, BendingCheckpoint, BendingOptions, BendingPoint, BendingResult, CONTACT_FILL, CellShape, CouponMode,
+    CouponPoint, DEFAULT_MODULE_LEVEL, DesignGraph, ElementKind, FILL_REGION, FemMesh, FemNewton, FemNewtonOptions,
+    FemResidual, FemResidualJvp, FemResidualVjp, Law, MAX_MODULE_LEVEL, MAX_PARAMS, MODULE_HEIGHT_M, MODULE_LENGTH_M,
     MODULE_WIDTH_M, Material, ModuleDesign, ModuleOptions, OutputKind, PressureLoad, SOFT_REGION, STIFF_REGION,
-    SolveOptions, StepOptions, StepReport, StructureError, StructureGraph, StructureOutput, StructureOutputJvp,
-    StructureOutputVjp, StructureProblem, Tangent9, baseline_geometry, baseline_module_mesh,
+    STRUCTURE_LABEL, SolveOptions, StepOptions, StepReport, StructureError, StructureGraph, StructureOutput,
+    StructureOutputJvp, StructureOutputVjp, StructureProblem, Tangent9, baseline_geometry, baseline_module_mesh,
     baseline_module_mesh_with_fill, baseline_parameters, box_mesh, coupon_curve, design_module_nodes, fem_residual,
     hex_mesh_problem, max_principal_stretch, module_design_graph, module_hex_mesh, module_problem, reaction_forces,
     reconstruction_error_m, simulate_bending, solution_vtu, sphere_layer_nodes, sphere_octant_problem, step_to,

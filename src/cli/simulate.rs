@@ -3,8 +3,8 @@
 
 use super::CliError;
 use anguilla::models::{
-    BendingOptions, CouponMode, DEFAULT_MODULE_LEVEL, ElementKind, MODULE_HEIGHT_M, Material, coupon_curve,
-    simulate_bending, solution_vtu,
+    BendingCheckpoint, BendingOptions, CouponMode, DEFAULT_MODULE_LEVEL, ElementKind, FemNewtonOptions,
+    MODULE_HEIGHT_M, Material, coupon_curve, simulate_bending, solution_vtu,
 };
 use clap::{Args, Subcommand};
 use std::path::{Path, PathBuf};
@@ -98,6 +98,18 @@ pub struct BendingArgs {
     /// Print Newton's iteration table (residual, step length, decrement, times) to stderr.
     #[arg(long)]
     pub verbose: bool,
+    /// Newton iterations per load-step attempt before it counts as failed (and the step is
+    /// halved).
+    #[arg(long, default_value_t = FemNewtonOptions::default().max_iterations)]
+    pub max_newton_iterations: usize,
+    /// Write DIR/checkpoint.json (the converged state and the curve so far) after each
+    /// pressure point, for --resume.
+    #[arg(long)]
+    pub checkpoint: bool,
+    /// Continue the load path from a checkpoint.json of a run of the same problem and
+    /// pressure points: the points up to its pressure come from the file.
+    #[arg(long)]
+    pub resume: Option<PathBuf>,
     /// Output directory.
     #[arg(long)]
     pub out: PathBuf,
@@ -245,6 +257,15 @@ fn bending(args: BendingArgs) -> Result<(), CliError> {
             ..BendingOptions::default()
         };
         options.solve.newton.verbose = args.verbose;
+        if args.max_newton_iterations == 0 {
+            return Err(CliError::error("--max-newton-iterations: must be at least 1"));
+        }
+        options.solve.newton.max_iterations = args.max_newton_iterations;
+        options.checkpoint_path = args.checkpoint.then(|| out.join("checkpoint.json"));
+        if let Some(path) = &args.resume {
+            options.resume =
+                Some(BendingCheckpoint::read(path).map_err(|e| CliError::error(format!("--resume: {e}")))?);
+        }
         let started = std::time::Instant::now();
         let result = simulate_bending(&options).map_err(|e| CliError::error(format!("simulate bending: {e}")))?;
         eprintln!(

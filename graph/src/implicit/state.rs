@@ -283,6 +283,23 @@ impl OpState for ImplicitState {
             ("jacobian_colors", self.jacobian.n_colors() as u64),
         ]
     }
+    fn warm_start_label(&self) -> Option<&str> {
+        Some(&self.def.label)
+    }
+    fn set_warm_start(&mut self, y: &[f64]) -> Result<(), String> {
+        if y.len() != self.def.guess.len() {
+            return Err(format!("{} states expected, got {}", self.def.guess.len(), y.len()));
+        }
+        self.warm.clear();
+        self.warm.extend_from_slice(y);
+        // Its parameters are unknown here: the secant predictor needs two states at known
+        // parameters and starts again from this one.
+        self.warm_params.clear();
+        self.has_warm = true;
+        self.has_previous = false;
+        self.factored_valid = false;
+        Ok(())
+    }
 }
 
 /// The implicit operation's residual system as the nonlinear solver sees it.

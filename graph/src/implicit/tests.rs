@@ -573,3 +573,32 @@ fn the_secant_predictor_falls_back_to_the_last_state_when_its_state_cannot_be_ev
         assert!((value - expected).abs() < 1e-10, "p = {pv}: y = {value}");
     }
 }
+
+#[test]
+fn a_saved_state_set_as_the_warm_start_resumes_the_path_as_if_never_interrupted() {
+    // The path p = 1, 2, 3 of the cubic, run through, against a fresh program given the state
+    // saved at p = 2: the solve at p = 3 starts from the same state and gives the same bits.
+    let mut g = Graph::new();
+    let x = g.input_with("x", Array::scalar(2.0));
+    let p = g.input_with("p", Array::scalar(0.0));
+    let y = cubic(&mut g, x, p);
+    let mut through = Program::compile(&g, &[y]).unwrap();
+    solve_at(&mut through, (x, 2.0), (p, 1.0), y);
+    let (saved, _) = solve_at(&mut through, (x, 2.0), (p, 2.0), y);
+    let (expected, expected_iterations) = solve_at(&mut through, (x, 2.0), (p, 3.0), y);
+
+    let mut resumed = Program::compile(&g, &[y]).unwrap();
+    resumed.set_warm_start("cubic", &[saved]).unwrap();
+    let (value, iterations) = solve_at(&mut resumed, (x, 2.0), (p, 3.0), y);
+    assert_eq!(value.to_bits(), expected.to_bits(), "{value} against {expected}");
+    assert_eq!(iterations, expected_iterations);
+    // A cold start from the guess takes a different path to the root.
+    let mut cold = Program::compile(&g, &[y]).unwrap();
+    let (_, cold_iterations) = solve_at(&mut cold, (x, 2.0), (p, 3.0), y);
+    assert_ne!(cold_iterations, iterations);
+
+    let wrong_length = resumed.set_warm_start("cubic", &[1.0, 2.0]).unwrap_err().to_string();
+    assert!(wrong_length.contains("\"cubic\"") && wrong_length.contains("1 states expected, got 2"), "{wrong_length}");
+    let unknown = resumed.set_warm_start("structure", &[1.0]).unwrap_err().to_string();
+    assert!(unknown.contains("no implicit operation") && unknown.contains("cubic"), "{unknown}");
+}

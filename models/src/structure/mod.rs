@@ -26,6 +26,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
 
 mod assemble;
+mod checkpoint;
 mod design;
 mod element;
 mod error;
@@ -41,6 +42,7 @@ mod stepping;
 mod vtu;
 
 pub use assemble::Assembly;
+pub use checkpoint::BendingCheckpoint;
 pub use design::{
     DesignGraph, ModuleDesign, ModuleOptions, baseline_geometry, baseline_module_mesh, baseline_module_mesh_with_fill,
     design_module_nodes, module_design_graph, reconstruction_error_m,
@@ -62,8 +64,8 @@ pub use outputs::{
 };
 pub use sphere::{sphere_layer_nodes, sphere_octant_problem};
 pub use stepping::{
-    INTERMEDIATE_RTOL, SolveOptions, StepOptions, StepReport, StructureGraph, step_to, structure_linear_solver,
-    structure_solve,
+    INTERMEDIATE_RTOL, STRUCTURE_LABEL, SolveOptions, StepOptions, StepReport, StructureGraph, step_to,
+    structure_linear_solver, structure_solve,
 };
 pub use vtu::solution_vtu;
 

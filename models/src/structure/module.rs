@@ -231,6 +231,12 @@ pub struct BendingOptions {
     pub progress: bool,
     /// Load-stepping settings.
     pub stepping: super::StepOptions,
+    /// Write a [`BendingCheckpoint`](super::BendingCheckpoint) here after each pressure point
+    /// (replacing the last one).
+    pub checkpoint_path: Option<std::path::PathBuf>,
+    /// Resume from this checkpoint: the pressure points up to its pressure are skipped, and the
+    /// load path continues from its state (it must be of the same problem).
+    pub resume: Option<super::BendingCheckpoint>,
 }
 
 impl Default for BendingOptions {
@@ -249,6 +255,8 @@ impl Default for BendingOptions {
             contact: false,
             progress: false,
             stepping: super::StepOptions::default(),
+            checkpoint_path: None,
+            resume: None,
         }
     }
 }
@@ -304,6 +312,31 @@ pub fn simulate_bending(options: &BendingOptions) -> Result<BendingResult, Struc
     let mut points = Vec::with_capacity(options.pressures_pa.len());
     let mut steps = 0;
     let mut next_increment = None;
+    let mut first_point = 0;
+    if let Some(saved) = &options.resume {
+        saved.check_matches(options, md.asm.n_free())?;
+        // The checkpoint was written at one of the points: the path continues after it.
+        first_point =
+            1 + options.pressures_pa.iter().position(|p| p.to_bits() == saved.pressure_pa.to_bits()).ok_or_else(
+                || {
+                    StructureError::Checkpoint(format!(
+                        "the checkpoint's pressure {:.4} kPa is not one of the pressure points",
+                        saved.pressure_pa / 1e3
+                    ))
+                },
+            )?;
+        let before: Vec<u64> = options.pressures_pa[..first_point].iter().map(|p| p.to_bits()).collect();
+        if saved.points.iter().map(|p| p[0].to_bits()).collect::<Vec<_>>() != before {
+            return Err(StructureError::Checkpoint(format!(
+                "the checkpoint's pressure points up to {:.4} kPa differ from the ones given",
+                saved.pressure_pa / 1e3
+            )));
+        }
+        program.set_warm_start(super::STRUCTURE_LABEL, &saved.u)?;
+        at = saved.pressure_pa;
+        next_increment = saved.next_increment_pa;
+        points = saved.curve();
+    }
     let started = std::time::Instant::now();
     if options.progress {
         eprintln!(
@@ -314,9 +347,12 @@ pub fn simulate_bending(options: &BendingOptions) -> Result<BendingResult, Struc
             options.element
         );
     }
-    for &p in &options.pressures_pa {
+    for (index, &p) in options.pressures_pa.iter().enumerate() {
         if !p.is_finite() {
             return Err(StructureError::Mesh(format!("pressure {p} Pa is not finite")));
+        }
+        if index < first_point {
+            continue; // reached before the checkpoint
         }
         let iterations_before = program.counter("newton_iterations");
         // Each point starts from the increment the previous one ended with, so a point past
@@ -355,7 +391,14 @@ pub fn simulate_bending(options: &BendingOptions) -> Result<BendingResult, Struc
             );
         }
         points.push(point);
+        if let Some(path) = &options.checkpoint_path {
+            super::BendingCheckpoint::new(options, &points, next_increment, program.get(sg.u)?.to_vec()).write(path)?;
+        }
     }
-    let peak_u = program.get(sg.u)?.to_vec();
+    let peak_u = match &options.resume {
+        // Nothing left to solve after the checkpoint: its state is the last one.
+        Some(saved) if first_point == options.pressures_pa.len() => saved.u.clone(),
+        _ => program.get(sg.u)?.to_vec(),
+    };
     Ok(BendingResult { points, asm: md.asm.clone(), peak_u, steps })
 }

@@ -99,7 +99,8 @@ pub fn structure_solve(
         Some(solver) => solver.clone(),
         None => structure_linear_solver(options.linear),
     };
-    let mut opts = ImplicitOptions::new("structure", Arc::new(FemNewton { options: options.newton.clone() }), linear);
+    let mut opts =
+        ImplicitOptions::new(STRUCTURE_LABEL, Arc::new(FemNewton { options: options.newton.clone() }), linear);
     opts.log = options.log;
     opts.warm_start = options.warm_start;
     opts.predictor = options.predictor;
@@ -115,6 +116,9 @@ pub fn structure_solve(
     )?;
     Ok(outs[0])
 }
+
+/// The label of the structure's implicit operation (its failures and warm start carry it).
+pub const STRUCTURE_LABEL: &str = "structure";
 
 /// The default [`StepOptions::intermediate_rtol`].
 pub const INTERMEDIATE_RTOL: f64 = 1e-6;

@@ -514,3 +514,54 @@ fn module_angle_converges_at_20_kpa() {
     eprintln!("20 kPa: level 0 {a0:.5} deg, level 1 {a1:.5} deg");
     assert!(a0 > 0.0 && a1 > a0 && (a1 - a0) < 0.5 * a1, "{a0} {a1}");
 }
+
+#[test]
+fn a_bending_run_resumed_from_its_checkpoint_gives_the_uninterrupted_curve_bit_for_bit() {
+    let dir = std::env::temp_dir().join(format!("anguilla-checkpoint-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("checkpoint.json");
+    let run = |pressures_kpa: &[f64], checkpoint: bool, resume: Option<BendingCheckpoint>| {
+        simulate_bending(&BendingOptions {
+            pressures_pa: pressures_kpa.iter().map(|p| p * 1e3).collect(),
+            refine: 0,
+            checkpoint_path: checkpoint.then(|| path.clone()),
+            resume,
+            ..BendingOptions::default()
+        })
+    };
+    let through = run(&[2.0, 4.0, 6.0], false, None).unwrap();
+    run(&[2.0, 4.0], true, None).unwrap();
+    let saved = BendingCheckpoint::read(&path).unwrap();
+    assert_eq!((saved.pressure_pa, saved.points.len()), (4e3, 2));
+    let resumed = run(&[2.0, 4.0, 6.0], false, Some(saved.clone())).unwrap();
+    let bits = |r: &BendingResult| -> Vec<[u64; 3]> {
+        r.points.iter().map(|p| [p.pressure_pa.to_bits(), p.angle_rad.to_bits(), p.work_j.to_bits()]).collect()
+    };
+    assert_eq!(bits(&resumed), bits(&through));
+    assert!(resumed.peak_u.iter().zip(&through.peak_u).all(|(a, b)| a.to_bits() == b.to_bits()));
+
+    // A checkpoint of another problem, or of other pressure points, is refused by name.
+    let refused = |options: BendingOptions| simulate_bending(&options).unwrap_err().to_string();
+    let other = BendingOptions {
+        pressures_pa: vec![2e3, 4e3, 6e3],
+        refine: 0,
+        resume: Some(saved.clone()),
+        ..Default::default()
+    };
+    let text = refused(BendingOptions { contact: true, ..other.clone() });
+    assert!(text.contains("the contact fill is false there, true here"), "{text}");
+    let text = refused(BendingOptions { push_pull: false, ..other.clone() });
+    assert!(text.contains("push-pull"), "{text}");
+    let text = refused(BendingOptions { pressures_pa: vec![3e3, 6e3], ..other.clone() });
+    assert!(text.contains("4.0000 kPa is not one of the pressure points"), "{text}");
+    let text = refused(BendingOptions { pressures_pa: vec![1e3, 4e3, 6e3], ..other.clone() });
+    assert!(text.contains("points up to 4.0000 kPa differ"), "{text}");
+    let mut truncated = saved;
+    truncated.u.pop();
+    let text = refused(BendingOptions { resume: Some(truncated), ..other });
+    assert!(text.contains("the number of unknowns"), "{text}");
+    std::fs::write(&path, "{").unwrap();
+    let text = BendingCheckpoint::read(&path).unwrap_err().to_string();
+    assert!(text.starts_with("checkpoint: ") && text.contains("checkpoint.json"), "{text}");
+    std::fs::remove_dir_all(&dir).ok();
+}
