@@ -102,6 +102,10 @@ pub struct BendingArgs {
     /// halved).
     #[arg(long, default_value_t = FemNewtonOptions::default().max_iterations)]
     pub max_newton_iterations: usize,
+    /// From each load step's third Newton iteration on, shorten a step that passes the
+    /// energy's minimum along it to that minimum (for load steps where full steps cycle).
+    #[arg(long)]
+    pub energy_line_search: bool,
     /// Write DIR/checkpoint.json (the converged state and the curve so far) after each
     /// pressure point, for --resume.
     #[arg(long)]
@@ -261,6 +265,7 @@ fn bending(args: BendingArgs) -> Result<(), CliError> {
             return Err(CliError::error("--max-newton-iterations: must be at least 1"));
         }
         options.solve.newton.max_iterations = args.max_newton_iterations;
+        options.solve.newton.energy_line_search = args.energy_line_search;
         options.checkpoint_path = args.checkpoint.then(|| out.join("checkpoint.json"));
         if let Some(path) = &args.resume {
             options.resume =

@@ -71,6 +71,12 @@ pub struct FemNewtonOptions {
     pub chord_contraction: f64,
     /// Most chord steps in one solve.
     pub max_chord_steps: usize,
+    /// Shorten a Newton step that passes the minimum of the energy along its direction to
+    /// that minimum (a critical-point line search on residuals alone; see
+    /// [`critical_point`]). Off by default: it is for load steps where full steps cycle along a
+    /// soft mode. Valid only where the residual is an energy's gradient (conservative loads;
+    /// the module's pressures act on closed chambers).
+    pub energy_line_search: bool,
     /// Print the iteration table (with step sizes, decrements and times) to stderr.
     pub verbose: bool,
 }
@@ -86,6 +92,7 @@ impl Default for FemNewtonOptions {
             stop_diverging: true,
             chord_contraction: 0.0,
             max_chord_steps: 20,
+            energy_line_search: false,
             verbose: false,
         }
     }
@@ -133,6 +140,79 @@ fn diverging(decrements: &[f64]) -> bool {
         [first, .., previous, last] if decrements.len() >= 3 => last > first && last > previous,
         _ => false,
     }
+}
+
+/// The first iteration of a solve whose step the energy line search may shorten. The first
+/// steps of a nearly incompressible solve are kept whole: they move along curved constraints
+/// (rotating elements), where the energy along the straight step rises steeply although the
+/// next Newton step lands on the solution (`a_residual_spike_after_a_good_step_is_not_divergence`
+/// in the tests: a line search from the first step takes more than 25 iterations there
+/// instead of 2).
+const ENERGY_LINE_SEARCH_FROM: usize = 2;
+
+/// Most residual evaluations of one [`critical_point`] search.
+const CRITICAL_POINT_EVALUATIONS: usize = 6;
+
+/// The critical-point line search: where the residual `R` is the gradient of an energy `Π`,
+/// the energy's slope along the step `y − α Δu` is `dΠ/dα = −R(y − α Δu)·Δu`, so the residuals
+/// alone locate the energy's minimum along the Newton direction. `trial` and `r_trial` hold
+/// the state and residual at `alpha`; when the energy has passed its minimum there (its
+/// slope `R(trial)·Δu` below −0.1 of the start's `R(y)·Δu > 0`), regula falsi on the slope between 0
+/// and `alpha` moves them to where the slope is within a tenth of its start (or to the last
+/// evaluable point tried), and the step length is returned. PETSc's `cp` line search does
+/// the same. It stops the cycling of full steps along a soft mode, where each step overshoots
+/// the minimum and the next one overshoots back.
+#[allow(clippy::too_many_arguments)]
+fn critical_point(
+    system: &mut dyn NonlinearSystem,
+    y: &[f64],
+    dy: &[f64],
+    r: &[f64],
+    alpha: f64,
+    trial: &mut Vec<f64>,
+    r_trial: &mut Vec<f64>,
+    scratch: &mut (Vec<f64>, Vec<f64>),
+    timer: &mut Timings,
+) -> f64 {
+    let start = dot(r, dy);
+    let mut slope_hi = dot(r_trial, dy);
+    if !(start > 0.0 && slope_hi < -0.1 * start) {
+        // Not a descent direction, the energy still falls at the step, or the step is already
+        // near the minimum (as in Newton's quadratic tail, which this leaves alone).
+        return alpha;
+    }
+    let (mut lo, mut slope_lo, mut hi) = (0.0, start, alpha);
+    let mut held = alpha;
+    let mut bisect = false;
+    let (at, r_at) = scratch;
+    at.resize(y.len(), 0.0);
+    r_at.resize(y.len(), 0.0);
+    for _ in 0..CRITICAL_POINT_EVALUATIONS {
+        let a = if bisect { 0.5 * (lo + hi) } else { lo + (hi - lo) * slope_lo / (slope_lo - slope_hi) };
+        for k in 0..y.len() {
+            at[k] = y[k] - a * dy[k];
+        }
+        let started = Instant::now();
+        let evaluated = system.residual(at, r_at);
+        timer.residual += started.elapsed();
+        if evaluated.is_err() || !r_at.iter().all(|v| v.is_finite()) {
+            (hi, bisect) = (a, true);
+            continue;
+        }
+        std::mem::swap(trial, at);
+        std::mem::swap(r_trial, r_at);
+        held = a;
+        let slope = dot(r_trial, dy);
+        if slope.abs() <= 0.1 * start {
+            break;
+        }
+        if slope > 0.0 {
+            (lo, slope_lo) = (a, slope);
+        } else {
+            (hi, slope_hi, bisect) = (a, slope, false);
+        }
+    }
+    held
 }
 
 fn worst(r: &[f64]) -> Vec<(usize, f64)> {
@@ -205,6 +285,7 @@ impl NonlinearSolver for FemNewton {
         let mut dy = vec![0.0; n];
         let mut trial = vec![0.0; n];
         let mut r_trial = vec![0.0; n];
+        let mut scratch = (Vec::new(), Vec::new());
         let mut iterations = 0;
         let mut factorizations = 0;
         let mut timer = Timings::default();
@@ -324,6 +405,9 @@ impl NonlinearSolver for FemNewton {
             if !evaluable {
                 no_chord = true;
                 continue;
+            }
+            if o.energy_line_search && !chord && iterations >= ENERGY_LINE_SEARCH_FROM {
+                alpha = critical_point(system, y, &dy, &r, alpha, &mut trial, &mut r_trial, &mut scratch, &mut timer);
             }
             y.copy_from_slice(&trial);
             std::mem::swap(&mut r, &mut r_trial);
@@ -495,6 +579,38 @@ mod tests {
         let mut y = [0.5];
         let tight = newton.solve(&mut arctan(), &mut y, &mut SolveContext::quiet(true)).unwrap();
         assert_eq!(tight.factorizations, tight.iterations, "{tight:?}");
+    }
+
+    #[test]
+    fn the_energy_line_search_stops_overshooting_steps_at_the_minimum_along_them() {
+        // atan is the gradient of the convex Π = y·atan y − ½ ln(1 + y²). From y₀ = 1.3917452
+        // full Newton steps cycle: y → −y (2y₀ = (1 + y₀²) atan y₀), to the iteration limit.
+        let cycle = 1.391_745_200_270_735;
+        let mut newton = FemNewton::default();
+        newton.options.stop_diverging = false;
+        let mut y = [cycle];
+        let failure = newton.solve(&mut arctan(), &mut y, &mut SolveContext::quiet(false)).unwrap_err();
+        assert_eq!(failure.reason, FailureReason::NotConverged, "{failure}");
+        assert!(failure.residual_history.iter().all(|&h| (h - cycle.atan()).abs() < 1e-3), "{failure:?}");
+        // With the line search the third step stops at the minimum along it.
+        newton.options.energy_line_search = true;
+        let mut y = [cycle];
+        let report = newton.solve(&mut arctan(), &mut y, &mut SolveContext::quiet(false)).unwrap();
+        assert!(y[0].abs() <= 1e-9, "{y:?}");
+        let h = &report.residual_history;
+        assert!(h[3] < 0.1 * h[2], "{h:?}");
+        assert!(report.iterations <= 6, "{report:?}");
+        // In Newton's quadratic tail the search leaves full steps alone: the same iterates.
+        let mut a = [0.1];
+        let with = newton.solve(&mut arctan(), &mut a, &mut SolveContext::quiet(false)).unwrap();
+        let mut b = [0.1];
+        let without = FemNewton::default().solve(&mut arctan(), &mut b, &mut SolveContext::quiet(false)).unwrap();
+        assert_eq!(with.residual_history, without.residual_history);
+        // The stiff constraint of the spike test still converges in its two steps.
+        let mut y = [0.0, 0.0];
+        let report = newton.solve(&mut constrained(), &mut y, &mut SolveContext::quiet(false)).unwrap();
+        assert!((y[0] - 1.0).abs() < 1e-12 && (y[1] - 1.0).abs() < 1e-12, "{y:?} {report:?}");
+        assert_eq!(report.iterations, 2);
     }
 
     #[test]
