@@ -10,18 +10,21 @@
 //! ```sh
 //! cargo run --release --example module_tangent_modes -- 1 nh 1 10,20,25,27  # level, law (nh|gent), contact (0/1), pressures kPa
 //! cargo run --release --example module_tangent_modes -- 2 nh 1 1:18:1,18.5,19,19.5,20 18.5  # analyse from 18.5 kPa on
+//! cargo run --release --example module_tangent_modes -- 2 nh 1 18 0 out/checkpoint.json  # from a checkpoint
 //! ```
 //! Pressures are a comma-separated list of values or `start:stop:step` ranges; the optional fifth
 //! argument skips the analysis (but not the load step) below that pressure, so a fine load path
-//! costs only its Newton solves.
+//! costs only its Newton solves. The optional sixth is a `simulate bending --checkpoint` file of
+//! the same module (baseline design and materials): the load path starts from its state and
+//! pressure instead of from zero.
 //! Writes `target/tangent_mode_<kPa>.vtu` (the lowest mode as a displacement field, scaled to
 //! 2 mm) for each pressure.
 
 use anguilla::graph::{LinearKind, LinearSolver, Program, SparsityPattern};
 use anguilla::models::geometry::CellTag;
 use anguilla::models::{
-    ElementKind, Material, ModuleDesign, ModuleOptions, SolveOptions, StepOptions, baseline_parameters,
-    module_design_graph, solution_vtu, step_to,
+    BendingCheckpoint, ElementKind, Material, ModuleDesign, ModuleOptions, STRUCTURE_LABEL, SolveOptions, StepOptions,
+    baseline_parameters, module_design_graph, solution_vtu, step_to,
 };
 use anguilla::solvers::FaerLinearSolver;
 use nalgebra::{DMatrix, SymmetricEigen};
@@ -69,6 +72,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut factor = solver.analyze(&pattern)?;
     println!("level {level}, {law}, contact {contact}: {n} unknowns, {} cells", asm.problem().mesh.n_cells());
     let mut at = 0.0;
+    if let Some(path) = args.get(5) {
+        let saved = BendingCheckpoint::read(std::path::Path::new(path))?;
+        if (saved.refine, saved.contact) != (level, contact) {
+            return Err(
+                format!("{path}: level {} contact {}, not {level} {contact}", saved.refine, saved.contact).into()
+            );
+        }
+        prog.set_warm_start(STRUCTURE_LABEL, &saved.u)?;
+        at = saved.pressure_pa;
+        println!("resumed from {path} at {:.4} kPa", at / 1e3);
+    }
     for &target in &pressures {
         let reached = match step_to(&mut prog, sg.pressure, at, target, &StepOptions::default()) {
             Ok(_) => target,
