@@ -16,7 +16,10 @@
 //! argument skips the analysis (but not the load step) below that pressure, so a fine load path
 //! costs only its Newton solves. The optional sixth is a `simulate bending --checkpoint` file of
 //! the same module (baseline design and materials): the load path starts from its state and
-//! pressure instead of from zero.
+//! pressure instead of from zero. With a seventh, an amplitude in mm, and a negative eigenvalue
+//! at the checkpoint's pressure, it writes `target/perturbed_<kPa>.json`: the checkpoint moved
+//! along the mode of the most negative eigenvalue by that amplitude (largest nodal value), from
+//! which `simulate bending --resume` continues on the branch the unstable state buckles onto.
 //! Writes `target/tangent_mode_<kPa>.vtu` (the lowest mode as a displacement field, scaled to
 //! 2 mm) for each pressure.
 
@@ -175,6 +178,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 cen[2],
                 100.0 * share
             );
+        }
+        if let (Some(path), Some(mm)) = (args.get(5), args.get(6)) {
+            let lowest = (0..N_MODES).min_by(|&a, &b| values[a].total_cmp(&values[b])).expect("modes");
+            if values[lowest] < 0.0 {
+                let mut saved = BendingCheckpoint::read(std::path::Path::new(path))?;
+                if saved.pressure_pa != reached {
+                    return Err(format!("{path}: perturbing needs the analysis at its pressure").into());
+                }
+                let scale = mm.parse::<f64>()? * 1e-3 / basis[lowest].iter().map(|v| v.abs()).fold(0.0, f64::max);
+                saved.u.iter_mut().zip(&basis[lowest]).for_each(|(u, m)| *u += scale * m);
+                let out = format!("target/perturbed_{:.0}.json", reached / 1e3);
+                saved.write(std::path::Path::new(&out))?;
+                println!("  state moved {mm} mm along mode {lowest} ({:+.4e} N/m) written to {out}", values[lowest]);
+            }
         }
         let scale = 2e-3 / basis[0].iter().map(|v| v.abs()).fold(0.0, f64::max);
         let mode: Vec<f64> = basis[0].iter().map(|v| v * scale).collect();
