@@ -41,7 +41,7 @@ pub struct BendingCheckpoint {
 }
 
 impl BendingCheckpoint {
-    /// The checkpoint of a run with `options` at `pressure_pa`.
+    /// The checkpoint of a run with `options` after the pressure points `points`.
     pub(crate) fn new(
         options: &BendingOptions,
         points: &[BendingPoint],
@@ -89,12 +89,13 @@ impl BendingCheckpoint {
         std::fs::rename(&temporary, path).map_err(fail)
     }
 
-    /// Checks that the checkpoint belongs to the problem `options` describes, with `n_free`
-    /// unknowns.
+    /// Checks that the checkpoint belongs to the problem and pressure points `options`
+    /// describes, with `n_free` unknowns; returns the index of the first pressure point after
+    /// it, where the resumed path continues.
     ///
     /// # Errors
     /// [`StructureError::Checkpoint`] naming the first setting that differs.
-    pub(crate) fn check_matches(&self, options: &BendingOptions, n_free: usize) -> Result<(), StructureError> {
+    pub(crate) fn check_matches(&self, options: &BendingOptions, n_free: usize) -> Result<usize, StructureError> {
         let run = BendingCheckpoint::new(options, &[], None, Vec::new());
         let differs = |what: &str, saved: String, given: String| {
             Err(StructureError::Checkpoint(format!(
@@ -136,7 +137,22 @@ impl BendingCheckpoint {
                 self.pressure_pa
             )));
         }
-        Ok(())
+        // The checkpoint was written at one of the points: the path continues after it.
+        let reached =
+            options.pressures_pa.iter().position(|p| p.to_bits() == self.pressure_pa.to_bits()).ok_or_else(|| {
+                StructureError::Checkpoint(format!(
+                    "the checkpoint's pressure {:.4} kPa is not one of the pressure points",
+                    self.pressure_pa / 1e3
+                ))
+            })?;
+        let given = options.pressures_pa[..=reached].iter().map(|p| p.to_bits());
+        if !given.eq(self.points.iter().map(|p| p[0].to_bits())) {
+            return Err(StructureError::Checkpoint(format!(
+                "the checkpoint's pressure points up to {:.4} kPa differ from the ones given",
+                self.pressure_pa / 1e3
+            )));
+        }
+        Ok(reached + 1)
     }
 
     /// The curve up to the checkpoint.

@@ -314,24 +314,7 @@ pub fn simulate_bending(options: &BendingOptions) -> Result<BendingResult, Struc
     let mut next_increment = None;
     let mut first_point = 0;
     if let Some(saved) = &options.resume {
-        saved.check_matches(options, md.asm.n_free())?;
-        // The checkpoint was written at one of the points: the path continues after it.
-        first_point =
-            1 + options.pressures_pa.iter().position(|p| p.to_bits() == saved.pressure_pa.to_bits()).ok_or_else(
-                || {
-                    StructureError::Checkpoint(format!(
-                        "the checkpoint's pressure {:.4} kPa is not one of the pressure points",
-                        saved.pressure_pa / 1e3
-                    ))
-                },
-            )?;
-        let before: Vec<u64> = options.pressures_pa[..first_point].iter().map(|p| p.to_bits()).collect();
-        if saved.points.iter().map(|p| p[0].to_bits()).collect::<Vec<_>>() != before {
-            return Err(StructureError::Checkpoint(format!(
-                "the checkpoint's pressure points up to {:.4} kPa differ from the ones given",
-                saved.pressure_pa / 1e3
-            )));
-        }
+        first_point = saved.check_matches(options, md.asm.n_free())?;
         program.set_warm_start(super::STRUCTURE_LABEL, &saved.u)?;
         at = saved.pressure_pa;
         next_increment = saved.next_increment_pa;
