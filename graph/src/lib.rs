@@ -45,7 +45,7 @@ pub use graph::{Graph, Node, Reach, VarSource};
 pub use ids::{Id, IdVec, OpId, VarId};
 pub use implicit::{ImplicitOptions, Predictor, color_columns, detect_sparsity, implicit};
 pub use jacobian::{Jacobian, JacobianProgram, Mode};
-pub use linear::{Factorization, LinearError, LinearKind, LinearSolver, SparsityPattern};
+pub use linear::{Factorization, Inertia, LinearError, LinearKind, LinearSolver, SparsityPattern};
 pub use marks::{Bounds, Constraint, DesignVariable, Objective};
 pub use nonlinear::{IterationLog, JacobianError, NonlinearSolver, NonlinearSystem, SolveContext, SolveReport};
 pub use op::{

@@ -77,6 +77,23 @@ pub enum LinearError {
     /// Sizes do not match the analysed pattern.
     #[error("dimension mismatch: {0}")]
     Dimension(String),
+    /// The factorization does not offer the requested operation.
+    #[error("not supported: {0}")]
+    Unsupported(String),
+}
+
+/// How many eigenvalues of a symmetric matrix are negative, zero and positive, read off a
+/// symmetric factorization `P A Pᵀ = L D Lᵀ` (`D` block diagonal with 1×1 and 2×2 blocks):
+/// by Sylvester's law of inertia `A` and `D` have the same counts. For a tangent stiffness it
+/// says whether an equilibrium is stable (no negative eigenvalue) without computing one.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct Inertia {
+    /// Negative eigenvalues.
+    pub negative: usize,
+    /// Zero eigenvalues (exactly zero pivots).
+    pub zero: usize,
+    /// Positive eigenvalues.
+    pub positive: usize,
 }
 
 /// Which factorization a linear solver uses.
@@ -133,6 +150,11 @@ pub trait Factorization: Send + fmt::Debug {
     /// Stored entries of the factors (the fill: `L` and `U` for LU, `L` for the symmetric
     /// factorizations), when the factorization knows it.
     fn factor_nnz(&self) -> Option<usize> {
+        None
+    }
+    /// The inertia of the last factorized matrix's symmetric part, for factorizations that
+    /// factor it symmetrically (`None` otherwise, or before a factorization).
+    fn inertia(&self) -> Option<Inertia> {
         None
     }
 }

@@ -3,7 +3,7 @@
 //! Gauss–Seidel, Jacobi and bracketed search live in the solvers crate).
 
 use crate::error::{EvalError, SolveFailure};
-use crate::linear::LinearError;
+use crate::linear::{Inertia, LinearError};
 use std::fmt;
 use std::ops::Range;
 
@@ -41,6 +41,27 @@ pub trait NonlinearSystem {
     /// # Errors
     /// [`LinearError::NonFinite`] for a numerically singular factorization.
     fn solve(&mut self, rhs: &mut [f64]) -> Result<(), LinearError>;
+
+    /// Assembles `∂R/∂y + shift·I` at `y` and factorizes it for [`solve`](Self::solve), for
+    /// solvers that shift an indefinite tangent until it is positive definite (descent toward a
+    /// stable equilibrium). This factorization is not the Jacobian's and is never used for
+    /// derivatives.
+    ///
+    /// # Errors
+    /// As [`factor_jacobian`](Self::factor_jacobian); [`LinearError::Unsupported`] by default.
+    fn factor_jacobian_shifted(&mut self, y: &[f64], shift: f64) -> Result<(), JacobianError> {
+        let _ = (y, shift);
+        Err(JacobianError::Linear(LinearError::Unsupported(format!(
+            "{}: shifted factorizations of the Jacobian",
+            self.label()
+        ))))
+    }
+
+    /// The inertia of the last factorization (of the matrix's symmetric part), when the linear
+    /// solver reads it off its factor.
+    fn inertia(&self) -> Option<Inertia> {
+        None
+    }
 
     /// The state blocks (one range of unknowns per state variable), for block solvers.
     #[allow(clippy::single_range_in_vec_init)]

@@ -106,6 +106,10 @@ pub struct BendingArgs {
     /// energy's minimum along it to that minimum (for load steps where full steps cycle).
     #[arg(long)]
     pub energy_line_search: bool,
+    /// Accept only stable equilibria (no negative eigenvalue of the tangent, read off its
+    /// factor): past a buckling point, leave the unstable branch along its buckling mode.
+    #[arg(long)]
+    pub seek_stable: bool,
     /// Write DIR/checkpoint.json (the converged state and the curve so far) after each
     /// pressure point, for --resume.
     #[arg(long)]
@@ -266,6 +270,7 @@ fn bending(args: BendingArgs) -> Result<(), CliError> {
         }
         options.solve.newton.max_iterations = args.max_newton_iterations;
         options.solve.newton.energy_line_search = args.energy_line_search;
+        options.solve.newton.seek_stable = args.seek_stable;
         options.checkpoint_path = args.checkpoint.then(|| out.join("checkpoint.json"));
         if let Some(path) = &args.resume {
             options.resume =

@@ -4,7 +4,7 @@
 use super::ImplicitDef;
 use super::assemble::JacobianAssembler;
 use crate::error::EvalError;
-use crate::linear::{Factorization, LinearError, SparsityPattern};
+use crate::linear::{Factorization, Inertia, LinearError, SparsityPattern};
 use crate::nonlinear::{JacobianError, NonlinearSystem};
 use crate::op::OpState;
 use crate::program::Program;
@@ -219,6 +219,34 @@ impl ImplicitState {
         Ok(())
     }
 
+    /// Factorizes `∂R/∂y + shift·I` at `y` (see [`NonlinearSystem::factor_jacobian_shifted`]).
+    /// The factorization is marked as not the Jacobian's, so the adjoint refactorizes.
+    pub(crate) fn factor_shifted(&mut self, y: &[f64], shift: f64) -> Result<(), JacobianError> {
+        if !shift.is_finite() {
+            return Err(JacobianError::Linear(LinearError::Dimension(format!(
+                "{}: the shift {shift} of the Jacobian is not finite",
+                self.def.label
+            ))));
+        }
+        self.assemble(y)?;
+        let pattern = &self.jacobian.pattern;
+        for c in 0..pattern.ncols {
+            let Some(at) = pattern.position(c, c) else {
+                return Err(JacobianError::Linear(LinearError::Unsupported(format!(
+                    "{}: shifting a Jacobian whose pattern lacks the diagonal entry ({c}, {c})",
+                    self.def.label
+                ))));
+            };
+            self.values[at] += shift;
+        }
+        if self.factorization.is_none() {
+            self.factorization = Some(self.def.options.linear.analyze(&self.jacobian.pattern)?);
+        }
+        self.factored_valid = false;
+        self.factorization.as_mut().expect("analysed above").factor(&self.values)?;
+        Ok(())
+    }
+
     pub(crate) fn solve_transpose(&mut self, rhs: &mut [f64]) -> Result<(), LinearError> {
         self.adjoint_solves += 1;
         match self.factorization.as_mut() {
@@ -349,6 +377,15 @@ impl NonlinearSystem for System<'_> {
             Some(f) => f.solve_in_place(rhs),
             None => Err(LinearError::Singular("solve called before factor_jacobian".into())),
         }
+    }
+
+    fn factor_jacobian_shifted(&mut self, y: &[f64], shift: f64) -> Result<(), JacobianError> {
+        self.st.solve_factorizations += 1;
+        self.st.factor_shifted(y, shift)
+    }
+
+    fn inertia(&self) -> Option<Inertia> {
+        self.st.factorization.as_ref().and_then(|f| f.inertia())
     }
 
     fn blocks(&self) -> Vec<Range<usize>> {

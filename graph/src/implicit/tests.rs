@@ -602,3 +602,64 @@ fn a_saved_state_set_as_the_warm_start_resumes_the_path_as_if_never_interrupted(
     let unknown = resumed.set_warm_start("structure", &[1.0]).unwrap_err().to_string();
     assert!(unknown.contains("no implicit operation") && unknown.contains("cubic"), "{unknown}");
 }
+
+/// [`TestNewton`], then a factorization of `∂R/∂y + shift·I` at the solution whose solve of
+/// `[1]` it records: the last factorization the operation sees is not the Jacobian's.
+#[derive(Debug)]
+struct ShiftAfterNewton {
+    shift: f64,
+    seen: Arc<std::sync::Mutex<Vec<f64>>>,
+}
+
+impl NonlinearSolver for ShiftAfterNewton {
+    fn name(&self) -> &'static str {
+        "shift_after_newton"
+    }
+    fn solve(
+        &self,
+        system: &mut dyn NonlinearSystem,
+        y: &mut [f64],
+        ctx: &mut SolveContext<'_>,
+    ) -> Result<SolveReport, SolveFailure> {
+        let report = TestNewton { max_iterations: 50 }.solve(system, y, ctx)?;
+        system.factor_jacobian_shifted(y, self.shift).expect("the shifted factorization");
+        let mut e = vec![1.0];
+        system.solve(&mut e).expect("the shifted solve");
+        self.seen.lock().unwrap().push(e[0]);
+        assert_eq!(system.inertia(), None, "the test LU does not report inertia");
+        Ok(report)
+    }
+}
+
+#[test]
+fn a_shifted_factorization_serves_solves_but_never_the_adjoint() {
+    let seen = Arc::new(std::sync::Mutex::new(Vec::new()));
+    let mut g = Graph::new();
+    let x = g.input_with("x", Array::scalar(2.0));
+    let p = g.input_with("p", Array::scalar(3.0));
+    let solver = Arc::new(ShiftAfterNewton { shift: 0.5, seen: seen.clone() });
+    let y = implicit(
+        &mut g,
+        &[x, p],
+        &[Array::scalar(1.0)],
+        |s, y, q| {
+            let y2 = times(s, y[0], y[0]);
+            let y3 = times(s, y2, y[0]);
+            let xy = times(s, q[0], y[0]);
+            let a = add(s, y3, xy)?;
+            let mp = s.apply1(Scale { factor: -1.0 }, &[q[1]])?;
+            Ok(vec![add(s, a, mp)?])
+        },
+        ImplicitOptions::new("shifted_cubic", solver, Arc::new(TestLu)),
+    )
+    .unwrap()[0];
+    // y = 1 solves y³ + 2y − 3 = 0; ∂R/∂y = 3y² + 2 = 5, so the shifted solve of [1] is 1/5.5.
+    let grads = derivative(&mut g, y, &[x, p]).unwrap();
+    let mut prog = Program::compile(&g, &grads).unwrap();
+    prog.run().unwrap();
+    let recorded = seen.lock().unwrap().clone();
+    assert!(!recorded.is_empty() && recorded.iter().all(|v| (v - 1.0 / 5.5).abs() < 1e-14), "{recorded:?}");
+    // The adjoint refactorizes the true Jacobian: dy/dp = 1/5 and dy/dx = −1/5, not 1/5.5.
+    assert!((prog.get(grads[1]).unwrap()[0] - 0.2).abs() < 1e-12, "{:?}", prog.get(grads[1]));
+    assert!((prog.get(grads[0]).unwrap()[0] + 0.2).abs() < 1e-12, "{:?}", prog.get(grads[0]));
+}

@@ -38,6 +38,7 @@ mod newton;
 mod op;
 mod outputs;
 mod sphere;
+mod stability;
 mod stepping;
 mod vtu;
 

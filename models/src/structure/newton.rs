@@ -31,6 +31,7 @@
 //! attempt diverges, and in the quadratic tail the old tangent contracts `‖R‖` only ~3× per
 //! step (15 chord steps, at a tenth of a factorization each, for two Newton iterations).
 
+use super::stability::{definite, descend_along, negative_curvature_direction, shift_until_definite, smallest_scale};
 use anguilla_graph::{
     FailureReason, IterationLog, NonlinearSolver, NonlinearSystem, SolveContext, SolveFailure, SolveReport,
 };
@@ -77,6 +78,15 @@ pub struct FemNewtonOptions {
     /// soft mode. Valid only where the residual is an energy's gradient (conservative loads;
     /// the module's pressures act on closed chambers).
     pub energy_line_search: bool,
+    /// Converge only to a stable equilibrium: one where the tangent's symmetric part has no
+    /// negative eigenvalue, read off the factor's inertia. A converged saddle is left along its
+    /// direction of negative curvature down to the energy's minimum along it, and from there
+    /// steps at indefinite tangents are taken with the tangent shifted positive definite (with
+    /// the energy line search; see [`stability`](super::stability)). Each check costs one
+    /// factorization at the converged state. Off by default. Valid only where the residual is
+    /// an energy's gradient; needs a linear solver that reports inertia (the structure's sparse
+    /// `LBLᵀ`).
+    pub seek_stable: bool,
     /// Print the iteration table (with step sizes, decrements and times) to stderr.
     pub verbose: bool,
 }
@@ -93,6 +103,7 @@ impl Default for FemNewtonOptions {
             chord_contraction: 0.0,
             max_chord_steps: 20,
             energy_line_search: false,
+            seek_stable: false,
             verbose: false,
         }
     }
@@ -149,6 +160,10 @@ fn diverging(decrements: &[f64]) -> bool {
 /// in the tests: a line search from the first step takes more than 25 iterations there
 /// instead of 2).
 const ENERGY_LINE_SEARCH_FROM: usize = 2;
+
+/// Most departures from converged saddles in one solve (with
+/// [`seek_stable`](FemNewtonOptions::seek_stable)).
+const MAX_DEPARTURES: usize = 3;
 
 /// Most residual evaluations of one [`critical_point`] search.
 const CRITICAL_POINT_EVALUATIONS: usize = 6;
@@ -296,7 +311,92 @@ impl NonlinearSolver for FemNewton {
         let mut last_decrement = f64::INFINITY;
         let mut chord_steps = 0;
         let mut no_chord = false;
-        while norm > goal {
+        let mut last_shift = 0.0f64;
+        let mut departures = 0;
+        loop {
+            if norm <= goal {
+                if !o.seek_stable {
+                    break;
+                }
+                // Converged: stable only if the tangent here is positive definite.
+                factorizations += 1;
+                let started = Instant::now();
+                let factored = system.factor_jacobian(y);
+                timer.factor += started.elapsed();
+                if let Err(e) = factored {
+                    return Err(fail(
+                        FailureReason::SingularJacobian,
+                        iterations,
+                        &history,
+                        &r,
+                        format!("converged, but the tangent there cannot be factorized to check its stability: {e}"),
+                    ));
+                }
+                factored_at_y = true;
+                let inertia = system.inertia().ok_or_else(|| {
+                    fail(
+                        FailureReason::SingularJacobian,
+                        iterations,
+                        &history,
+                        &r,
+                        "seek_stable: the linear solver does not report the inertia of its factor".into(),
+                    )
+                })?;
+                if definite(inertia) {
+                    break;
+                }
+                let unstable = |detail: String| {
+                    fail(
+                        FailureReason::NotConverged,
+                        iterations,
+                        &history,
+                        &r,
+                        format!(
+                            "converged to an unstable equilibrium ({} negative eigenvalues of the tangent): {detail}",
+                            inertia.negative
+                        ),
+                    )
+                };
+                if departures == MAX_DEPARTURES {
+                    return Err(unstable(format!("still unstable after {MAX_DEPARTURES} departures along its modes")));
+                }
+                departures += 1;
+                let start = if last_shift > 0.0 { last_shift } else { smallest_scale(system, n).map_err(&unstable)? };
+                let started = Instant::now();
+                let (shift, made) = shift_until_definite(system, y, start).map_err(&unstable)?;
+                timer.factor += started.elapsed();
+                factorizations += made;
+                factored_at_y = false;
+                last_shift = shift;
+                let started = Instant::now();
+                let (mode, curvature) =
+                    negative_curvature_direction(system, y).map_err(&unstable)?.ok_or_else(|| {
+                        unstable("the lowest mode of the shifted tangent has no negative curvature".into())
+                    })?;
+                let moved = descend_along(system, y, &mode);
+                timer.residual += started.elapsed();
+                if let Err(e) = system.residual(y, &mut r) {
+                    return Err(fail(
+                        FailureReason::NonFiniteResidual,
+                        iterations,
+                        &history,
+                        &r,
+                        format!("after the departure along a mode of negative curvature: {e}"),
+                    ));
+                }
+                norm = norm2(&r);
+                history.push(norm);
+                decrements.clear();
+                have_factor = false;
+                if o.verbose {
+                    eprintln!(
+                        "{label} unstable ({} negative eigenvalues): moved {moved:.3e} m along a mode of curvature \
+                         {curvature:.3e} (shift {shift:.3e}); |R| = {norm:.3e}",
+                        inertia.negative
+                    );
+                }
+                continue;
+            }
             if iterations == o.max_iterations {
                 return Err(fail(
                     FailureReason::NotConverged,
@@ -309,6 +409,7 @@ impl NonlinearSolver for FemNewton {
             // A chord step with the kept factorization when it still contracts fast enough.
             let mut chord = false;
             let mut decrement = 0.0;
+            let mut shifted = None;
             if have_factor && !no_chord && !ctx.tight && o.chord_contraction > 0.0 && chord_steps < o.max_chord_steps {
                 dy.copy_from_slice(&r);
                 let started = Instant::now();
@@ -350,8 +451,47 @@ impl NonlinearSolver for FemNewton {
                     ));
                 }
                 decrement = dot(&dy, &r).abs();
-                decrements.push(decrement);
-                if o.stop_diverging && diverging(&decrements) {
+                if departures > 0 && system.inertia().is_some_and(|i| !definite(i)) {
+                    // After leaving a saddle, an indefinite tangent would lead Newton back to
+                    // it: step with the tangent shifted positive definite instead, a descent
+                    // direction of the energy (its decrement does not enter the divergence
+                    // test). Not before: shifted steps converge only linearly along stable soft
+                    // modes, and Newton's own saddle is left at convergence.
+                    let start = if last_shift > 0.0 { 0.25 * last_shift } else { decrement / dot(&dy, &dy) };
+                    let started = Instant::now();
+                    let made = shift_until_definite(system, y, start);
+                    timer.factor += started.elapsed();
+                    let (shift, made) = made.map_err(|e| {
+                        fail(
+                            FailureReason::SingularJacobian,
+                            iterations,
+                            &history,
+                            &r,
+                            format!("iteration {iterations}: {e}"),
+                        )
+                    })?;
+                    factorizations += made;
+                    factored_at_y = false;
+                    last_shift = shift;
+                    shifted = Some(shift);
+                    dy.copy_from_slice(&r);
+                    let started = Instant::now();
+                    let solved = system.solve(&mut dy);
+                    timer.solve += started.elapsed();
+                    if let Err(e) = solved {
+                        return Err(fail(
+                            FailureReason::SingularJacobian,
+                            iterations,
+                            &history,
+                            &r,
+                            format!("solving with the shifted tangent at iteration {iterations}: {e}"),
+                        ));
+                    }
+                    decrement = dot(&dy, &r).abs();
+                } else {
+                    decrements.push(decrement);
+                }
+                if shifted.is_none() && o.stop_diverging && diverging(&decrements) {
                     let shown: Vec<String> = decrements.iter().map(|d| format!("{d:.3e}")).collect();
                     return Err(fail(
                         FailureReason::Diverged,
@@ -406,7 +546,7 @@ impl NonlinearSolver for FemNewton {
                 no_chord = true;
                 continue;
             }
-            if o.energy_line_search && !chord && iterations >= ENERGY_LINE_SEARCH_FROM {
+            if (o.energy_line_search && !chord && iterations >= ENERGY_LINE_SEARCH_FROM) || shifted.is_some() {
                 alpha = critical_point(system, y, &dy, &r, alpha, &mut trial, &mut r_trial, &mut scratch, &mut timer);
             }
             y.copy_from_slice(&trial);
@@ -420,9 +560,13 @@ impl NonlinearSolver for FemNewton {
             history.push(norm);
             log(ctx, iterations, norm, alpha);
             if o.verbose {
+                let kind = match shifted {
+                    Some(shift) => format!("shifted {shift:.2e}"),
+                    None if chord => "chord".into(),
+                    None => "newton".into(),
+                };
                 eprintln!(
-                    "{label} iter {iterations:>3}  {}  |du| = {:.3e} m  |du.R| = {decrement:.3e} J  {timer}",
-                    if chord { "chord " } else { "newton" },
+                    "{label} iter {iterations:>3}  {kind}  |du| = {:.3e} m  |du.R| = {decrement:.3e} J  {timer}",
                     alpha * norm2(&dy),
                 );
             }
@@ -449,7 +593,7 @@ impl NonlinearSolver for FemNewton {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use anguilla_graph::{EvalError, JacobianError, LinearError};
+    use anguilla_graph::{EvalError, Inertia, JacobianError, LinearError};
     use std::ops::Range;
 
     /// A two-unknown system with a dense Jacobian given by closures.
@@ -458,6 +602,8 @@ mod tests {
         jacobian: fn(&[f64]) -> [[f64; 2]; 2],
         n: usize,
         factor: [[f64; 2]; 2],
+        /// Whether the toy's "factorization" reports its inertia (and offers shifts).
+        reports_inertia: bool,
     }
 
     impl NonlinearSystem for Toy {
@@ -487,6 +633,33 @@ mod tests {
             }
             if rhs.iter().all(|v| v.is_finite()) { Ok(()) } else { Err(LinearError::NonFinite(String::new())) }
         }
+        fn factor_jacobian_shifted(&mut self, y: &[f64], shift: f64) -> Result<(), JacobianError> {
+            if !self.reports_inertia {
+                return Err(JacobianError::Linear(LinearError::Unsupported("toy".into())));
+            }
+            self.factor = (self.jacobian)(y);
+            for k in 0..self.n {
+                self.factor[k][k] += shift;
+            }
+            Ok(())
+        }
+        fn inertia(&self) -> Option<Inertia> {
+            let k = self.factor;
+            // The eigenvalues of the symmetric part, from its trace and determinant.
+            let eigenvalues = if self.n == 1 {
+                vec![k[0][0]]
+            } else {
+                let off = 0.5 * (k[0][1] + k[1][0]);
+                let (mean, det) = (0.5 * (k[0][0] + k[1][1]), k[0][0] * k[1][1] - off * off);
+                let root = (mean * mean - det).max(0.0).sqrt();
+                vec![mean - root, mean + root]
+            };
+            self.reports_inertia.then(|| Inertia {
+                negative: eigenvalues.iter().filter(|&&l| l < 0.0).count(),
+                zero: eigenvalues.iter().filter(|&&l| l == 0.0).count(),
+                positive: eigenvalues.iter().filter(|&&l| l > 0.0).count(),
+            })
+        }
         fn blocks(&self) -> Vec<Range<usize>> {
             std::iter::once(0..self.n).collect()
         }
@@ -505,6 +678,7 @@ mod tests {
             jacobian: |y| [[1.0 / (1.0 + y[0] * y[0]), 0.0], [0.0, 0.0]],
             n: 1,
             factor: [[0.0; 2]; 2],
+            reports_inertia: true,
         }
     }
 
@@ -528,6 +702,25 @@ mod tests {
             },
             n: 2,
             factor: [[0.0; 2]; 2],
+            reports_inertia: true,
+        }
+    }
+
+    const BUCKLE: f64 = 0.5;
+
+    /// The gradient of `Π = ½ x² + ¼ b⁴ − ½ a b²` (`a` = [`BUCKLE`]): a saddle at the origin
+    /// (the unbuckled state, curvature `−a` along `b`) and stable minima at `b = ±√a`. From
+    /// `(0.5, 0)` Newton converges to the saddle: the residual has no component along `b`.
+    fn buckling() -> Toy {
+        Toy {
+            residual: |y, r| {
+                r[0] = y[0];
+                r[1] = y[1] * y[1] * y[1] - BUCKLE * y[1];
+            },
+            jacobian: |y| [[1.0, 0.0], [0.0, 3.0 * y[1] * y[1] - BUCKLE]],
+            n: 2,
+            factor: [[0.0; 2]; 2],
+            reports_inertia: true,
         }
     }
 
@@ -611,6 +804,42 @@ mod tests {
         let report = newton.solve(&mut constrained(), &mut y, &mut SolveContext::quiet(false)).unwrap();
         assert!((y[0] - 1.0).abs() < 1e-12 && (y[1] - 1.0).abs() < 1e-12, "{y:?} {report:?}");
         assert_eq!(report.iterations, 2);
+    }
+
+    #[test]
+    fn seeking_a_stable_equilibrium_leaves_the_saddle_newton_converges_to() {
+        let mut y = [0.5, 0.0];
+        let plain = FemNewton::default().solve(&mut buckling(), &mut y, &mut SolveContext::quiet(false)).unwrap();
+        assert_eq!(y, [0.0, 0.0], "plain Newton stops on the saddle: {plain:?}");
+        let mut newton = FemNewton::default();
+        newton.options.seek_stable = true;
+        let mut y = [0.5, 0.0];
+        let report = newton.solve(&mut buckling(), &mut y, &mut SolveContext::quiet(false)).unwrap();
+        assert!(y[0].abs() <= 1e-12, "{y:?} {report:?}");
+        assert!((y[1] - BUCKLE.sqrt()).abs() <= 1e-9, "the buckled minimum b = +√a: {y:?} {report:?}");
+        assert!(report.residual_norm <= 1e-9, "{report:?}");
+        // One factorization more than Newton's steps at least: the stability check at the end.
+        assert!(report.factorizations > report.iterations, "{report:?}");
+        let mut toy = buckling();
+        toy.factor_jacobian(&y).unwrap();
+        assert_eq!(toy.inertia(), Some(Inertia { negative: 0, zero: 0, positive: 2 }));
+        // From a buckled start it stays on the stable branch, with Newton steps only.
+        let mut y = [0.1, 0.6];
+        let report = newton.solve(&mut buckling(), &mut y, &mut SolveContext::quiet(false)).unwrap();
+        assert!((y[1] - BUCKLE.sqrt()).abs() <= 1e-9, "{y:?} {report:?}");
+        assert_eq!(report.factorizations, report.iterations + 1, "{report:?}");
+    }
+
+    #[test]
+    fn seeking_a_stable_equilibrium_needs_a_solver_that_reports_inertia() {
+        let mut newton = FemNewton::default();
+        newton.options.seek_stable = true;
+        let mut toy = buckling();
+        toy.reports_inertia = false;
+        let mut y = [0.5, 0.0];
+        let failure = newton.solve(&mut toy, &mut y, &mut SolveContext::quiet(false)).unwrap_err();
+        assert_eq!(failure.reason, FailureReason::SingularJacobian, "{failure}");
+        assert!(failure.detail.contains("inertia"), "{failure}");
     }
 
     #[test]

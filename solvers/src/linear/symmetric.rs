@@ -22,12 +22,13 @@ use super::krylov::{RefineOptions, RefineReport, RefineWork, refine};
 use super::ordering;
 use super::sparse::SparseLu;
 use super::structure::{check_rhs, check_solution, check_values, guarded};
-use anguilla_graph::{Factorization, LinearError, SparsityPattern};
+use anguilla_graph::{Factorization, Inertia, LinearError, SparsityPattern};
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::perm::PermRef;
 use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::linalg::cholesky::{
-    CholeskySymbolicParams, IntranodeLbltRef, SymbolicCholesky, SymmetricOrdering, factorize_symbolic_cholesky,
+    CholeskySymbolicParams, IntranodeLbltRef, SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering,
+    factorize_symbolic_cholesky,
 };
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
 use faer::{Conj, MatMut, Par, Side};
@@ -48,6 +49,50 @@ struct Factor {
 }
 
 impl Factor {
+    /// The inertia of the factorized symmetric part, from the block-diagonal factor `B` of
+    /// `P M Pᵀ = L B Lᵀ`: faer keeps `B`'s diagonal on the diagonal of each supernode's
+    /// column-major block of `l_values` and the subdiagonal of its 2×2 blocks in `subdiag`.
+    fn inertia(&self) -> Inertia {
+        let mut inertia = Inertia::default();
+        let mut count = |d: f64| match d.partial_cmp(&0.0) {
+            Some(std::cmp::Ordering::Less) => inertia.negative += 1,
+            Some(std::cmp::Ordering::Greater) => inertia.positive += 1,
+            _ => inertia.zero += 1,
+        };
+        let SymbolicCholeskyRaw::Supernodal(sn) = self.symbolic.raw() else {
+            unreachable!("the symbolic analysis is always supernodal (see SparseLblt::new)")
+        };
+        let (begin, end, val_ptr) = (sn.supernode_begin(), sn.supernode_end(), sn.col_ptr_for_val());
+        for s in 0..sn.n_supernodes() {
+            let (start, ncols) = (begin[s], end[s] - begin[s]);
+            let block = &self.l_values[val_ptr[s]..val_ptr[s + 1]];
+            let nrows = block.len() / ncols;
+            let diag = |j: usize| block[j * nrows + j];
+            let mut j = 0;
+            while j < ncols {
+                let off = self.subdiag[start + j];
+                if off == 0.0 {
+                    count(diag(j));
+                    j += 1;
+                } else {
+                    // A 2×2 pivot [[a, b], [b, c]]: eigenvalues of opposite signs when its
+                    // determinant is negative, else both with the sign of its trace.
+                    let (a, c) = (diag(j), diag(j + 1));
+                    let det = a * c - off * off;
+                    if det < 0.0 {
+                        count(-1.0);
+                        count(1.0);
+                    } else {
+                        count(a + c);
+                        count(if det == 0.0 { 0.0 } else { a + c });
+                    }
+                    j += 2;
+                }
+            }
+        }
+        inertia
+    }
+
     /// Overwrites `rhs` with `M⁻¹ rhs` for the factorized symmetric part `M`.
     fn solve(&mut self, rhs: &mut [f64]) -> Result<(), LinearError> {
         let n = rhs.len();
@@ -383,6 +428,10 @@ impl Factorization for SparseLblt {
             _ => Some(self.factor.l_values.len()),
         }
     }
+
+    fn inertia(&self) -> Option<Inertia> {
+        (self.valid && !self.using_lu).then(|| self.factor.inertia())
+    }
 }
 
 impl SparseLblt {
@@ -547,7 +596,52 @@ mod tests {
                 a[i][nk + j] = v;
             }
         }
-        check_against_dense(&a);
+        let f = check_against_dense(&a);
+        // Sylvester: K positive definite and B of full rank give nk positive and nb negative
+        // eigenvalues; the zero diagonal forces 2×2 pivots.
+        assert_eq!(f.inertia(), Some(Inertia { negative: nb, zero: 0, positive: nk }));
+    }
+
+    /// Eigenvalue counts of the symmetric part of `a` (the reference for the inertia).
+    fn eigen_inertia(a: &[Vec<f64>]) -> Inertia {
+        let n = a.len();
+        let m = nalgebra::DMatrix::from_fn(n, n, |i, j| 0.5 * (a[i][j] + a[j][i]));
+        let eig = nalgebra::SymmetricEigen::new(m).eigenvalues;
+        Inertia {
+            negative: eig.iter().filter(|&&v| v < 0.0).count(),
+            zero: eig.iter().filter(|&&v| v == 0.0).count(),
+            positive: eig.iter().filter(|&&v| v > 0.0).count(),
+        }
+    }
+
+    #[test]
+    fn the_inertia_read_off_the_factor_counts_the_eigenvalues_of_the_symmetric_part() {
+        // Shifts from definite to deep inside the spectrum, with and without a skew part.
+        for (shift, skew) in [(0.0, 0.0), (0.3, 0.0), (1.7, 0.0), (3.1, 0.0), (5.0, 0.0), (1.2, 0.05)] {
+            let a = grid(9, shift, skew);
+            let f = check_against_dense(&a);
+            let expected = eigen_inertia(&a);
+            assert_eq!(f.inertia(), Some(expected), "shift {shift}, skew {skew}");
+            if shift > 0.2 {
+                assert!(expected.negative > 0, "the case tests negative pivots");
+            }
+        }
+    }
+
+    #[test]
+    fn no_inertia_before_a_factorization_or_from_the_lu_fallback() {
+        let (pattern, _) = csc(&grid(4, 0.0, 0.0));
+        let f = SparseLblt::new(&pattern, Arc::new(AtomicUsize::new(0))).unwrap();
+        assert_eq!(f.inertia(), None);
+        let n = 4;
+        let mut a = vec![vec![0.0; n]; n];
+        for b in 0..n / 2 {
+            a[2 * b][2 * b + 1] = 1.0;
+            a[2 * b + 1][2 * b] = -1.0;
+        }
+        let f = check_against_dense(&a);
+        assert_eq!(f.n_fallbacks(), 1);
+        assert_eq!(f.inertia(), None, "LU does not factor the symmetric part");
     }
 
     #[test]
