@@ -2,12 +2,15 @@
 //! curves (uniaxial, equibiaxial, pure shear), as CLI.md fixes them.
 
 use super::CliError;
+use anguilla::graph::LinearKind;
 use anguilla::models::{
     BendingCheckpoint, BendingOptions, CouponMode, DEFAULT_MODULE_LEVEL, ElementKind, FemNewtonOptions,
     MODULE_HEIGHT_M, Material, coupon_curve, simulate_bending, solution_vtu,
 };
+use anguilla::solvers::FaerLinearSolver;
 use clap::{Args, Subcommand};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// Arguments of `anguilla simulate`.
 #[derive(Debug, Args)]
@@ -110,6 +113,10 @@ pub struct BendingArgs {
     /// factor): past a buckling point, leave the unstable branch along its buckling mode.
     #[arg(long)]
     pub seek_stable: bool,
+    /// Threads for the sparse factorizations (default 1: bitwise reproducible; more is faster
+    /// on large meshes, and may change the last bits).
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
     /// Write DIR/checkpoint.json (the converged state and the curve so far) after each
     /// pressure point, for --resume.
     #[arg(long)]
@@ -271,6 +278,13 @@ fn bending(args: BendingArgs) -> Result<(), CliError> {
         options.solve.newton.max_iterations = args.max_newton_iterations;
         options.solve.newton.energy_line_search = args.energy_line_search;
         options.solve.newton.seek_stable = args.seek_stable;
+        if args.threads == 0 {
+            return Err(CliError::error("--threads: must be at least 1"));
+        }
+        if args.threads > 1 {
+            options.solve.linear_solver =
+                Some(Arc::new(FaerLinearSolver::new(LinearKind::SparseLblt).with_threads(args.threads)));
+        }
         options.checkpoint_path = args.checkpoint.then(|| out.join("checkpoint.json"));
         if let Some(path) = &args.resume {
             options.resume =

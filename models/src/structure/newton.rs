@@ -165,6 +165,40 @@ const ENERGY_LINE_SEARCH_FROM: usize = 2;
 /// [`seek_stable`](FemNewtonOptions::seek_stable)).
 const MAX_DEPARTURES: usize = 3;
 
+/// After a departure the relaxation shift falls with the residual; below this fraction of the
+/// departure's shift the steps are Newton's again.
+const PTC_END: f64 = 1e-3;
+
+/// Factorizes `K + σI` with `σ` doubled from `start` until positive definite (see
+/// [`shift_until_definite`]) and solves for the step `dy = (K + σI)⁻¹ r`; returns `σ` and the
+/// factorizations made.
+fn shifted_step(
+    system: &mut dyn NonlinearSystem,
+    y: &[f64],
+    r: &[f64],
+    dy: &mut [f64],
+    start: f64,
+    max_step: f64,
+) -> Result<(f64, usize), String> {
+    let mut start = start;
+    let mut total = 0;
+    // A trust region on the step (Levenberg–Marquardt): a larger shift gives a shorter step.
+    for _ in 0..MAX_TRUST_SHRINKS {
+        let (shift, made) = shift_until_definite(system, y, start)?;
+        total += made;
+        dy.copy_from_slice(r);
+        system.solve(dy).map_err(|e| format!("solving with the shifted tangent: {e}"))?;
+        if dy.iter().all(|d| d.abs() <= max_step) {
+            return Ok((shift, total));
+        }
+        start = 4.0 * shift;
+    }
+    Err(format!("no shift up to {start:.3e} keeps the step within {max_step:.3e}"))
+}
+
+/// Most shift increases that shorten one step after a departure into its trust region.
+const MAX_TRUST_SHRINKS: usize = 20;
+
 /// Most residual evaluations of one [`critical_point`] search.
 const CRITICAL_POINT_EVALUATIONS: usize = 6;
 
@@ -313,6 +347,9 @@ impl NonlinearSolver for FemNewton {
         let mut no_chord = false;
         let mut last_shift = 0.0f64;
         let mut departures = 0;
+        // The shift and ‖R‖ right after the last departure from a saddle.
+        let mut departure: Option<(f64, f64)> = None;
+        let mut departure_distance = 0.0f64;
         loop {
             if norm <= goal {
                 if !o.seek_stable {
@@ -388,6 +425,8 @@ impl NonlinearSolver for FemNewton {
                 history.push(norm);
                 decrements.clear();
                 have_factor = false;
+                departure = Some((shift, norm));
+                departure_distance = moved.abs();
                 if o.verbose {
                     eprintln!(
                         "{label} unstable ({} negative eigenvalues): moved {moved:.3e} m along a mode of curvature \
@@ -422,46 +461,23 @@ impl NonlinearSolver for FemNewton {
             }
             no_chord = false;
             if !chord {
-                factorizations += 1;
-                let started = Instant::now();
-                let factored = system.factor_jacobian(y);
-                timer.factor += started.elapsed();
-                if let Err(e) = factored {
-                    return Err(fail(
-                        FailureReason::SingularJacobian,
-                        iterations,
-                        &history,
-                        &r,
-                        format!("factorizing the tangent at iteration {iterations}: {e}"),
-                    ));
-                }
-                factored_at_y = true;
-                have_factor = true;
-                dy.copy_from_slice(&r);
-                let started = Instant::now();
-                let solved = system.solve(&mut dy);
-                timer.solve += started.elapsed();
-                if let Err(e) = solved {
-                    return Err(fail(
-                        FailureReason::SingularJacobian,
-                        iterations,
-                        &history,
-                        &r,
-                        format!("solving with the tangent at iteration {iterations}: {e}"),
-                    ));
-                }
-                decrement = dot(&dy, &r).abs();
-                if departures > 0 && system.inertia().is_some_and(|i| !definite(i)) {
-                    // After leaving a saddle, an indefinite tangent would lead Newton back to
-                    // it: step with the tangent shifted positive definite instead, a descent
-                    // direction of the energy (its decrement does not enter the divergence
-                    // test). Not before: shifted steps converge only linearly along stable soft
-                    // modes, and Newton's own saddle is left at convergence.
-                    let start = if last_shift > 0.0 { 0.25 * last_shift } else { decrement / dot(&dy, &dy) };
+                // After leaving a saddle: pseudo-transient continuation, steps with
+                // `K + σI` and `σ` falling with the residual (switched evolution relaxation,
+                // Kelley and Keyes 1998). Implicit Euler steps of the energy's gradient flow
+                // restore the stiff (volumetric) balance at once while the buckle grows or
+                // settles, and cannot climb back to the saddle; as `σ` falls they become
+                // Newton's steps.
+                // Steps after a departure stay within twice its distance (or 1e-3 of ‖y‖∞).
+                let trust = 2.0 * departure_distance.max(1e-3 * y.iter().fold(0.0f64, |m, v| m.max(v.abs())));
+                let relaxation = departure.and_then(|(shift, at_norm)| {
+                    let sigma = shift * norm / at_norm;
+                    (sigma > PTC_END * shift).then_some(sigma)
+                });
+                let indefinite_after_departure = if let Some(sigma) = relaxation {
                     let started = Instant::now();
-                    let made = shift_until_definite(system, y, start);
+                    let step = shifted_step(system, y, &r, &mut dy, sigma, trust);
                     timer.factor += started.elapsed();
-                    let (shift, made) = made.map_err(|e| {
+                    let (shift, made) = step.map_err(|e| {
                         fail(
                             FailureReason::SingularJacobian,
                             iterations,
@@ -471,9 +487,23 @@ impl NonlinearSolver for FemNewton {
                         )
                     })?;
                     factorizations += made;
-                    factored_at_y = false;
-                    last_shift = shift;
                     shifted = Some(shift);
+                    false
+                } else {
+                    factorizations += 1;
+                    let started = Instant::now();
+                    let factored = system.factor_jacobian(y);
+                    timer.factor += started.elapsed();
+                    if let Err(e) = factored {
+                        return Err(fail(
+                            FailureReason::SingularJacobian,
+                            iterations,
+                            &history,
+                            &r,
+                            format!("factorizing the tangent at iteration {iterations}: {e}"),
+                        ));
+                    }
+                    factored_at_y = true;
                     dy.copy_from_slice(&r);
                     let started = Instant::now();
                     let solved = system.solve(&mut dy);
@@ -484,14 +514,40 @@ impl NonlinearSolver for FemNewton {
                             iterations,
                             &history,
                             &r,
-                            format!("solving with the shifted tangent at iteration {iterations}: {e}"),
+                            format!("solving with the tangent at iteration {iterations}: {e}"),
                         ));
                     }
-                    decrement = dot(&dy, &r).abs();
+                    departures > 0 && system.inertia().is_some_and(|i| !definite(i))
+                };
+                have_factor = true;
+                if indefinite_after_departure {
+                    // An indefinite tangent would lead Newton back to the saddle: step with it
+                    // shifted positive definite instead, a descent direction of the energy.
+                    // Not before a departure: shifted steps converge only linearly along stable
+                    // soft modes, and Newton's own saddle is left at convergence.
+                    let started = Instant::now();
+                    let step = shifted_step(system, y, &r, &mut dy, 0.25 * last_shift, trust);
+                    timer.factor += started.elapsed();
+                    let (shift, made) = step.map_err(|e| {
+                        fail(
+                            FailureReason::SingularJacobian,
+                            iterations,
+                            &history,
+                            &r,
+                            format!("iteration {iterations}: {e}"),
+                        )
+                    })?;
+                    factorizations += made;
+                    shifted = Some(shift);
+                }
+                decrement = dot(&dy, &r).abs();
+                if shifted.is_some() {
+                    factored_at_y = false;
                 } else {
                     decrements.push(decrement);
                 }
-                if shifted.is_none() && o.stop_diverging && diverging(&decrements) {
+                // Leaving a saddle the decrement grows as the state falls away from it.
+                if shifted.is_none() && departures == 0 && o.stop_diverging && diverging(&decrements) {
                     let shown: Vec<String> = decrements.iter().map(|d| format!("{d:.3e}")).collect();
                     return Err(fail(
                         FailureReason::Diverged,
@@ -546,7 +602,7 @@ impl NonlinearSolver for FemNewton {
                 no_chord = true;
                 continue;
             }
-            if (o.energy_line_search && !chord && iterations >= ENERGY_LINE_SEARCH_FROM) || shifted.is_some() {
+            if o.energy_line_search && !chord && iterations >= ENERGY_LINE_SEARCH_FROM {
                 alpha = critical_point(system, y, &dy, &r, alpha, &mut trial, &mut r_trial, &mut scratch, &mut timer);
             }
             y.copy_from_slice(&trial);
@@ -828,6 +884,40 @@ mod tests {
         let report = newton.solve(&mut buckling(), &mut y, &mut SolveContext::quiet(false)).unwrap();
         assert!((y[1] - BUCKLE.sqrt()).abs() <= 1e-9, "{y:?} {report:?}");
         assert_eq!(report.factorizations, report.iterations + 1, "{report:?}");
+    }
+
+    /// The gradient of `Π = ½ K (x − b²)² − ½ a b² + ¼ b⁴` (`K` = [`STIFF`], `a` = [`BUCKLE`]):
+    /// the saddle at the origin buckles along `b` while a stiff constraint `x = b²` (like the
+    /// volume under a rotating mode) makes the energy along the straight line `(0, t)` rise at
+    /// fourth order from `t² = a/(2K + 1)` on; the minima `(a, ±√a)` lie along the curve.
+    fn constrained_buckling() -> Toy {
+        Toy {
+            residual: |y, r| {
+                let c = y[0] - y[1] * y[1];
+                r[0] = STIFF * c;
+                r[1] = -2.0 * STIFF * y[1] * c - BUCKLE * y[1] + y[1] * y[1] * y[1];
+            },
+            jacobian: |y| {
+                let c = y[0] - y[1] * y[1];
+                let off = -2.0 * STIFF * y[1];
+                [[STIFF, off], [off, -2.0 * STIFF * c + 4.0 * STIFF * y[1] * y[1] - BUCKLE + 3.0 * y[1] * y[1]]]
+            },
+            n: 2,
+            factor: [[0.0; 2]; 2],
+            reports_inertia: true,
+        }
+    }
+
+    #[test]
+    fn leaving_a_saddle_follows_the_constraint_to_the_buckled_minimum() {
+        let mut newton = FemNewton::default();
+        newton.options.seek_stable = true;
+        let mut y = [0.1, 0.0];
+        let report = newton.solve(&mut constrained_buckling(), &mut y, &mut SolveContext::quiet(false)).unwrap();
+        assert!((y[0] - BUCKLE).abs() <= 1e-8 && (y[1] - BUCKLE.sqrt()).abs() <= 1e-8, "{y:?} {report:?}");
+        // The second-order departure lands near the minimum: a few Newton steps remain. Along the
+        // straight line it would stop at |b| = 0.022 and crawl.
+        assert!(report.iterations <= 8, "{report:?}");
     }
 
     #[test]

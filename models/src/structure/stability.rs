@@ -10,9 +10,10 @@
 //!   stable, at the cost of the factorization Newton needs anyway;
 //! - at a converged saddle, inverse iteration with the tangent shifted positive definite
 //!   (`K + σI`, `σ` doubled until the inertia shows it definite) finds the direction of
-//!   negative curvature (the buckling mode), and a line search on the energy's slope along it,
-//!   `dΠ/dt = R(y + t v)·v` (residuals only), moves the state down to the energy's minimum along
-//!   the mode;
+//!   negative curvature (the buckling mode) `v`, and a line search on the energy's slope
+//!   (residuals only) moves the state down the second-order path `y + t v + t² w` to the
+//!   energy's minimum along it (`w` keeps the volume to second order; see
+//!   [`descend_along`]);
 //! - from there, while the tangent is indefinite, steps are taken with `K + σI`, which descend
 //!   the energy instead of leading back to the saddle (a modified Newton method, as in
 //!   trust-region and Levenberg–Marquardt energy minimization).
@@ -82,21 +83,27 @@ fn max_abs(v: &[f64]) -> f64 {
     v.iter().fold(0.0f64, |m, x| m.max(x.abs()))
 }
 
-/// The residual's slope along `v` at `y + t v` (the energy's `dΠ/dt`), or `None` where the
-/// residual cannot be evaluated.
+/// The point `y + t v + t² w` of the departure path.
+fn path_point(y: &[f64], v: &[f64], w: &[f64], t: f64, at: &mut [f64]) {
+    for k in 0..y.len() {
+        at[k] = y[k] + t * v[k] + t * t * w[k];
+    }
+}
+
+/// The energy's slope `dΠ/dt = R(c(t))·c'(t)` along the path `c(t) = y + t v + t² w`, or
+/// `None` where the residual cannot be evaluated.
 fn slope_at(
     system: &mut dyn NonlinearSystem,
-    y: &[f64],
-    v: &[f64],
+    (y, v, w): (&[f64], &[f64], &[f64]),
     t: f64,
     at: &mut [f64],
     r: &mut [f64],
 ) -> Option<f64> {
-    for k in 0..y.len() {
-        at[k] = y[k] + t * v[k];
-    }
+    path_point(y, v, w, t, at);
     match system.residual(at, r) {
-        Ok(()) if r.iter().all(|x| x.is_finite()) => Some(dot(r, v)),
+        Ok(()) if r.iter().all(|x| x.is_finite()) => {
+            Some(r.iter().zip(v.iter().zip(w)).map(|(r, (v, w))| r * (v + 2.0 * t * w)).sum())
+        }
         _ => None,
     }
 }
@@ -135,10 +142,12 @@ pub(super) fn negative_curvature_direction(
         v.iter_mut().for_each(|x| *x /= scale);
     }
     let (mut at, mut r) = (vec![0.0; n], vec![0.0; n]);
+    let zero = vec![0.0; n];
     let mut h = 1e-7 * max_abs(y).max(1e-3);
     for _ in 0..10 {
+        let line = (y, v.as_slice(), zero.as_slice());
         if let (Some(plus), Some(minus)) =
-            (slope_at(system, y, &v, h, &mut at, &mut r), slope_at(system, y, &v, -h, &mut at, &mut r))
+            (slope_at(system, line, h, &mut at, &mut r), slope_at(system, line, -h, &mut at, &mut r))
         {
             let curvature = (plus - minus) / (2.0 * h) / dot(&v, &v);
             return Ok((curvature < 0.0).then_some((v, curvature)));
@@ -148,24 +157,58 @@ pub(super) fn negative_curvature_direction(
     Err("the residual cannot be evaluated beside the state to measure its curvature".into())
 }
 
-/// Moves `y` along `±v` (the side where the energy falls faster) to the energy's minimum
-/// along the line, located from the residual's slope `R(y + t v)·v`: the distance is doubled
-/// from [`FIRST_DISTANCE`] of `‖y‖∞` until the slope turns (or the state can no longer be
-/// evaluated), then refined by regula falsi. Returns the signed distance moved (in units of
-/// `v`'s largest entry, which is one).
+/// The second-order correction `w` of the departure path `y + t v + t² w` (Koiter's
+/// second-order field): `K w = −½ D²R[v, v]`, the residual's second derivative along `v` taken
+/// by a central difference, solved with the current positive definite (shifted) factor, its
+/// component along `v` removed. Why: a buckling mode that rotates material changes `det F` at
+/// second order, and the volumetric stiffness (`λ/μ ≈ 500`) makes the energy along the straight
+/// line `y + t v` rise at fourth order almost at once; along the corrected path the volume is
+/// kept to second order and the energy falls to the buckle's amplitude. Zero when the residual
+/// cannot be evaluated beside `y` or the solve fails.
+fn second_order_field(system: &mut dyn NonlinearSystem, y: &[f64], v: &[f64]) -> Vec<f64> {
+    let n = y.len();
+    let (mut at, mut r_plus, mut r_minus, mut r0) = (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    let h = 1e-3 * max_abs(y).max(1e-3);
+    let mut eval = |t: f64, r: &mut [f64]| {
+        for k in 0..n {
+            at[k] = y[k] + t * v[k];
+        }
+        system.residual(&at, r).is_ok() && r.iter().all(|x| x.is_finite())
+    };
+    if !(eval(h, &mut r_plus) && eval(-h, &mut r_minus) && eval(0.0, &mut r0)) {
+        return vec![0.0; n];
+    }
+    let mut w: Vec<f64> = (0..n).map(|k| -0.5 * (r_plus[k] + r_minus[k] - 2.0 * r0[k]) / (h * h)).collect();
+    if system.solve(&mut w).is_err() || !w.iter().all(|x| x.is_finite()) {
+        return vec![0.0; n];
+    }
+    let along = dot(&w, v) / dot(v, v);
+    w.iter_mut().zip(v).for_each(|(w, v)| *w -= along * v);
+    w
+}
+
+/// Moves `y` along the departure path `c(t) = y ± t v + t² w` (`w` from
+/// [`second_order_field`], with the current positive definite factor; the sign where the
+/// energy falls faster) to the energy's minimum along it, located from the slope
+/// `R(c(t))·c'(t)`: the distance is doubled from [`FIRST_DISTANCE`] of `‖y‖∞` until the slope
+/// turns (or the state can no longer be evaluated), then refined by regula falsi. Returns the
+/// signed distance `t` moved (in units of `v`'s largest entry, which is one).
 pub(super) fn descend_along(system: &mut dyn NonlinearSystem, y: &mut [f64], v: &[f64]) -> f64 {
     let n = y.len();
+    let w = second_order_field(system, y, v);
     let (mut at, mut r) = (vec![0.0; n], vec![0.0; n]);
     let first = FIRST_DISTANCE * if max_abs(y) > 0.0 { max_abs(y) } else { 1.0 };
-    // The energy falls along +v where the slope is negative, along −v where it is positive.
-    let plus = slope_at(system, y, v, first, &mut at, &mut r).unwrap_or(f64::INFINITY);
-    let minus = slope_at(system, y, v, -first, &mut at, &mut r).unwrap_or(f64::NEG_INFINITY);
+    let path = (&*y, v, w.as_slice());
+    // The energy falls along +t where the slope is negative, along −t where it is positive.
+    let plus = slope_at(system, path, first, &mut at, &mut r).unwrap_or(f64::INFINITY);
+    let minus = slope_at(system, path, -first, &mut at, &mut r).unwrap_or(f64::NEG_INFINITY);
     let sign = if -plus >= minus { 1.0 } else { -1.0 };
-    let mut lo = (0.0, -1.0); // (distance, slope along sign·v); negative: the energy still falls
+    let mut slope = |t: f64| slope_at(system, path, sign * t, &mut at, &mut r).map(|s| sign * s);
+    let mut lo = (0.0, -1.0); // (distance, slope along the chosen side); negative: still falling
     let mut hi = None;
     let mut t = first;
     for _ in 0..MAX_DISTANCE_DOUBLINGS {
-        match slope_at(system, y, v, sign * t, &mut at, &mut r).map(|s| sign * s) {
+        match slope(t) {
             Some(s) if s < 0.0 => lo = (t, s),
             Some(s) => {
                 hi = Some((t, s, true));
@@ -178,25 +221,21 @@ pub(super) fn descend_along(system: &mut dyn NonlinearSystem, y: &mut [f64], v: 
         }
         t *= 2.0;
     }
-    let Some(mut hi) = hi else {
-        // The energy falls as far as the doublings went: stop at the last distance tried.
-        axpy(y, sign * lo.0, v);
-        return sign * lo.0;
-    };
-    for _ in 0..SLOPE_REFINEMENTS {
-        let (t_lo, s_lo) = lo;
-        let (t_hi, s_hi, evaluable) = hi;
-        let t = if evaluable && lo.0 > 0.0 { t_lo + (t_hi - t_lo) * s_lo / (s_lo - s_hi) } else { 0.5 * (t_lo + t_hi) };
-        match slope_at(system, y, v, sign * t, &mut at, &mut r).map(|s| sign * s) {
-            Some(s) if s < 0.0 => lo = (t, s),
-            Some(s) => hi = (t, s, true),
-            None => hi = (t, 0.0, false),
+    if let Some(mut hi) = hi {
+        for _ in 0..SLOPE_REFINEMENTS {
+            let ((t_lo, s_lo), (t_hi, s_hi, evaluable)) = (lo, hi);
+            let t =
+                if evaluable && t_lo > 0.0 { t_lo + (t_hi - t_lo) * s_lo / (s_lo - s_hi) } else { 0.5 * (t_lo + t_hi) };
+            match slope(t) {
+                Some(s) if s < 0.0 => lo = (t, s),
+                Some(s) => hi = (t, s, true),
+                None => hi = (t, 0.0, false),
+            }
         }
     }
-    axpy(y, sign * lo.0, v);
-    sign * lo.0
-}
-
-fn axpy(y: &mut [f64], a: f64, v: &[f64]) {
-    y.iter_mut().zip(v).for_each(|(y, v)| *y += a * v);
+    // Otherwise the energy fell as far as the doublings went: stop at the last distance tried.
+    let moved = sign * lo.0;
+    path_point(&path.0.to_vec(), v, &w, moved, &mut at);
+    y.copy_from_slice(&at);
+    moved
 }

@@ -74,18 +74,27 @@ pub const DENSE_FILL_MAX_N: usize = 512;
 pub struct FaerLinearSolver {
     kind: LinearKind,
     dense_threshold: usize,
+    threads: usize,
     counter: Arc<AtomicUsize>,
 }
 
 impl FaerLinearSolver {
     /// A solver of the given kind (with [`DENSE_THRESHOLD`] for `Auto`).
     pub fn new(kind: LinearKind) -> Self {
-        FaerLinearSolver { kind, dense_threshold: DENSE_THRESHOLD, counter: Arc::new(AtomicUsize::new(0)) }
+        FaerLinearSolver { kind, dense_threshold: DENSE_THRESHOLD, threads: 1, counter: Arc::new(AtomicUsize::new(0)) }
     }
 
     /// Sets the size below which [`LinearKind::Auto`] uses dense LU.
     pub fn with_dense_threshold(mut self, dense_threshold: usize) -> Self {
         self.dense_threshold = dense_threshold;
+        self
+    }
+
+    /// Runs the numeric factorizations of [`LinearKind::SparseLblt`] on `threads` threads
+    /// (default 1). Faster on large 3-D problems; the factor may differ from the sequential one
+    /// in the last bits, so runs that must be bitwise reproducible keep one thread.
+    pub fn with_threads(mut self, threads: usize) -> Self {
+        self.threads = threads.max(1);
         self
     }
 
@@ -146,7 +155,7 @@ impl LinearSolver for FaerLinearSolver {
                 structure::check_diagonal(name, pattern)?;
                 Box::new(SparseLlt::new(pattern, counter)?)
             }
-            LinearKind::SparseLblt => Box::new(SparseLblt::new(pattern, counter)?),
+            LinearKind::SparseLblt => Box::new(SparseLblt::with_threads(pattern, counter, self.threads)?),
             _ => Box::new(SparseLu::new(pattern, counter)?),
         })
     }

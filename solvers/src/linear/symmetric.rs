@@ -134,6 +134,8 @@ impl Factor {
 /// only when that fails too.
 pub(crate) struct SparseLblt {
     source: SparsityPattern,
+    /// The numeric factorization's parallelism ([`Par::Seq`] unless threads were asked for).
+    par: Par,
     /// Lower triangle (with the full diagonal) of the pattern of `A + Aᵀ`.
     lower: SymbolicSparseColMat<usize>,
     /// For each stored entry of `A`: its position in `lower_values` and weight (1 on the
@@ -174,11 +176,24 @@ impl fmt::Debug for SparseLblt {
 }
 
 impl SparseLblt {
-    /// Symbolic analysis of a validated square pattern (of `A + Aᵀ`).
+    /// [`with_threads`](Self::with_threads) on one thread.
+    #[cfg(test)]
+    pub(crate) fn new(pattern: &SparsityPattern, counter: Arc<AtomicUsize>) -> Result<Self, LinearError> {
+        Self::with_threads(pattern, counter, 1)
+    }
+
+    /// Symbolic analysis of a validated square pattern (of `A + Aᵀ`), the numeric
+    /// factorization's dense kernels (supernode updates and pivoted factorizations) to run on
+    /// `threads` threads when above one.
     ///
     /// # Errors
     /// [`LinearError::Singular`] if the analysis fails or panics.
-    pub(crate) fn new(pattern: &SparsityPattern, counter: Arc<AtomicUsize>) -> Result<Self, LinearError> {
+    pub(crate) fn with_threads(
+        pattern: &SparsityPattern,
+        counter: Arc<AtomicUsize>,
+        threads: usize,
+    ) -> Result<Self, LinearError> {
+        let par = if threads > 1 { Par::rayon(threads) } else { Par::Seq };
         let n = pattern.ncols;
         let mut entries = Vec::with_capacity(pattern.nnz() + n);
         for c in 0..n {
@@ -234,7 +249,6 @@ impl SparseLblt {
             let nd = analyse(SymmetricOrdering::Custom(PermRef::new_checked(&fwd, &inv, n)))?;
             Ok(if nd.len_val() < amd.len_val() { nd } else { amd })
         })?;
-        let par = Par::Seq;
         let req = symbolic
             .factorize_numeric_intranode_lblt_scratch::<f64>(par, Default::default())
             .or(symbolic.solve_in_place_scratch::<f64>(1, par));
@@ -248,6 +262,7 @@ impl SparseLblt {
         };
         Ok(SparseLblt {
             source: pattern.clone(),
+            par,
             lower,
             scatter,
             mirror,
@@ -331,7 +346,7 @@ impl SparseLblt {
         for (&(at, w), &v) in self.scatter.iter().zip(&self.a_values) {
             self.lower_values[at] += w * v;
         }
-        let (lower, lower_values) = (&self.lower, &self.lower_values);
+        let (lower, lower_values, par) = (&self.lower, &self.lower_values, self.par);
         let Factor { symbolic, l_values, subdiag, perm_fwd, perm_inv, buffer } = &mut self.factor;
         guarded(LBLT, "the numeric factorization", || {
             let m = SparseColMatRef::new(lower.as_ref(), lower_values);
@@ -342,7 +357,7 @@ impl SparseLblt {
                 perm_inv,
                 m,
                 Side::Lower,
-                Par::Seq,
+                par,
                 MemStack::new(buffer),
                 Default::default(),
             );
@@ -626,6 +641,23 @@ mod tests {
                 assert!(expected.negative > 0, "the case tests negative pivots");
             }
         }
+    }
+
+    #[test]
+    fn a_factorization_on_two_threads_solves_the_same_systems() {
+        let a = grid(16, 3.1, 0.02);
+        let (pattern, values) = csc(&a);
+        let one = check_against_dense(&a);
+        let mut two = SparseLblt::with_threads(&pattern, Arc::new(AtomicUsize::new(0)), 2).unwrap();
+        two.factor(&values).unwrap();
+        let b: Vec<f64> = (0..a.len()).map(|i| ((i * 37 % 11) as f64 - 5.0) / 3.0).collect();
+        let reference = dense_solve(&a, &b);
+        let mut x = b.clone();
+        two.solve_in_place(&mut x).unwrap();
+        let scale = reference.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let err = x.iter().zip(&reference).fold(0.0f64, |m, (p, q)| m.max((p - q).abs()));
+        assert!(err <= 1e-11 * scale, "error {err:.3e} against |x| {scale:.3e}");
+        assert_eq!(two.inertia(), one.inertia());
     }
 
     #[test]
