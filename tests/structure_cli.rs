@@ -162,3 +162,34 @@ fn bending_resumes_from_its_checkpoint_to_the_same_csv() {
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--max-newton-iterations"));
 }
+
+#[test]
+fn bending_with_stability_checks_or_two_threads_reports_the_same_stable_curve() {
+    let bending = |dir: &std::path::Path, extra: &[&str]| {
+        let mut args = vec!["simulate", "bending", "--pressures-kpa", "2:6:2", "--refine", "0"];
+        args.extend_from_slice(extra);
+        args.extend_from_slice(&["--out", dir.to_str().unwrap()]);
+        anguilla(&args)
+    };
+    let csv = |dir: &std::path::Path| std::fs::read_to_string(dir.join("bending.csv")).unwrap();
+    let (plain, checked, threaded) = (out_dir("plain"), out_dir("seek-stable"), out_dir("two-threads"));
+    assert!(bending(&plain, &[]).status.success());
+    // Every state of this path is stable, so checking only adds factorizations: the same bits.
+    let o = bending(&checked, &["--seek-stable"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(csv(&checked), csv(&plain));
+    // Two threads may change the last bits of the factor, not the curve.
+    let o = bending(&threaded, &["--threads", "2"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let values = |text: String| -> Vec<f64> {
+        text.lines().skip(1).flat_map(|l| l.split(',').map(|v| v.parse::<f64>().unwrap()).collect::<Vec<_>>()).collect()
+    };
+    let (a, b) = (values(csv(&plain)), values(csv(&threaded)));
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(&b) {
+        assert!((x - y).abs() <= 1e-8 * x.abs().max(1e-12), "{x} against {y}");
+    }
+    let o = bending(&out_dir("zero-threads"), &["--threads", "0"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--threads"));
+}

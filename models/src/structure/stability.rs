@@ -235,7 +235,7 @@ pub(super) fn descend_along(system: &mut dyn NonlinearSystem, y: &mut [f64], v: 
     }
     // Otherwise the energy fell as far as the doublings went: stop at the last distance tried.
     let moved = sign * lo.0;
-    path_point(&path.0.to_vec(), v, &w, moved, &mut at);
+    path_point(path.0, v, &w, moved, &mut at);
     y.copy_from_slice(&at);
     moved
 }
