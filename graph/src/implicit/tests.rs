@@ -252,6 +252,11 @@ fn times(g: &mut Graph, a: VarId, b: VarId) -> VarId {
 
 /// The cubic `y³ + x·y − p = 0`, solved for y.
 fn cubic(g: &mut Graph, x: VarId, p: VarId) -> VarId {
+    cubic_with(g, x, p, options("cubic"))
+}
+
+/// [`cubic`] with the given options (its solver, say).
+fn cubic_with(g: &mut Graph, x: VarId, p: VarId, options: ImplicitOptions) -> VarId {
     implicit(
         g,
         &[x, p],
@@ -264,7 +269,7 @@ fn cubic(g: &mut Graph, x: VarId, p: VarId) -> VarId {
             let mp = s.apply1(Scale { factor: -1.0 }, &[q[1]])?;
             Ok(vec![add(s, a, mp)?])
         },
-        options("cubic"),
+        options,
     )
     .unwrap()[0]
 }
@@ -638,21 +643,7 @@ fn a_shifted_factorization_serves_solves_but_never_the_adjoint() {
     let x = g.input_with("x", Array::scalar(2.0));
     let p = g.input_with("p", Array::scalar(3.0));
     let solver = Arc::new(ShiftAfterNewton { shift: 0.5, seen: seen.clone() });
-    let y = implicit(
-        &mut g,
-        &[x, p],
-        &[Array::scalar(1.0)],
-        |s, y, q| {
-            let y2 = times(s, y[0], y[0]);
-            let y3 = times(s, y2, y[0]);
-            let xy = times(s, q[0], y[0]);
-            let a = add(s, y3, xy)?;
-            let mp = s.apply1(Scale { factor: -1.0 }, &[q[1]])?;
-            Ok(vec![add(s, a, mp)?])
-        },
-        ImplicitOptions::new("shifted_cubic", solver, Arc::new(TestLu)),
-    )
-    .unwrap()[0];
+    let y = cubic_with(&mut g, x, p, ImplicitOptions::new("shifted_cubic", solver, Arc::new(TestLu)));
     // y = 1 solves y³ + 2y − 3 = 0; ∂R/∂y = 3y² + 2 = 5, so the shifted solve of [1] is 1/5.5.
     let grads = derivative(&mut g, y, &[x, p]).unwrap();
     let mut prog = Program::compile(&g, &grads).unwrap();

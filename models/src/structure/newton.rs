@@ -116,7 +116,7 @@ pub struct FemNewton {
     pub options: FemNewtonOptions,
 }
 
-fn dot(a: &[f64], b: &[f64]) -> f64 {
+pub(super) fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
@@ -467,28 +467,12 @@ impl NonlinearSolver for FemNewton {
                 // restore the stiff (volumetric) balance at once while the buckle grows or
                 // settles, and cannot climb back to the saddle; as `σ` falls they become
                 // Newton's steps.
-                // Steps after a departure stay within twice its distance (or 1e-3 of ‖y‖∞).
-                let trust = 2.0 * departure_distance.max(1e-3 * y.iter().fold(0.0f64, |m, v| m.max(v.abs())));
                 let relaxation = departure.and_then(|(shift, at_norm)| {
                     let sigma = shift * norm / at_norm;
                     (sigma > PTC_END * shift).then_some(sigma)
                 });
-                let indefinite_after_departure = if let Some(sigma) = relaxation {
-                    let started = Instant::now();
-                    let step = shifted_step(system, y, &r, &mut dy, sigma, trust);
-                    timer.factor += started.elapsed();
-                    let (shift, made) = step.map_err(|e| {
-                        fail(
-                            FailureReason::SingularJacobian,
-                            iterations,
-                            &history,
-                            &r,
-                            format!("iteration {iterations}: {e}"),
-                        )
-                    })?;
-                    factorizations += made;
-                    shifted = Some(shift);
-                    false
+                let shift_from = if relaxation.is_some() {
+                    relaxation
                 } else {
                     factorizations += 1;
                     let started = Instant::now();
@@ -517,16 +501,19 @@ impl NonlinearSolver for FemNewton {
                             format!("solving with the tangent at iteration {iterations}: {e}"),
                         ));
                     }
-                    departures > 0 && system.inertia().is_some_and(|i| !definite(i))
+                    // After a departure an indefinite tangent would lead Newton back to the
+                    // saddle: step with it shifted positive definite instead, a descent
+                    // direction of the energy. Not before one: shifted steps converge only
+                    // linearly along stable soft modes, and Newton's own saddle is left at
+                    // convergence.
+                    (departures > 0 && system.inertia().is_some_and(|i| !definite(i))).then_some(0.25 * last_shift)
                 };
                 have_factor = true;
-                if indefinite_after_departure {
-                    // An indefinite tangent would lead Newton back to the saddle: step with it
-                    // shifted positive definite instead, a descent direction of the energy.
-                    // Not before a departure: shifted steps converge only linearly along stable
-                    // soft modes, and Newton's own saddle is left at convergence.
+                if let Some(start) = shift_from {
+                    // Steps after a departure stay within twice its distance (or 1e-3 of ‖y‖∞).
+                    let trust = 2.0 * departure_distance.max(1e-3 * y.iter().fold(0.0f64, |m, v| m.max(v.abs())));
                     let started = Instant::now();
-                    let step = shifted_step(system, y, &r, &mut dy, 0.25 * last_shift, trust);
+                    let step = shifted_step(system, y, &r, &mut dy, start, trust);
                     timer.factor += started.elapsed();
                     let (shift, made) = step.map_err(|e| {
                         fail(

@@ -18,6 +18,7 @@
 //!   the energy instead of leading back to the saddle (a modified Newton method, as in
 //!   trust-region and Levenberg–Marquardt energy minimization).
 
+use super::newton::dot;
 use anguilla_graph::{Inertia, NonlinearSystem};
 
 /// Most doublings of the shift before giving up on making the tangent positive definite.
@@ -73,10 +74,6 @@ pub(super) fn shift_until_definite(
 /// A deterministic start for inverse iteration with no special structure.
 fn start_vector(n: usize) -> Vec<f64> {
     (0..n).map(|k| (0.754_877_666 * k as f64 + 0.3).sin() + 0.5 * (2.097 * k as f64).cos()).collect()
-}
-
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 fn max_abs(v: &[f64]) -> f64 {
