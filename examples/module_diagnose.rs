@@ -25,7 +25,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ElementKind::Hex8MeanDilatation,
         [Material::NEO_HOOKEAN; 2],
         &design,
-        &ModuleOptions { push_pull: true, contact },
+        &ModuleOptions { push_pull: true, contact, divisions: None },
     )?;
     let hex = &md.module.mesh;
     let v0 = [
@@ -64,7 +64,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 facets: vec![],
                 clamp_nodes: vec![],
                 fill_cells: vec![],
-                refine: 0,
+                divisions: 1,
             };
             sub.min_corner_jacobian_at(&xd).0
         };

@@ -58,7 +58,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ElementKind::Hex8MeanDilatation,
         [soft, Material::NEO_HOOKEAN],
         &design,
-        &ModuleOptions { push_pull: true, contact },
+        &ModuleOptions { push_pull: true, contact, divisions: None },
     )?;
     let mut dg = module_design_graph(&md, &params, 0.0, &SolveOptions::default())?;
     let sg = &mut dg.structure;

@@ -193,3 +193,32 @@ fn bending_with_stability_checks_or_two_threads_reports_the_same_stable_curve() 
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--threads"));
 }
+
+#[test]
+fn bending_on_divided_meshes_matches_the_levels_and_refuses_bad_divisions() {
+    let bending = |dir: &std::path::Path, mesh: &[&str]| {
+        let mut args = vec!["simulate", "bending", "--pressures-kpa", "2:4:2"];
+        args.extend_from_slice(mesh);
+        args.extend_from_slice(&["--out", dir.to_str().unwrap()]);
+        anguilla(&args)
+    };
+    let csv = |dir: &std::path::Path| std::fs::read_to_string(dir.join("bending.csv")).unwrap();
+    let (level, divided) = (out_dir("level-0"), out_dir("one-division"));
+    assert!(bending(&level, &["--refine", "0"]).status.success());
+    // One division per block edge is level 0's mesh: the same curve, bit for bit.
+    let o = bending(&divided, &["--divisions", "1", "--checkpoint"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(csv(&divided), csv(&level));
+    for bad in ["0", "9"] {
+        let o = bending(&out_dir(&format!("divisions-{bad}")), &["--divisions", bad]);
+        assert_eq!(o.status.code(), Some(1));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains(&format!("{bad} divisions per block edge")), "{err}");
+    }
+    // A checkpoint of one mesh is refused on another, naming the mesh.
+    let checkpoint = divided.join("checkpoint.json");
+    let o = bending(&out_dir("other-mesh"), &["--divisions", "2", "--resume", checkpoint.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("the mesh (divisions per block edge) is 1 there, 2 here"), "{err}");
+}

@@ -88,6 +88,11 @@ pub struct BendingArgs {
     /// about 5 GB of memory and hours with --contact).
     #[arg(long, default_value_t = DEFAULT_MODULE_LEVEL)]
     pub refine: usize,
+    /// FEM mesh between levels: this many elements along every edge of the section's blocks
+    /// and along x, instead of --refine's 2^level (1 to 4; 3 has 85 176 unknowns with
+    /// --contact, between levels 1 and 2).
+    #[arg(long)]
+    pub divisions: Option<usize>,
     /// Element: hex8-mean-dilatation (locking free, default) or hex8 (full integration).
     #[arg(long, default_value = "hex8-mean-dilatation")]
     pub element: String,
@@ -264,6 +269,7 @@ fn bending(args: BendingArgs) -> Result<(), CliError> {
             soft,
             height_m: args.height_m,
             refine: args.refine,
+            divisions: args.divisions,
             element,
             push_pull: !args.one_chamber,
             contact: args.contact,

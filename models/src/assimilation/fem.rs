@@ -220,7 +220,7 @@ impl FemBending {
             ElementKind::Hex8MeanDilatation,
             [*material, Material::NEO_HOOKEAN],
             &self.design(design)?,
-            &ModuleOptions { push_pull: self.options.push_pull, contact: false },
+            &ModuleOptions { push_pull: self.options.push_pull, ..Default::default() },
         )
         .map_err(|e| e.to_string())?;
         let asm = md.asm.clone();

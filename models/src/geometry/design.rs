@@ -6,7 +6,7 @@ use super::basis::{BasisMatrix, basis_matrix};
 use super::eel::{EelBody, EelBodyOptions, eel_body};
 use super::error::GeometryError;
 use super::ffd::Ffd;
-use super::mesh_fem::{HexMesh, module_mesh_with_fill};
+use super::mesh_fem::{HexMesh, module_mesh_divided, module_mesh_with_fill};
 use super::mesh_panel::{PanelMesh, PanelMeshOptions};
 use super::module::ModuleDimensions;
 use super::project::{ProjectOptions, project_points};
@@ -254,7 +254,26 @@ impl EelGeometry {
         budget_bytes: f64,
         fill: bool,
     ) -> Result<ModuleMesh, GeometryError> {
-        let mesh = module_mesh_with_fill(dims, level, budget_bytes, fill)?;
+        self.project_module(module_mesh_with_fill(dims, level, budget_bytes, fill)?)
+    }
+
+    /// As [`module_mesh_with_fill`](Self::module_mesh_with_fill) with `divisions` elements along
+    /// every block edge ([`module_mesh_divided`]).
+    ///
+    /// # Errors
+    /// As [`module_mesh_divided`] and [`module_mesh`](Self::module_mesh).
+    pub fn module_mesh_divided(
+        &self,
+        dims: &ModuleDimensions,
+        divisions: usize,
+        budget_bytes: f64,
+        fill: bool,
+    ) -> Result<ModuleMesh, GeometryError> {
+        self.project_module(module_mesh_divided(dims, divisions, budget_bytes, fill)?)
+    }
+
+    /// The module mesh placed in the eel and projected into the body.
+    fn project_module(&self, mesh: HexMesh) -> Result<ModuleMesh, GeometryError> {
         let origin_m = MODULE_ORIGIN_M;
         let points: Vec<[f64; 3]> =
             mesh.nodes.iter().map(|p| [p[0] + origin_m[0], p[1] + origin_m[1], p[2] + origin_m[2]]).collect();

@@ -1,11 +1,13 @@
 //! The hexahedral FEM mesh of one actuator module, chambers as voids, with tagged cells and
-//! facets, at a refinement level (0 coarsest; each level halves every element edge).
+//! facets, at a refinement level (0 coarsest; each level halves every element edge) or, between
+//! levels, at any number of elements per block edge ([`module_mesh_divided`]).
 //!
 //! The cross-section is a multi-block structured quad mesh of the elliptical section built
 //! per quarter (y ≥ 0, z ≥ 0) from eleven transfinite blocks whose edges follow the chamber
 //! boundaries (septum, plenum, rib cavity, skin, the solid above the ribs), mirrored to the
 //! full section and extruded along x through breakpoints at the stiff end walls, the end caps,
-//! every rib slot and the clamp plane. Every block has `2^level` elements along each edge.
+//! every rib slot and the clamp plane. Every block has `2^level` elements along each edge
+//! (its *divisions*).
 //!
 //! Conventions, for the structure discipline:
 //! - Hexahedra follow VTK's `VTK_HEXAHEDRON` order: nodes 0–3 the face at the smaller x,
@@ -15,8 +17,14 @@
 //!   seen from the chamber, so `(x₂ − x₀) × (x₃ − x₁)` is the normal **out of the solid, into the
 //!   chamber** (a pressure p loads the solid with traction −p·n). The cavity volume is
 //!   `V = −⅓ Σ ∫ x·n dA` over its facets.
-//! - Clamp facets are the solid faces on the mid-plane x = 40 mm with |z| ≤ 10 mm, normal +x;
-//!   [`HexMesh::clamp_nodes`] are their nodes.
+//! - Clamp facets are the solid faces on the mid-plane x = 40 mm with |z| ≤ 8 mm, normal +x;
+//!   [`HexMesh::clamp_nodes`] are their nodes. The paper clamps |z| ≤ 10 mm, but 10 mm falls
+//!   inside the section's solid block above the rib cavity (z from 8 to 13.8 mm), so the faces
+//!   within it would change with the mesh: 8.0, 8.0, 9.93 and 9.46 mm at 1, 2, 3 and 4
+//!   divisions. That makes each refinement a different problem and spoils mesh convergence
+//!   (the wider clamps of the finer meshes bend less and buckle the vacuum chamber's skin
+//!   early). The clamp therefore ends at the nearest block line inside 10 mm, the plenum's
+//!   outer wall z = 8 mm ([`clamp_edge_z_m`]), the region levels 0 and 1 clamp anyway.
 
 use super::error::GeometryError;
 use super::module::ModuleDimensions;
@@ -99,8 +107,8 @@ pub struct HexMesh {
     /// empty unless asked for ([`module_mesh_with_fill`]). Their nodes are in `nodes`, those
     /// inside a cavity only when asked for.
     pub fill_cells: Vec<[usize; 8]>,
-    /// The refinement level it was built at.
-    pub refine: u32,
+    /// Elements along each block edge it was built with (`2^level` at a refinement level).
+    pub divisions: usize,
 }
 
 /// Memory budget for meshes: estimated bytes are checked against it before allocating.
@@ -129,7 +137,11 @@ const BLOCKS_PER_QUARTER: f64 = 11.0;
 
 /// The size estimate at `level` (floating point, so absurd levels do not overflow).
 pub fn estimate_module_mesh(dims: &ModuleDimensions, level: u32) -> MeshEstimate {
-    let k = 2f64.powi(level.min(1000) as i32);
+    estimate_divided(dims, level, 2f64.powi(level.min(1000) as i32))
+}
+
+/// The size estimate with `k` elements per block edge, reported as `level`.
+fn estimate_divided(dims: &ModuleDimensions, level: u32, k: f64) -> MeshEstimate {
     let n_x = x_intervals(dims).len() as f64 * k + 1.0;
     let n2 = 4.0 * BLOCKS_PER_QUARTER * (k + 1.0) * (k + 1.0);
     let quads = 4.0 * BLOCKS_PER_QUARTER * k * k;
@@ -366,6 +378,16 @@ fn quarter(d: &ModuleDimensions, k: usize) -> Section {
     s
 }
 
+/// Where the clamp ends across the width: the outermost line of constant z of the section's
+/// blocks (the septum's and the plenum's walls) within the clamp's half-width, so that every
+/// refinement clamps the same region (see the module documentation).
+pub fn clamp_edge_z_m(dims: &ModuleDimensions) -> f64 {
+    [0.0, dims.septum_half_thickness_m, dims.plenum_outer_z_m]
+        .into_iter()
+        .filter(|&z| z <= dims.clamp_half_width_m + 1e-12)
+        .fold(0.0, f64::max)
+}
+
 /// The structured layout of a level: the section, the x planes and the classification of
 /// every structured cell (element `e` along x, quad `q`: index `e·n_quads + q`).
 struct Layout {
@@ -376,8 +398,7 @@ struct Layout {
     tag: Vec<CellTag>,
 }
 
-fn layout(dims: &ModuleDimensions, level: u32) -> Layout {
-    let k = 1usize << level;
+fn layout(dims: &ModuleDimensions, k: usize) -> Layout {
     let mut sec = quarter(dims, k);
     sec.mirror(0);
     sec.mirror(1);
@@ -452,7 +473,7 @@ pub fn module_mesh_counts(
             budget_mib: budget_bytes / 1048576.0,
         });
     }
-    let Layout { sec, xs, kinds, void, .. } = layout(dims, level);
+    let Layout { sec, xs, kinds, void, .. } = layout(dims, 1 << level);
     let (n2, nq, n_el_x) = (sec.nodes.len(), sec.quads.len(), kinds.len());
     let mut n_nodes = 0;
     let mut used = vec![false; n2];
@@ -517,7 +538,37 @@ pub fn module_mesh_with_fill(
             budget_mib: budget_bytes / 1048576.0,
         });
     }
-    let Layout { sec, xs, kinds, void, tag } = layout(dims, level);
+    module_mesh_divided(dims, 1 << level, budget_bytes, fill)
+}
+
+/// As [`module_mesh_with_fill`] with `divisions` elements along every block edge, which need
+/// not be a power of two: `divisions = 3` lies between levels 1 and 2, for mesh-convergence
+/// studies with more than three meshes below a memory or time limit. A level `L` is
+/// `divisions = 2^L`, and gives the same mesh.
+///
+/// # Errors
+/// [`GeometryError::InvalidMesh`] for zero divisions; otherwise as [`module_mesh`] (the
+/// budget error reports the level whose size the mesh reaches, rounded up).
+pub fn module_mesh_divided(
+    dims: &ModuleDimensions,
+    divisions: usize,
+    budget_bytes: f64,
+    fill: bool,
+) -> Result<HexMesh, GeometryError> {
+    if divisions == 0 {
+        return Err(GeometryError::InvalidMesh("a module mesh needs at least one division per block edge".into()));
+    }
+    let level = (divisions as f64).log2().ceil() as u32;
+    let est = estimate_divided(dims, level, divisions as f64);
+    if est.bytes > budget_bytes {
+        return Err(GeometryError::MeshTooLarge {
+            level,
+            n_nodes: est.n_nodes,
+            needed_mib: est.bytes / 1048576.0,
+            budget_mib: budget_bytes / 1048576.0,
+        });
+    }
+    let Layout { sec, xs, kinds, void, tag } = layout(dims, divisions);
     let (n2, nq, n_el_x) = (sec.nodes.len(), sec.quads.len(), kinds.len());
     let clamp_plane = xs.iter().position(|&x| (x - dims.clamp_x_m).abs() < 1e-12);
     let cell_id = |e: usize, q: usize| e * nq + q;
@@ -575,8 +626,9 @@ pub fn module_mesh_with_fill(
     }
     if let Some(p) = clamp_plane.filter(|&p| p > 0) {
         let e = p - 1;
+        let edge = clamp_edge_z_m(dims);
         for q in 0..nq {
-            let clamp_ok = sec.quads[q].iter().all(|&n| sec.nodes[n][1].abs() <= dims.clamp_half_width_m + 1e-12);
+            let clamp_ok = sec.quads[q].iter().all(|&n| sec.nodes[n][1].abs() <= edge + 1e-12);
             if clamp_ok && !void[cell_id(e, q)] {
                 let h = hex(e, q);
                 raw_facets.push(([h[4], h[5], h[6], h[7]], cell_id(e, q), FacetTag::Clamp));
@@ -635,7 +687,7 @@ pub fn module_mesh_with_fill(
         facets.iter().filter(|f| f.tag == FacetTag::Clamp).flat_map(|f| f.nodes).collect();
     clamp_nodes.sort_unstable();
     clamp_nodes.dedup();
-    let mesh = HexMesh { nodes, cells, cell_tags, facets, clamp_nodes, fill_cells, refine: level };
+    let mesh = HexMesh { nodes, cells, cell_tags, facets, clamp_nodes, fill_cells, divisions };
     let (worst, cell) = mesh.min_corner_jacobian();
     if worst.is_nan() || worst <= 0.0 {
         return Err(GeometryError::InvalidMesh(format!(
@@ -788,7 +840,7 @@ mod tests {
             facets: faces.iter().map(|&f| TaggedFacet { nodes: f, cell: 0, tag: FacetTag::LeftChamber }).collect(),
             clamp_nodes: vec![],
             fill_cells: vec![],
-            refine: 0,
+            divisions: 1,
         };
         let v = mesh.volume_m3_at(&nodes);
         // Outward faces of the cell are "into the chamber" facets of a cavity with volume −V.
@@ -866,5 +918,42 @@ mod tests {
         assert!((15_000..40_000).contains(&c1.n_fem_dofs), "{c1:?}");
         assert!((150_000..300_000).contains(&c2.n_fem_dofs), "{c2:?}");
         assert!(module_mesh_counts(&d, 9, DEFAULT_MESH_BUDGET_BYTES).is_err());
+    }
+
+    #[test]
+    fn divided_meshes_match_the_levels_and_fill_in_between() {
+        let d = ModuleDimensions::default();
+        for (level, k) in [(0, 1), (1, 2)] {
+            let by_level = module_mesh_with_fill(&d, level, DEFAULT_MESH_BUDGET_BYTES, true).unwrap();
+            let divided = module_mesh_divided(&d, k, DEFAULT_MESH_BUDGET_BYTES, true).unwrap();
+            assert_eq!(by_level.nodes, divided.nodes);
+            assert_eq!(by_level.cells, divided.cells);
+            assert_eq!(by_level.fill_cells, divided.fill_cells);
+            assert_eq!(by_level.clamp_nodes, divided.clamp_nodes);
+            assert_eq!(divided.divisions, k);
+        }
+        let m1 = module_mesh(&d, 0, DEFAULT_MESH_BUDGET_BYTES).unwrap();
+        let m3 = module_mesh_divided(&d, 3, DEFAULT_MESH_BUDGET_BYTES, false).unwrap();
+        // Three elements per block edge in all three directions: 27 cells for each coarse one.
+        assert_eq!(m3.n_cells(), 27 * m1.n_cells());
+        assert!(m3.min_corner_jacobian().0 > 0.3);
+        // The same solid and chamber volumes to discretization accuracy.
+        let (v1, v3) = (m1.volume_m3_at(&m1.nodes), m3.volume_m3_at(&m3.nodes));
+        assert!((v3 - v1).abs() < 0.03 * v1, "{v1} vs {v3}");
+        // Every refinement clamps the same region: out to the plenum's wall z = 8 mm.
+        assert_eq!(clamp_edge_z_m(&d), d.plenum_outer_z_m);
+        for k in 1..=4 {
+            let m = module_mesh_divided(&d, k, DEFAULT_MESH_BUDGET_BYTES, false).unwrap();
+            let widest = m.clamp_nodes.iter().map(|&n| m.nodes[n][2].abs()).fold(0.0, f64::max);
+            let highest = m.clamp_nodes.iter().map(|&n| m.nodes[n][1].abs()).fold(0.0, f64::max);
+            assert!((widest - d.plenum_outer_z_m).abs() < 1e-12, "{k} divisions: clamp to |z| = {widest}");
+            assert!((highest - d.half_height_m()).abs() < 1e-9, "{k} divisions: clamp to |y| = {highest}");
+        }
+        let e = module_mesh_divided(&d, 0, DEFAULT_MESH_BUDGET_BYTES, false).unwrap_err();
+        assert!(e.to_string().contains("at least one division"), "{e}");
+        assert!(matches!(
+            module_mesh_divided(&d, 300, DEFAULT_MESH_BUDGET_BYTES, false),
+            Err(GeometryError::MeshTooLarge { level: 9, .. })
+        ));
     }
 }

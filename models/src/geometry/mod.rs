@@ -44,8 +44,8 @@ pub use error::GeometryError;
 pub use ffd::{Ffd, FfdAxis};
 pub use fit::{FitOptions, FitReport, fit_volume, parametric_grid, solve_normal_equations};
 pub use mesh_fem::{
-    CellTag, DEFAULT_MESH_BUDGET_BYTES, FacetTag, HexMesh, LevelCounts, MeshEstimate, TaggedFacet,
-    estimate_module_mesh, module_mesh, module_mesh_counts, module_mesh_with_fill,
+    CellTag, DEFAULT_MESH_BUDGET_BYTES, FacetTag, HexMesh, LevelCounts, MeshEstimate, TaggedFacet, clamp_edge_z_m,
+    estimate_module_mesh, module_mesh, module_mesh_counts, module_mesh_divided, module_mesh_with_fill,
 };
 pub use mesh_panel::{PanelMesh, PanelMeshOptions};
 pub use model::{

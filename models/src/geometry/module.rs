@@ -46,7 +46,8 @@ pub struct ModuleDimensions {
     pub skin_m: f64,
     /// The clamp plane (the module mid-plane) x = 40 mm.
     pub clamp_x_m: f64,
-    /// The clamp region |z| ≤ 10 mm on the clamp plane.
+    /// The clamp region |z| ≤ 10 mm on the clamp plane (the paper's); the mesh clamps out to
+    /// the nearest block line inside it ([`clamp_edge_z_m`](super::mesh_fem::clamp_edge_z_m)).
     pub clamp_half_width_m: f64,
 }
 

@@ -24,6 +24,9 @@ pub struct BendingCheckpoint {
     pub points: Vec<[f64; 3]>,
     /// Mesh refinement level.
     pub refine: usize,
+    /// Elements per block edge when they replace the level's (absent in older checkpoints).
+    #[serde(default)]
+    pub divisions: Option<usize>,
     /// Element technology (as `--element` spells it).
     pub element: String,
     /// The contact fill is meshed.
@@ -54,6 +57,7 @@ impl BendingCheckpoint {
             u,
             points: points.iter().map(|p| [p.pressure_pa, p.angle_rad, p.work_j]).collect(),
             refine: options.refine,
+            divisions: options.divisions,
             element: options.element.to_string(),
             contact: options.contact,
             push_pull: options.push_pull,
@@ -103,8 +107,14 @@ impl BendingCheckpoint {
                 self.pressure_pa / 1e3
             )))
         };
-        if self.refine != run.refine {
-            return differs("the refinement level", self.refine.to_string(), run.refine.to_string());
+        // The mesh is decided by its divisions per block edge (a level `L` has `2^L`).
+        let divisions = |c: &BendingCheckpoint| c.divisions.unwrap_or(1 << c.refine);
+        if divisions(self) != divisions(&run) {
+            return differs(
+                "the mesh (divisions per block edge)",
+                divisions(self).to_string(),
+                divisions(&run).to_string(),
+            );
         }
         if self.element != run.element {
             return differs("the element", self.element.clone(), run.element);

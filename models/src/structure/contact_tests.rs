@@ -171,7 +171,7 @@ fn module_design_derivatives_pass_the_derivative_check_with_the_contact_fill() {
         ElementKind::Hex8MeanDilatation,
         [Material::NEO_HOOKEAN; 2],
         &design,
-        &ModuleOptions { push_pull: true, contact: true },
+        &ModuleOptions { push_pull: true, contact: true, divisions: None },
     )
     .unwrap();
     assert!(md.asm.problem().mesh.regions.contains(&FILL_REGION));

@@ -43,23 +43,36 @@ pub fn baseline_module_mesh(level: usize) -> Result<Arc<ModuleMesh>, StructureEr
 /// # Errors
 /// As [`baseline_module_mesh`].
 pub fn baseline_module_mesh_with_fill(level: usize, fill: bool) -> Result<Arc<ModuleMesh>, StructureError> {
-    type Cache = Mutex<HashMap<(usize, bool), Arc<ModuleMesh>>>;
-    static MESHES: OnceLock<Cache> = OnceLock::new();
     if level > MAX_MODULE_LEVEL {
         return Err(StructureError::Mesh(format!("module: refinement level {level} is above {MAX_MODULE_LEVEL}")));
     }
+    baseline_module_mesh_divided(1 << level, fill)
+}
+
+/// As [`baseline_module_mesh_with_fill`] with `divisions` elements along every block edge
+/// (a level `L` is `2^L`; see [`crate::geometry::module_mesh_divided`]), cached per
+/// divisions for the process.
+///
+/// # Errors
+/// [`StructureError::Mesh`] for zero divisions or more than level [`MAX_MODULE_LEVEL`]'s;
+/// geometry errors.
+pub fn baseline_module_mesh_divided(divisions: usize, fill: bool) -> Result<Arc<ModuleMesh>, StructureError> {
+    type Cache = Mutex<HashMap<(usize, bool), Arc<ModuleMesh>>>;
+    static MESHES: OnceLock<Cache> = OnceLock::new();
+    if divisions == 0 || divisions > 1 << MAX_MODULE_LEVEL {
+        return Err(StructureError::Mesh(format!(
+            "module: {divisions} divisions per block edge; 1 to {} are accepted (level {MAX_MODULE_LEVEL})",
+            1 << MAX_MODULE_LEVEL
+        )));
+    }
     let cache = MESHES.get_or_init(|| Mutex::new(HashMap::new()));
-    if let Some(m) = cache.lock().expect("mesh cache").get(&(level, fill)) {
+    if let Some(m) = cache.lock().expect("mesh cache").get(&(divisions, fill)) {
         return Ok(m.clone());
     }
     let geo = baseline_geometry()?;
-    let mesh = Arc::new(geo.module_mesh_with_fill(
-        &ModuleDimensions::default(),
-        level as u32,
-        DEFAULT_MESH_BUDGET_BYTES,
-        fill,
-    )?);
-    cache.lock().expect("mesh cache").insert((level, fill), mesh.clone());
+    let mesh =
+        Arc::new(geo.module_mesh_divided(&ModuleDimensions::default(), divisions, DEFAULT_MESH_BUDGET_BYTES, fill)?);
+    cache.lock().expect("mesh cache").insert((divisions, fill), mesh.clone());
     Ok(mesh)
 }
 
@@ -95,11 +108,14 @@ pub struct ModuleOptions {
     /// Mesh the chamber cavities with the third-medium contact fill
     /// ([`CONTACT_FILL`](super::CONTACT_FILL)).
     pub contact: bool,
+    /// Elements along every block edge of the mesh instead of the level's `2^level`
+    /// ([`baseline_module_mesh_divided`]), for meshes between levels.
+    pub divisions: Option<usize>,
 }
 
 impl Default for ModuleOptions {
     fn default() -> Self {
-        ModuleOptions { push_pull: true, contact: false }
+        ModuleOptions { push_pull: true, contact: false, divisions: None }
     }
 }
 
@@ -144,7 +160,13 @@ impl ModuleDesign {
         design: &Design,
         push_pull: bool,
     ) -> Result<Self, StructureError> {
-        ModuleDesign::with_options(level, element, materials, design, &ModuleOptions { push_pull, contact: false })
+        ModuleDesign::with_options(
+            level,
+            element,
+            materials,
+            design,
+            &ModuleOptions { push_pull, ..Default::default() },
+        )
     }
 
     /// As [`new`](Self::new) with the loads and the contact fill chosen by `options`.
@@ -160,7 +182,10 @@ impl ModuleDesign {
     ) -> Result<Self, StructureError> {
         let geometry = baseline_geometry()?;
         geometry.check_design(design)?;
-        let module = baseline_module_mesh_with_fill(level, options.contact)?;
+        let module = match options.divisions {
+            Some(k) => baseline_module_mesh_divided(k, options.contact)?,
+            None => baseline_module_mesh_with_fill(level, options.contact)?,
+        };
         let mut problem = hex_mesh_problem(&module.mesh, element)?;
         problem.mesh.nodes_m = design_module_nodes(&geometry, &module, design)?;
         problem.materials = materials.to_vec();

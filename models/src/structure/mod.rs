@@ -27,6 +27,7 @@
 
 mod assemble;
 mod checkpoint;
+mod convergence;
 mod design;
 mod element;
 mod error;
@@ -44,9 +45,10 @@ mod vtu;
 
 pub use assemble::Assembly;
 pub use checkpoint::BendingCheckpoint;
+pub use convergence::{ObservedOrder, observed_order};
 pub use design::{
-    DesignGraph, ModuleDesign, ModuleOptions, baseline_geometry, baseline_module_mesh, baseline_module_mesh_with_fill,
-    design_module_nodes, module_design_graph, reconstruction_error_m,
+    DesignGraph, ModuleDesign, ModuleOptions, baseline_geometry, baseline_module_mesh, baseline_module_mesh_divided,
+    baseline_module_mesh_with_fill, design_module_nodes, module_design_graph, reconstruction_error_m,
 };
 pub use element::{CellShape, ElementKind};
 pub use error::StructureError;

@@ -213,6 +213,9 @@ pub struct BendingOptions {
     /// Mesh refinement: the geometry's level (see [`module_problem`]), default
     /// [`DEFAULT_MODULE_LEVEL`].
     pub refine: usize,
+    /// Elements along every block edge instead of the level's `2^refine`, for meshes between
+    /// levels (`3` lies between levels 1 and 2; see [`crate::geometry::module_mesh_divided`]).
+    pub divisions: Option<usize>,
     /// Element technology.
     pub element: ElementKind,
     /// Solver settings.
@@ -248,6 +251,7 @@ impl Default for BendingOptions {
             stiff: (Material::NEO_HOOKEAN, p[1].clone()),
             height_m: MODULE_HEIGHT_M,
             refine: DEFAULT_MODULE_LEVEL,
+            divisions: None,
             element: ElementKind::Hex8MeanDilatation,
             solve: super::SolveOptions::default(),
             push_pull: true,
@@ -300,7 +304,7 @@ pub fn simulate_bending(options: &BendingOptions) -> Result<BendingResult, Struc
         options.element,
         [options.soft.0, options.stiff.0],
         &design,
-        &super::ModuleOptions { push_pull: options.push_pull, contact: options.contact },
+        &super::ModuleOptions { push_pull: options.push_pull, contact: options.contact, divisions: options.divisions },
     )?;
     let params = vec![options.soft.1.clone(), options.stiff.1.clone()];
     let mut dg = super::module_design_graph(&md, &params, 0.0, &options.solve)?;
@@ -323,8 +327,8 @@ pub fn simulate_bending(options: &BendingOptions) -> Result<BendingResult, Struc
     let started = std::time::Instant::now();
     if options.progress {
         eprintln!(
-            "bending: level {}, {} unknowns, {} cells, {}",
-            options.refine,
+            "bending: {}, {} unknowns, {} cells, {}",
+            options.divisions.map_or(format!("level {}", options.refine), |k| format!("{k} divisions")),
             md.asm.n_free(),
             md.asm.problem().mesh.n_cells(),
             options.element
