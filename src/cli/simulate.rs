@@ -89,7 +89,7 @@ pub struct BendingArgs {
     #[arg(long, default_value_t = DEFAULT_MODULE_LEVEL)]
     pub refine: usize,
     /// FEM mesh between levels: this many elements along every edge of the section's blocks
-    /// and along x, instead of --refine's 2^level (1 to 4; 3 has 85 176 unknowns with
+    /// and along x, instead of --refine's 2^level (1 to 5; 3 has 85 176 unknowns with
     /// --contact, between levels 1 and 2).
     #[arg(long)]
     pub divisions: Option<usize>,

@@ -8,7 +8,7 @@ use super::StructureError;
 use super::assemble::Assembly;
 use super::element::ElementKind;
 use super::material::Material;
-use super::module::{MAX_MODULE_LEVEL, hex_mesh_problem};
+use super::module::{MAX_MODULE_DIVISIONS, MAX_MODULE_LEVEL, hex_mesh_problem};
 use super::stepping::{SolveOptions, StructureGraph};
 use crate::geometry::{
     DEFAULT_MESH_BUDGET_BYTES, Design, EelGeometry, GeometryError, GeometryVars, ModuleDimensions, ModuleMesh,
@@ -54,15 +54,14 @@ pub fn baseline_module_mesh_with_fill(level: usize, fill: bool) -> Result<Arc<Mo
 /// divisions for the process.
 ///
 /// # Errors
-/// [`StructureError::Mesh`] for zero divisions or more than level [`MAX_MODULE_LEVEL`]'s;
+/// [`StructureError::Mesh`] for zero divisions or more than [`MAX_MODULE_DIVISIONS`];
 /// geometry errors.
 pub fn baseline_module_mesh_divided(divisions: usize, fill: bool) -> Result<Arc<ModuleMesh>, StructureError> {
     type Cache = Mutex<HashMap<(usize, bool), Arc<ModuleMesh>>>;
     static MESHES: OnceLock<Cache> = OnceLock::new();
-    if divisions == 0 || divisions > 1 << MAX_MODULE_LEVEL {
+    if divisions == 0 || divisions > MAX_MODULE_DIVISIONS {
         return Err(StructureError::Mesh(format!(
-            "module: {divisions} divisions per block edge; 1 to {} are accepted (level {MAX_MODULE_LEVEL})",
-            1 << MAX_MODULE_LEVEL
+            "module: {divisions} divisions per block edge; 1 to {MAX_MODULE_DIVISIONS} are accepted"
         )));
     }
     let cache = MESHES.get_or_init(|| Mutex::new(HashMap::new()));

@@ -55,9 +55,9 @@ pub use error::StructureError;
 pub use material::homogeneous::{CouponMode, CouponPoint, coupon_curve};
 pub use material::{Law, MAX_PARAMS, Material, Tangent9};
 pub use module::{
-    BendingOptions, BendingPoint, BendingResult, CONTACT_FILL, DEFAULT_MODULE_LEVEL, FILL_REGION, MAX_MODULE_LEVEL,
-    MODULE_HEIGHT_M, MODULE_LENGTH_M, MODULE_WIDTH_M, SOFT_REGION, STIFF_REGION, baseline_parameters, hex_mesh_problem,
-    module_hex_mesh, module_problem, simulate_bending,
+    BendingOptions, BendingPoint, BendingResult, CONTACT_FILL, DEFAULT_MODULE_LEVEL, FILL_REGION, MAX_MODULE_DIVISIONS,
+    MAX_MODULE_LEVEL, MODULE_HEIGHT_M, MODULE_LENGTH_M, MODULE_WIDTH_M, SOFT_REGION, STIFF_REGION, baseline_parameters,
+    hex_mesh_problem, module_hex_mesh, module_problem, simulate_bending,
 };
 pub use newton::{FemNewton, FemNewtonOptions};
 pub use op::{FemResidual, FemResidualJvp, FemResidualVjp, fem_residual};

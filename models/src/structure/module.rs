@@ -108,6 +108,11 @@ pub const DEFAULT_MODULE_LEVEL: usize = 1;
 /// machine, shared); level 3 would have ≈ 1.4×10⁶ unknowns.
 pub const MAX_MODULE_LEVEL: usize = 2;
 
+/// Most elements per block edge accepted between levels
+/// ([`BendingOptions::divisions`]): 5 lies between levels 2 and 3, with about 3.5×10⁵
+/// unknowns, for a fourth and fifth mesh in convergence studies.
+pub const MAX_MODULE_DIVISIONS: usize = 5;
+
 /// The structural problem on a geometry module mesh (see the module docs for the mapping),
 /// with neo-Hookean materials in both regions and node coordinates as in `mesh`.
 ///
