@@ -84,7 +84,7 @@ pub struct BendingArgs {
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true, default_value = "0,0,0,0")]
     pub width_deltas_m: Vec<f64>,
     /// FEM mesh: the geometry model's module mesh at this level — 0 (3 690 unknowns; 3 696
-    /// with --contact), 1 (24 990; 26 280, the default), 2 (179 130; 197 748, the paper's ≈2e5;
+    /// with --contact), 1 (24 990; 26 280, the default), 2 (179 190; 197 808, the paper's ≈2e5;
     /// about 5 GB of memory and hours with --contact).
     #[arg(long, default_value_t = DEFAULT_MODULE_LEVEL)]
     pub refine: usize,
