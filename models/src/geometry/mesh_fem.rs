@@ -455,6 +455,19 @@ pub struct LevelCounts {
     pub max_edge_m: f64,
 }
 
+/// Refuses a mesh whose estimated memory exceeds the budget, before it is built.
+fn within_budget(est: &MeshEstimate, budget_bytes: f64) -> Result<(), GeometryError> {
+    if est.bytes > budget_bytes {
+        return Err(GeometryError::MeshTooLarge {
+            level: est.level,
+            n_nodes: est.n_nodes,
+            needed_mib: est.bytes / 1048576.0,
+            budget_mib: budget_bytes / 1048576.0,
+        });
+    }
+    Ok(())
+}
+
 /// The counts of [`module_mesh`] at `level` without building the mesh.
 ///
 /// # Errors
@@ -464,15 +477,7 @@ pub fn module_mesh_counts(
     level: u32,
     budget_bytes: f64,
 ) -> Result<LevelCounts, GeometryError> {
-    let est = estimate_module_mesh(dims, level);
-    if est.bytes > budget_bytes {
-        return Err(GeometryError::MeshTooLarge {
-            level,
-            n_nodes: est.n_nodes,
-            needed_mib: est.bytes / 1048576.0,
-            budget_mib: budget_bytes / 1048576.0,
-        });
-    }
+    within_budget(&estimate_module_mesh(dims, level), budget_bytes)?;
     let Layout { sec, xs, kinds, void, .. } = layout(dims, 1 << level);
     let (n2, nq, n_el_x) = (sec.nodes.len(), sec.quads.len(), kinds.len());
     let mut n_nodes = 0;
@@ -529,15 +534,7 @@ pub fn module_mesh_with_fill(
     budget_bytes: f64,
     fill: bool,
 ) -> Result<HexMesh, GeometryError> {
-    let est = estimate_module_mesh(dims, level);
-    if est.bytes > budget_bytes {
-        return Err(GeometryError::MeshTooLarge {
-            level,
-            n_nodes: est.n_nodes,
-            needed_mib: est.bytes / 1048576.0,
-            budget_mib: budget_bytes / 1048576.0,
-        });
-    }
+    within_budget(&estimate_module_mesh(dims, level), budget_bytes)?;
     module_mesh_divided(dims, 1 << level, budget_bytes, fill)
 }
 
@@ -559,15 +556,7 @@ pub fn module_mesh_divided(
         return Err(GeometryError::InvalidMesh("a module mesh needs at least one division per block edge".into()));
     }
     let level = (divisions as f64).log2().ceil() as u32;
-    let est = estimate_divided(dims, level, divisions as f64);
-    if est.bytes > budget_bytes {
-        return Err(GeometryError::MeshTooLarge {
-            level,
-            n_nodes: est.n_nodes,
-            needed_mib: est.bytes / 1048576.0,
-            budget_mib: budget_bytes / 1048576.0,
-        });
-    }
+    within_budget(&estimate_divided(dims, level, divisions as f64), budget_bytes)?;
     let Layout { sec, xs, kinds, void, tag } = layout(dims, divisions);
     let (n2, nq, n_el_x) = (sec.nodes.len(), sec.quads.len(), kinds.len());
     let clamp_plane = xs.iter().position(|&x| (x - dims.clamp_x_m).abs() < 1e-12);
