@@ -5,7 +5,7 @@
 //!
 //! `cargo run --release --example fem_solve_timing -- [K] [P_KPA] [LINEAR] [--verbose]`
 //!
-//! - `K`: the module mesh level (0: 3 690 unknowns, 1: 24 990, 2: 179 130; default 0);
+//! - `K`: the module mesh level (0: 3 690 unknowns, 1: 24 990, 2: 179 190; default 0);
 //! - `P_KPA`: target pressure in kPa (default 5), or a sweep `START:STOP:STEP` (kPa, one load
 //!   stepping per point as `anguilla simulate bending` runs it, a line per point);
 //! - `LINEAR`: `auto` (the structure's default, sparse LBLᵀ), `lu`, `llt`, `lblt` (default `auto`);
