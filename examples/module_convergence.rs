@@ -11,6 +11,8 @@
 //! STEPS=1 cargo run --release --example module_convergence -- 2 0 1 2  # one load step
 //! CONTACT=0 cargo run --release --example module_convergence   # without the contact fill
 //! ELEMENT=hex8 cargo run --release --example module_convergence  # full integration
+//! ONE_CHAMBER=1 UNIFORM=1 cargo run --release --example module_convergence  # +P only; the
+//! # septum and end walls of the soft material too, to isolate what the results depend on
 //! ```
 //! A mesh is a level `L` (`2^L` elements per block edge) or `dK` (`K` elements per block
 //! edge). `MESH=FILE` reads the angle at the pressure from a `bending.csv` that
@@ -70,6 +72,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let n_steps: usize = std::env::var("STEPS").ok().map(|v| v.parse()).transpose()?.unwrap_or(4);
     let contact = std::env::var("CONTACT").map_or(true, |v| v != "0");
     let element = std::env::var("ELEMENT").unwrap_or_else(|_| "hex8-mean-dilatation".into()).parse()?;
+    let one_chamber = std::env::var("ONE_CHAMBER").is_ok_and(|v| v == "1");
+    let uniform = std::env::var("UNIFORM").is_ok_and(|v| v == "1");
     let mut rows = Vec::new();
     for mesh in &meshes {
         if let Some(csv) = &mesh.csv {
@@ -78,6 +82,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             continue;
         }
         let started = std::time::Instant::now();
+        let defaults = BendingOptions::default();
         let options = BendingOptions {
             // Intermediate points keep each load step's start close to its target.
             pressures_pa: (1..=n_steps).map(|k| kpa * 1e3 * k as f64 / n_steps as f64).collect(),
@@ -85,7 +90,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             element,
             progress: true,
             contact,
-            ..BendingOptions::default()
+            push_pull: !one_chamber,
+            stiff: if uniform { defaults.soft.clone() } else { defaults.stiff.clone() },
+            ..defaults
         };
         let r = simulate_bending(&options)?;
         let last = r.points.last().expect("one point");
