@@ -108,7 +108,10 @@ impl BendingCheckpoint {
             )))
         };
         // The mesh is decided by its divisions per block edge (a level `L` has `2^L`).
-        let divisions = |c: &BendingCheckpoint| c.divisions.unwrap_or(1 << c.refine);
+        // (A level read from a file may be absurd: it must not overflow the shift.)
+        let divisions = |c: &BendingCheckpoint| {
+            c.divisions.unwrap_or_else(|| u32::try_from(c.refine).ok().and_then(|l| 1usize.checked_shl(l)).unwrap_or(0))
+        };
         if divisions(self) != divisions(&run) {
             return differs(
                 "the mesh (divisions per block edge)",
