@@ -73,6 +73,8 @@ pub use stepping::{
 pub use vtu::solution_vtu;
 
 #[cfg(test)]
+mod angle_tests;
+#[cfg(test)]
 mod contact_tests;
 #[cfg(test)]
 mod sphere_tests;

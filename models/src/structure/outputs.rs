@@ -15,6 +15,13 @@
 //!   `t₀` the tangent of the reference mesh. The fit is linear in the positions, so
 //!   `t = Σ_n L_n x_n` with constant weights `L_n`. Sign: positive when the `u = 0` end turns
 //!   toward `+z` (the end is at the module's `x = min` face).
+//! - **Volume-weighted bending angle**: the same fit with each node weighted by its lumped
+//!   share of the reference volume (an eighth of each solid hexahedron it belongs to, a
+//!   quarter of each tetrahedron), a quadrature of `∫ |x − S(X)|² dV`. The paper's fit counts
+//!   every node once, so its value depends on where a mesh puts its nodes (a structured block
+//!   gets as many nodes whatever its size) and changes with the mesh at first order even for an
+//!   exact displacement field; the volume-weighted angle does not, which is what a mesh
+//!   convergence study of the displacement field needs.
 
 use super::StructureError;
 use super::assemble::Assembly;
@@ -241,23 +248,32 @@ fn bspline2(n: usize, s: f64) -> (Vec<f64>, Vec<f64>) {
 }
 
 impl BendingAngle {
-    /// Weights for the reference mesh of `asm`: `L = B (BᵀB)⁺ b′`, the minimum-norm least-squares
-    /// fit (eigenvalues of `BᵀB` below 1e-12 of the largest are dropped, so the fit is defined on
-    /// coarse meshes too).
-    pub(crate) fn new(asm: &Assembly) -> Self {
+    /// Weights for the reference mesh of `asm`: `L = W B (BᵀWB)⁺ b′`, the minimum-norm weighted
+    /// least-squares fit (eigenvalues of `BᵀWB` below 1e-12 of the largest are dropped, so the
+    /// fit is defined on coarse meshes too); `W` is the identity on the structure's nodes (the
+    /// paper's fit) or, with `volume_weighted`, their lumped reference volumes.
+    pub(crate) fn new(asm: &Assembly, volume_weighted: bool) -> Self {
         let problem = asm.problem();
         let mesh = &problem.mesh;
         let nodes = &mesh.nodes_m;
         // The fit is to the structure's nodes: those of constant-material cells only (the
         // contact fill inside the chambers) get weight zero.
-        let mut solid = vec![false; nodes.len()];
+        let mut node_weight = vec![0.0; nodes.len()];
+        let rule = cell_rule(mesh.shape);
+        let n_cell_nodes = mesh.shape.n_nodes();
         for c in 0..mesh.n_cells() {
             if (mesh.regions[c] as usize) < problem.materials.len() {
+                let share = if volume_weighted {
+                    reference_volume(&rule, mesh.cell(c).iter().map(|&n| nodes[n as usize])) / n_cell_nodes as f64
+                } else {
+                    1.0
+                };
                 for &n in mesh.cell(c) {
-                    solid[n as usize] = true;
+                    node_weight[n as usize] = if volume_weighted { node_weight[n as usize] + share } else { 1.0 };
                 }
             }
         }
+        let solid: Vec<bool> = node_weight.iter().map(|&w| w > 0.0).collect();
         let mut lo = [f64::INFINITY; 3];
         let mut hi = [f64::NEG_INFINITY; 3];
         for x in nodes.iter().zip(&solid).filter(|(_, s)| **s).map(|(x, _)| x) {
@@ -299,7 +315,8 @@ impl BendingAngle {
         // Minimum-norm least squares through the eigen-decomposition of BᵀB, dropping
         // directions the nodes do not determine (coarse meshes have fewer nodes than basis
         // functions in some direction).
-        let btb = b.transpose() * &b;
+        let wb = DMatrix::<f64>::from_fn(nodes.len(), nb, |r, c| node_weight[r] * b[(r, c)]);
+        let btb = b.transpose() * &wb;
         let eig = nalgebra::SymmetricEigen::new(btb);
         let top = eig.eigenvalues.iter().fold(0.0f64, |a, &v| a.max(v));
         let mut z = DVector::<f64>::zeros(nb);
@@ -310,7 +327,7 @@ impl BendingAngle {
                 z += v * (v.dot(&bp) / s);
             }
         }
-        let l = &b * z;
+        let l = &wb * z;
         BendingAngle { weights: l.iter().copied().collect() }
     }
 
@@ -323,6 +340,17 @@ impl BendingAngle {
         }
         t
     }
+}
+
+/// The volume of a cell with nodes `xe` by the cell's quadrature rule.
+fn reference_volume(rule: &[super::element::shape::QuadPoint], xe: impl Iterator<Item = [f64; 3]>) -> f64 {
+    let xe: Vec<[f64; 3]> = xe.collect();
+    rule.iter()
+        .map(|q| {
+            let j = nalgebra::Matrix3::<f64>::from_fn(|i, k| xe.iter().zip(&q.dn).map(|(x, dn)| x[i] * dn[k]).sum());
+            j.determinant().abs() * q.weight
+        })
+        .sum()
 }
 
 fn phi(t: &[f64; 3]) -> (f64, f64, f64) {
@@ -523,6 +551,9 @@ pub enum OutputKind {
     AppliedWork,
     /// The bending angle (rad), positive toward `+z` at the `x = min` end.
     BendingAngle,
+    /// The bending angle (rad) with the fit weighted by the nodes' lumped reference volumes, a
+    /// measure that does not depend on where the mesh puts its nodes (see the module docs).
+    BendingAngleVolumeWeighted,
     /// The volume change of the cavity of load `index` (m³).
     ChamberVolumeChange {
         /// Index of the load.
@@ -553,7 +584,8 @@ pub fn structure_output(
 ) -> Result<VarId, GraphError> {
     let f: Arc<dyn Functional> = match kind {
         OutputKind::AppliedWork => Arc::new(AppliedWork),
-        OutputKind::BendingAngle => Arc::new(BendingAngle::new(asm)),
+        OutputKind::BendingAngle => Arc::new(BendingAngle::new(asm, false)),
+        OutputKind::BendingAngleVolumeWeighted => Arc::new(BendingAngle::new(asm, true)),
         OutputKind::ChamberVolumeChange { index } => {
             if *index >= asm.problem().loads.len() {
                 return Err(GraphError::Invalid(format!("chamber_volume_change: no load {index}")));

@@ -115,13 +115,14 @@ fn outputs_of_the_solve_pass_the_derivative_check() {
     let mut sg = StructureGraph::new(asm, &[p], 60.0, &SolveOptions::default()).unwrap();
     let w = sg.output(&OutputKind::AppliedWork).unwrap();
     let a = sg.output(&OutputKind::BendingAngle).unwrap();
+    let av = sg.output(&OutputKind::BendingAngleVolumeWeighted).unwrap();
     let v = sg.output(&OutputKind::ChamberVolumeChange { index: 0 }).unwrap();
     let wrt = [sg.x, sg.pressure, sg.params[0]];
     // Steps of at least ε^{1/3} (6e-6 m on a 3 cm box): on this coarse box the 7×3×3 fit is
     // underdetermined and the angle sums large weights of both signs, so smaller coordinate
     // steps drown the difference quotient in rounding.
     let options = CheckOptions { typical: Some(1.0), atol: 1e-12, ..CheckOptions::rtol(1e-5) };
-    let report = check_derivatives(&sg.graph, &[w, a, v], &wrt, &[], &options).unwrap();
+    let report = check_derivatives(&sg.graph, &[w, a, av, v], &wrt, &[], &options).unwrap();
     eprintln!("{report}");
     assert!(report.passed, "{report}");
 }
