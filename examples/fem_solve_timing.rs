@@ -14,9 +14,13 @@
 //! - `--full-attempts`: no early stop of diverging Newton attempts;
 //! - `--factor-at-solution`: factorize at each converged state (unused without an adjoint);
 //! - `--chord`: chord steps with `chord_contraction = 0.1` (off by default, see `FemNewton`);
+//! - `--energy-line-search`: Newton steps shortened to the energy's minimum along them
+//!   (`FemNewtonOptions::energy_line_search`);
 //! - `--full-integration`: the fully integrated hex8 (locking, stiff) instead of mean dilatation;
 //! - `--tight-intermediate`: load steps before a target solved to Newton's full tolerance
 //!   (`StepOptions::intermediate_rtol = None`) instead of the default 1e-6;
+//! - `--threads N`: the numeric factorizations on `N` threads (as `simulate bending --threads`;
+//!   the factor may then differ from the sequential one in the last bits);
 //! - `--one-iteration`: a single Newton iteration at the target pressure from `u = 0` (one
 //!   factorization and one solve; the solve then reports non-convergence), to measure the fill,
 //!   the factorization time and the memory of meshes too large for the whole load path.
@@ -29,6 +33,7 @@ use anguilla::models::{
     Assembly, ElementKind, FemNewtonOptions, MODULE_HEIGHT_M, OutputKind, SolveOptions, StepOptions, StructureGraph,
     baseline_parameters, module_problem, step_to, structure_linear_solver,
 };
+use anguilla::solvers::FaerLinearSolver;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -146,7 +151,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let verbose = args.iter().any(|a| a == "--verbose");
     let one_iteration = args.iter().any(|a| a == "--one-iteration");
     let flag = |name: &str| args.iter().any(|a| a == name);
-    let positional: Vec<&String> = args.iter().filter(|a| !a.starts_with("--")).collect();
+    // Positional arguments: everything that is neither a flag nor the value of `--threads`.
+    let positional: Vec<&String> = args
+        .iter()
+        .enumerate()
+        .filter(|(i, a)| !a.starts_with("--") && (*i == 0 || args[i - 1] != "--threads"))
+        .map(|(_, a)| a)
+        .collect();
     let k: usize = positional.first().map(|s| s.parse()).transpose()?.unwrap_or(0);
     // One pressure, or a sweep `start:stop:step` (kPa, stop included) like the CLI's.
     let pressures_kpa: Vec<f64> = match positional.get(1).map(|s| s.as_str()) {
@@ -173,7 +184,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let problem = module_problem(k, MODULE_HEIGHT_M, element)?;
     let asm = Arc::new(Assembly::new(problem)?);
     let stats = Arc::new(Mutex::new(Stats::default()));
-    let inner = structure_linear_solver(kind);
+    let threads: usize = match args.iter().position(|a| a == "--threads") {
+        Some(i) => args.get(i + 1).ok_or("--threads needs a count")?.parse()?,
+        None => 1,
+    };
+    let inner: Arc<dyn LinearSolver> = if threads > 1 {
+        if kind.is_some_and(|k| k != LinearKind::SparseLblt) {
+            return Err("--threads applies to the sparse LBLᵀ only".into());
+        }
+        Arc::new(FaerLinearSolver::new(LinearKind::SparseLblt).with_threads(threads))
+    } else {
+        structure_linear_solver(kind)
+    };
     let solver_name = inner.name();
     let options = SolveOptions {
         linear_solver: Some(Arc::new(Timed { inner, stats: stats.clone() })),
@@ -183,6 +205,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             stop_diverging: !flag("--full-attempts"),
             chord_contraction: if flag("--chord") { 0.1 } else { 0.0 },
             factor_at_solution: flag("--factor-at-solution"),
+            energy_line_search: flag("--energy-line-search"),
             ..Default::default()
         },
         predictor: if flag("--secant") { Predictor::Secant } else { Predictor::LastState },

@@ -242,7 +242,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let with_vw = volume_weighted.len() == rows.len();
     println!(
         "mesh,divisions,unknowns,angle_deg,work_j,time_s{}",
-        if with_vw { ",angle_volume_weighted_deg" } else { "" }
+        if with_vw { ",angle_volume_weighted_deg,angle_end_face_deg" } else { "" }
     );
     let or_dash = |v: Option<String>| v.unwrap_or_else(|| "-".into());
     for (i, (name, k, n, a, w, t)) in rows.iter().enumerate() {
