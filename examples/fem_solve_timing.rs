@@ -21,6 +21,8 @@
 //!   (`StepOptions::intermediate_rtol = None`) instead of the default 1e-6;
 //! - `--threads N`: the numeric factorizations on `N` threads (as `simulate bending --threads`;
 //!   the factor may then differ from the sequential one in the last bits);
+//! - `--always-double`: every converged load step doubles the increment
+//!   (`StepOptions::grow_within_iterations = usize::MAX`) instead of only the fast ones;
 //! - `--one-iteration`: a single Newton iteration at the target pressure from `u = 0` (one
 //!   factorization and one solve; the solve then reports non-convergence), to measure the fill,
 //!   the factorization time and the memory of meshes too large for the whole load path.
@@ -238,6 +240,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 None
             } else {
                 StepOptions::default().intermediate_rtol
+            },
+            grow_within_iterations: if flag("--always-double") {
+                usize::MAX
+            } else {
+                StepOptions::default().grow_within_iterations
             },
             ..StepOptions::default()
         };

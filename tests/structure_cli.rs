@@ -126,8 +126,15 @@ fn bending_runs_a_design_through_the_geometry_model() {
     let csv = std::fs::read_to_string(dir.join("bending.csv")).unwrap();
     let rows: Vec<Vec<f64>> = csv.lines().skip(1).map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
     assert_eq!(rows.len(), 3);
-    assert_eq!(rows[0][1], 0.0);
+    assert_eq!(csv.lines().next(), Some("pressure_kpa,angle_deg,work_j,angle_volume_weighted_deg"));
+    assert!(rows.iter().all(|r| r.len() == 4), "{csv}");
+    assert_eq!((rows[0][1], rows[0][3]), (0.0, 0.0));
     assert!(rows[1][1] > 0.0 && rows[2][1] > rows[1][1], "{csv}");
+    // The volume-weighted fit measures the same bending: within 10 % of the paper's fit here,
+    // below it, as on every module mesh measured.
+    for r in &rows[1..] {
+        assert!(r[3] < r[1] && r[3] > 0.9 * r[1], "volume-weighted angle {} against {} ({csv})", r[3], r[1]);
+    }
     assert!(dir.join("peak.vtu").exists() && dir.join("bending.svg").exists());
 }
 

@@ -24,8 +24,8 @@ pub struct SimulateArgs {
 #[derive(Debug, Subcommand)]
 pub enum Experiment {
     /// Bending angle and applied work of the push–pull module over a pressure range: writes
-    /// DIR/bending.csv (pressure_kpa,angle_deg,work_j; +P in the z < 0 chamber bends toward
-    /// +z, positive), DIR/peak.vtu and DIR/bending.svg.
+    /// DIR/bending.csv (pressure_kpa,angle_deg,work_j,angle_volume_weighted_deg; +P in the
+    /// z < 0 chamber bends toward +z, positive), DIR/peak.vtu and DIR/bending.svg.
     Bending(BendingArgs),
     /// Uniaxial coupon: DIR/uniaxial.csv (stretch,nominal_stress_pa).
     Uniaxial(CouponArgs),
@@ -306,10 +306,16 @@ fn bending(args: BendingArgs) -> Result<(), CliError> {
             result.steps,
             started.elapsed().as_secs_f64()
         );
-        let mut csv = String::from("pressure_kpa,angle_deg,work_j\n");
+        let mut csv = String::from("pressure_kpa,angle_deg,work_j,angle_volume_weighted_deg\n");
         let mut plot = Vec::new();
         for (pt, kpa) in result.points.iter().zip(&pressures_kpa) {
-            csv.push_str(&format!("{},{},{}\n", kpa, pt.angle_rad.to_degrees(), pt.work_j));
+            csv.push_str(&format!(
+                "{},{},{},{}\n",
+                kpa,
+                pt.angle_rad.to_degrees(),
+                pt.work_j,
+                pt.angle_volume_weighted_rad.to_degrees()
+            ));
             plot.push((*kpa, pt.angle_rad.to_degrees()));
         }
         let vtu = solution_vtu(&result.asm, &result.peak_u).map_err(|e| CliError::error(format!("peak.vtu: {e}")))?;

@@ -132,11 +132,14 @@ impl std::fmt::Debug for FemBending {
 }
 
 /// A warm start from other parameters gets a few halvings before the cold fallback takes over.
+/// Spans are short and warm solves take 2–4 iterations, so every success doubles the
+/// increment, as these sweeps were tuned with.
 const WARM_STEPS: StepOptions = StepOptions {
     min_fraction: 1.0 / 8.0,
     max_attempts: 6,
     first_increment_pa: None,
     intermediate_rtol: Some(INTERMEDIATE_RTOL),
+    grow_within_iterations: usize::MAX,
 };
 
 /// Load stepping within one span of [`Sweep::step`]: increments down to 1/16 of it.
@@ -145,6 +148,7 @@ const STEPS: StepOptions = StepOptions {
     max_attempts: 24,
     first_increment_pa: None,
     intermediate_rtol: Some(INTERMEDIATE_RTOL),
+    grow_within_iterations: usize::MAX,
 };
 
 /// Newton iterations per solve: warm starts converge in 2–4, a cold start at 10 kPa in about

@@ -22,6 +22,9 @@ pub struct BendingCheckpoint {
     /// The curve up to here: `[pressure (Pa), angle (rad), work (J)]` per point, so a resumed
     /// run reports the whole curve.
     pub points: Vec<[f64; 3]>,
+    /// The volume-weighted bending angle (rad) per point (absent in older checkpoints).
+    #[serde(default)]
+    pub angles_volume_weighted_rad: Vec<f64>,
     /// Mesh refinement level.
     pub refine: usize,
     /// Elements per block edge when they replace the level's (absent in older checkpoints).
@@ -56,6 +59,7 @@ impl BendingCheckpoint {
             next_increment_pa,
             u,
             points: points.iter().map(|p| [p.pressure_pa, p.angle_rad, p.work_j]).collect(),
+            angles_volume_weighted_rad: points.iter().map(|p| p.angle_volume_weighted_rad).collect(),
             refine: options.refine,
             divisions: options.divisions,
             element: options.element.to_string(),
@@ -172,7 +176,13 @@ impl BendingCheckpoint {
     pub(crate) fn curve(&self) -> Vec<BendingPoint> {
         self.points
             .iter()
-            .map(|&[pressure_pa, angle_rad, work_j]| BendingPoint { pressure_pa, angle_rad, work_j })
+            .enumerate()
+            .map(|(i, &[pressure_pa, angle_rad, work_j])| BendingPoint {
+                pressure_pa,
+                angle_rad,
+                work_j,
+                angle_volume_weighted_rad: self.angles_volume_weighted_rad.get(i).copied().unwrap_or(f64::NAN),
+            })
             .collect()
     }
 }

@@ -67,8 +67,8 @@ pub use outputs::{
 };
 pub use sphere::{sphere_layer_nodes, sphere_octant_problem};
 pub use stepping::{
-    INTERMEDIATE_RTOL, STRUCTURE_LABEL, SolveOptions, StepOptions, StepReport, StructureGraph, step_to,
-    structure_linear_solver, structure_solve,
+    GROW_WITHIN_ITERATIONS, INTERMEDIATE_RTOL, STRUCTURE_LABEL, SolveOptions, StepOptions, StepReport, StructureGraph,
+    step_to, structure_linear_solver, structure_solve,
 };
 pub use vtu::solution_vtu;
 

@@ -279,6 +279,10 @@ pub struct BendingPoint {
     pub angle_rad: f64,
     /// Applied work (J).
     pub work_j: f64,
+    /// The bending angle with each node of the fit weighted by its volume
+    /// ([`OutputKind::BendingAngleVolumeWeighted`](super::OutputKind::BendingAngleVolumeWeighted),
+    /// rad); NaN for points read from a checkpoint that predates it.
+    pub angle_volume_weighted_rad: f64,
 }
 
 /// The result of [`simulate_bending`].
@@ -316,7 +320,8 @@ pub fn simulate_bending(options: &BendingOptions) -> Result<BendingResult, Struc
     let sg = &mut dg.structure;
     let angle = sg.output(&super::OutputKind::BendingAngle)?;
     let work = sg.output(&super::OutputKind::AppliedWork)?;
-    let mut program = anguilla_graph::Program::compile(&sg.graph, &[sg.u, angle, work])?;
+    let angle_volume_weighted = sg.output(&super::OutputKind::BendingAngleVolumeWeighted)?;
+    let mut program = anguilla_graph::Program::compile(&sg.graph, &[sg.u, angle, work, angle_volume_weighted])?;
     let mut at = 0.0;
     let mut points = Vec::with_capacity(options.pressures_pa.len());
     let mut steps = 0;
@@ -369,7 +374,12 @@ pub fn simulate_bending(options: &BendingOptions) -> Result<BendingResult, Struc
         steps += report.converged_pa.len();
         next_increment = Some(report.next_increment_pa).filter(|&d| d > 0.0);
         at = p;
-        let point = BendingPoint { pressure_pa: p, angle_rad: program.get(angle)?[0], work_j: program.get(work)?[0] };
+        let point = BendingPoint {
+            pressure_pa: p,
+            angle_rad: program.get(angle)?[0],
+            work_j: program.get(work)?[0],
+            angle_volume_weighted_rad: program.get(angle_volume_weighted)?[0],
+        };
         if options.progress {
             eprintln!(
                 "bending: {:>7.2} kPa  angle {:>9.4} deg  work {:.4e} J  {} load steps ({} failed)  {} Newton iterations  {:.1} s",

@@ -123,6 +123,9 @@ pub const STRUCTURE_LABEL: &str = "structure";
 /// The default [`StepOptions::intermediate_rtol`].
 pub const INTERMEDIATE_RTOL: f64 = 1e-6;
 
+/// The default [`StepOptions::grow_within_iterations`].
+pub const GROW_WITHIN_ITERATIONS: usize = 4;
+
 /// Options of [`step_to`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct StepOptions {
@@ -146,6 +149,15 @@ pub struct StepOptions {
     ///
     /// [`RunSettings::relaxed_rtol`]: anguilla_graph::RunSettings::relaxed_rtol
     pub intermediate_rtol: Option<f64>,
+    /// The increment doubles after a converged step that took at most this many Newton
+    /// iterations; a step that took more keeps its increment for the next one (`usize::MAX`:
+    /// every converged step doubles it). A step that converges slowly is near the edge of
+    /// Newton's basin, and twice its increment mostly fails. Measured with
+    /// `examples/fem_solve_timing.rs`: 4 took 40 factorizations against 46 for the level-1
+    /// module with the fully integrated element, 0 to 35 kPa in one call, and 195 against 227
+    /// for level 0 with mean dilatation, 5 to 40 kPa in 5 kPa points, with the same results;
+    /// 3 took 43, and 5 or 6 the same as doubling always.
+    pub grow_within_iterations: usize,
 }
 
 impl Default for StepOptions {
@@ -155,6 +167,7 @@ impl Default for StepOptions {
             max_attempts: 80,
             first_increment_pa: None,
             intermediate_rtol: Some(INTERMEDIATE_RTOL),
+            grow_within_iterations: GROW_WITHIN_ITERATIONS,
         }
     }
 }
@@ -168,14 +181,15 @@ pub struct StepReport {
     pub failures: usize,
     /// The pressures (Pa) of the failed attempts, in order.
     pub failed_pa: Vec<f64>,
-    /// The increment (Pa, magnitude) stepping would have tried next: the last successful one
-    /// doubled.
+    /// The increment (Pa, magnitude) stepping would have tried next: the last successful one,
+    /// doubled when that step converged fast enough ([`StepOptions::grow_within_iterations`]).
     pub next_increment_pa: f64,
 }
 
 /// Runs `program` (whose implicit structure solve warm-starts from its last converged state)
 /// at pressures from `from_pa` to `target_pa`: the whole increment first, the failed step halved
-/// (restarting from the last converged state), doubled again after each success. The steps
+/// (restarting from the last converged state), doubled again after each success that took at
+/// most [`StepOptions::grow_within_iterations`] Newton iterations. The steps
 /// before the target are solved to [`StepOptions::intermediate_rtol`].
 ///
 /// # Errors
@@ -221,13 +235,17 @@ pub fn step_to(
         program.set(pressure, &[next])?;
         let relaxed = if next == target_pa { None } else { options.intermediate_rtol };
         let kept = std::mem::replace(&mut program.settings_mut().relaxed_rtol, relaxed);
+        let iterations_before = program.counter("newton_iterations");
         let run = program.run();
+        let iterations = program.counter("newton_iterations") - iterations_before;
         program.settings_mut().relaxed_rtol = kept;
         match run {
             Ok(()) => {
                 at = next;
                 report.converged_pa.push(next);
-                inc *= 2.0;
+                if iterations <= options.grow_within_iterations as u64 {
+                    inc *= 2.0;
+                }
             }
             Err(e) => {
                 last_failure = describe(&e);

@@ -401,6 +401,7 @@ fn load_stepping_ends_in_a_typed_error_when_no_increment_converges() {
         max_attempts: 40,
         first_increment_pa: None,
         intermediate_rtol: Some(INTERMEDIATE_RTOL),
+        grow_within_iterations: GROW_WITHIN_ITERATIONS,
     };
     match step_to(&mut program, sg.pressure, 0.0, 2e4, &options) {
         Err(e @ StructureError::LoadNotCarried { .. }) => {
@@ -418,7 +419,10 @@ fn load_stepping_ends_in_a_typed_error_when_no_increment_converges() {
 #[test]
 fn load_stepping_starts_from_the_given_increment_and_reports_the_next_one() {
     let (sg, mut program) = stepping_program(None);
-    let options = StepOptions { first_increment_pa: Some(500.0), ..StepOptions::default() };
+    // Every converged step doubles the increment (see the next test for the default, which
+    // doubles only after fast ones).
+    let options =
+        StepOptions { first_increment_pa: Some(500.0), grow_within_iterations: usize::MAX, ..StepOptions::default() };
     let report = step_to(&mut program, sg.pressure, 0.0, 2e3, &options).unwrap();
     // 0.5 kPa, then doubled: 1.5 kPa, then the target.
     assert_eq!(report.converged_pa, vec![500.0, 1500.0, 2e3], "{report:?}");
@@ -431,13 +435,36 @@ fn load_stepping_starts_from_the_given_increment_and_reports_the_next_one() {
 }
 
 #[test]
+fn only_a_step_that_converged_fast_doubles_the_increment() {
+    let (sg, mut program) = stepping_program(None);
+    let mut steps = |grow_within_iterations: usize| {
+        program.reset_state();
+        let options = StepOptions { first_increment_pa: Some(500.0), grow_within_iterations, ..StepOptions::default() };
+        let report = step_to(&mut program, sg.pressure, 0.0, 2e3, &options).unwrap();
+        (report.converged_pa, report.next_increment_pa)
+    };
+    // Every step here takes more than one Newton iteration: with a limit of one the increment
+    // stays; without a limit it doubles after each.
+    assert_eq!(steps(1), (vec![500.0, 1e3, 1500.0, 2e3], 500.0));
+    assert_eq!(steps(usize::MAX), (vec![500.0, 1500.0, 2e3], 4e3));
+    // With Newton limited to 8 iterations, the default wastes fewer attempts on increments
+    // that fail than doubling after every step (7 failures, the next test).
+    let (sg, mut program) = stepping_program(Some(8));
+    let report = step_to(&mut program, sg.pressure, 0.0, 5e3, &StepOptions::default()).unwrap();
+    assert_eq!(report.failed_pa, vec![5e3, 2500.0, 1250.0], "{report:?}");
+    assert_eq!(report.converged_pa.len(), 8, "{report:?}");
+}
+
+#[test]
 fn a_failed_step_cut_to_the_target_is_halved_not_retried() {
     // Newton limited to 8 iterations, so only short steps converge. From 3.75 kPa the doubled
     // increment (2.5 kPa) is cut to the 1.25 kPa left; that step fails, and the next attempt is
     // half of it (4.375 kPa). Halving the 2.5 kPa instead would retry the same step from the
     // same state, which fails again.
+    // Every converged step doubles the increment here, so that the doubled one gets cut.
     let (sg, mut program) = stepping_program(Some(8));
-    let report = step_to(&mut program, sg.pressure, 0.0, 5e3, &StepOptions::default()).unwrap();
+    let always_double = StepOptions { grow_within_iterations: usize::MAX, ..StepOptions::default() };
+    let report = step_to(&mut program, sg.pressure, 0.0, 5e3, &always_double).unwrap();
     assert_eq!(report.converged_pa, vec![625.0, 1250.0, 1875.0, 2500.0, 3750.0, 4375.0, 5e3], "{report:?}");
     assert_eq!(report.failed_pa, vec![5e3, 2500.0, 1250.0, 1875.0, 2500.0, 3125.0, 5e3], "{report:?}");
     assert_eq!(report.failures, report.failed_pa.len());
