@@ -575,7 +575,6 @@ impl Assembly {
         let mut dre = [0.0; 3 * MAX_NODES];
         let zero = [[0.0; 3]; MAX_NODES];
         let mut unit = [[0.0; 3]; MAX_NODES];
-        let mut dp = [0.0; super::material::MAX_PARAMS];
         for c in 0..mesh.n_cells() {
             let region = mesh.regions[c] as usize;
             let want_p = params_bar.get(region).is_some_and(|p| p.is_some());
@@ -621,14 +620,7 @@ impl Assembly {
                 }
             }
             if want_p && let Some(pb) = params_bar[region].as_deref_mut() {
-                let np = self.params_len[region];
-                for k in 0..np {
-                    dp[k] = 1.0;
-                    dre.iter_mut().for_each(|v| *v = 0.0);
-                    prep.directional(&zero[..n], &zero[..n], &dp[..np], &mut dre);
-                    dp[k] = 0.0;
-                    pb[k] += dre[..nd].iter().zip(&rbe[..nd]).map(|(a, b)| a * b).sum::<f64>();
-                }
+                prep.parameter_vjp(&rbe[..nd], &mut pb[..self.params_len[region]]);
             }
         }
         let mut xf = [[0.0; 3]; 4];

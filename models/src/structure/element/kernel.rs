@@ -365,6 +365,42 @@ impl Prepared {
         }
     }
 
+    /// The cell residual's parameter derivatives contracted with `r_bar` (node-major, `3a + i`):
+    /// `out[k] = r_barᵀ ∂r_e/∂p_k`, what [`directional`](Self::directional) along each unit
+    /// `dp` gives dotted with `r_bar`, in one pass: with `du = dx = 0` only the stress changes,
+    /// so `out[k] = Σ_q ω_q δτ_k(q) : L_q` with `L_q = Σ_a r̄_a ⊗ ∇N_a`. Needs
+    /// [`Need::Sensitivity`] or [`Need::SensitivityOnly`].
+    pub(crate) fn parameter_vjp(&self, r_bar: &[f64], out: &mut [f64]) {
+        let np = self.n_params.min(out.len());
+        let mut d_pt = [0.0; MAX_PARAMS];
+        for q in 0..self.nq {
+            let pt = &self.pts[q];
+            for (d, dpsi_t) in d_pt.iter_mut().zip(&pt.dpsi_t).take(np) {
+                *d += pt.omega * dpsi_t;
+            }
+        }
+        for q in 0..self.nq {
+            let pt = &self.pts[q];
+            let mut l = Matrix3::zeros();
+            for a in 0..self.n {
+                let g = &pt.g[a];
+                for i in 0..3 {
+                    for k in 0..3 {
+                        l[(i, k)] += r_bar[3 * a + i] * g[k];
+                    }
+                }
+            }
+            let gm_l = if self.mean_dilatation { pt.j * pt.gm.dot(&l) } else { 0.0 };
+            for k in 0..np {
+                let mut c = pt.dpsi_f[k].dot(&l);
+                if self.mean_dilatation {
+                    c += d_pt[k] / self.volume * gm_l;
+                }
+                out[k] += pt.omega * c;
+            }
+        }
+    }
+
     /// Adds the directional derivative of the cell residual along `(du, dx, dp)` (changes of
     /// displacement, node coordinates and material parameters) into `dr`. Needs
     /// [`Need::Tangent`] (or [`Need::Sensitivity`] when `dp` is not all zeros, or

@@ -128,6 +128,40 @@ fn directional_derivatives_match_finite_differences_in_u_x_and_parameters() {
 }
 
 #[test]
+fn the_parameter_vjp_is_the_directional_derivative_along_each_parameter_dotted_with_r_bar() {
+    let materials = [
+        Material::from_params("neo_hookean", &[("E", 0.22e6), ("nu", 0.499)]).unwrap(),
+        Material::from_params("ogden", &[("mu1", 5e4), ("alpha1", 2.5), ("nu", 0.4)]).unwrap(),
+        Material::from_params("gent", &[("E", 0.22e6), ("nu", 0.45), ("Jm", 10.0)]).unwrap(),
+    ];
+    for (m, p) in &materials {
+        for kind in kinds() {
+            let n = kind.shape().n_nodes();
+            let x = cell(kind.shape());
+            let u = displacement(n, 5e-4);
+            let r_bar: Vec<f64> = displacement(n, 1.0).iter().flat_map(|v| [v[2], v[0], -v[1]]).collect();
+            for need in [Need::Sensitivity, Need::SensitivityOnly] {
+                let prep = eval(kind, m, p, &x, &u, need);
+                let mut got = vec![0.0; p.len()];
+                prep.parameter_vjp(&r_bar, &mut got);
+                for (k, got_k) in got.iter().enumerate() {
+                    let mut dp = vec![0.0; p.len()];
+                    dp[k] = 1.0;
+                    let mut dr = vec![0.0; 24];
+                    prep.directional(&vec![[0.0; 3]; n], &vec![[0.0; 3]; n], &dp, &mut dr);
+                    let want: f64 = dr[..3 * n].iter().zip(&r_bar).map(|(a, b)| a * b).sum();
+                    let scale = dr.iter().zip(&r_bar).map(|(a, b)| (a * b).abs()).sum::<f64>();
+                    assert!(
+                        (got_k - want).abs() <= 1e-12 * scale,
+                        "{m} {kind} {need:?}: parameter {k}: {got_k} against {want}"
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
 fn mean_dilatation_equals_full_integration_for_homogeneous_states() {
     // Under a homogeneous deformation J is the same everywhere, so F̄ = F.
     let (m, p) = Material::from_params("neo_hookean", &[("E", 0.22e6), ("nu", 0.499)]).unwrap();
