@@ -10,11 +10,16 @@ use crate::geometry::{DEFAULT_MESH_BUDGET_BYTES, ModuleDimensions, module_mesh_d
 fn angles(divisions: usize, field: impl Fn([f64; 3]) -> [f64; 3]) -> (f64, f64) {
     let mesh = module_mesh_divided(&ModuleDimensions::default(), divisions, DEFAULT_MESH_BUDGET_BYTES, false).unwrap();
     let asm = Assembly::new(hex_mesh_problem(&mesh, ElementKind::Hex8MeanDilatation).unwrap()).unwrap();
+    deformed_angles(&asm, field)
+}
+
+/// Both angles (rad) of `asm`'s mesh deformed to `field(X)`.
+fn deformed_angles(asm: &Assembly, field: impl Fn([f64; 3]) -> [f64; 3]) -> (f64, f64) {
     let nodes = &asm.problem().mesh.nodes_m;
     let x: Vec<f64> = nodes.iter().flatten().copied().collect();
     let u: Vec<f64> = nodes.iter().flat_map(|&p| std::iter::zip(field(p), p).map(|(y, x)| y - x)).collect();
-    let by_node = BendingAngle::new(&asm, false).value(&asm, &u, &x, 0.0).unwrap();
-    let by_volume = BendingAngle::new(&asm, true).value(&asm, &u, &x, 0.0).unwrap();
+    let by_node = BendingAngle::new(asm, false).value(asm, &u, &x, 0.0).unwrap();
+    let by_volume = BendingAngle::new(asm, true).value(asm, &u, &x, 0.0).unwrap();
     (by_node, by_volume)
 }
 
@@ -54,12 +59,7 @@ fn box_angles(k: usize, field: impl Fn([f64; 3]) -> [f64; 3]) -> (f64, f64) {
         fixed_dofs: vec![],
     })
     .unwrap();
-    let nodes = &asm.problem().mesh.nodes_m;
-    let x: Vec<f64> = nodes.iter().flatten().copied().collect();
-    let u: Vec<f64> = nodes.iter().flat_map(|&p| std::iter::zip(field(p), p).map(|(y, x)| y - x)).collect();
-    let by_node = BendingAngle::new(&asm, false).value(&asm, &u, &x, 0.0).unwrap();
-    let by_volume = BendingAngle::new(&asm, true).value(&asm, &u, &x, 0.0).unwrap();
-    (by_node, by_volume)
+    deformed_angles(&asm, field)
 }
 
 /// Length, height and width of the box (m): the module's.
