@@ -20,8 +20,9 @@
 //!   quarter of each tetrahedron), a quadrature of `∫ |x − S(X)|² dV`. The paper's fit counts
 //!   every node once, so its value depends on where a mesh puts its nodes (a structured block
 //!   gets as many nodes whatever its size) and changes with the mesh at first order even for an
-//!   exact displacement field; the volume-weighted angle does not, which is what a mesh
-//!   convergence study of the displacement field needs.
+//!   exact displacement field; the volume-weighted angle is a quadrature of one integral and
+//!   converges at second order, which is what a mesh convergence study of the displacement
+//!   field needs.
 
 use super::StructureError;
 use super::assemble::Assembly;
@@ -552,7 +553,7 @@ pub enum OutputKind {
     /// The bending angle (rad), positive toward `+z` at the `x = min` end.
     BendingAngle,
     /// The bending angle (rad) with the fit weighted by the nodes' lumped reference volumes, a
-    /// measure that does not depend on where the mesh puts its nodes (see the module docs).
+    /// measure that depends far less on where the mesh puts its nodes (see the module docs).
     BendingAngleVolumeWeighted,
     /// The volume change of the cavity of load `index` (m³).
     ChamberVolumeChange {
