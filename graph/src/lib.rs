@@ -15,7 +15,7 @@
 //! - `implicit`: [`implicit`] operations (`R(y, p) = 0`) with sparse Jacobians and adjoints.
 //! - `scan`: time loops with a carried state and a checkpointed reverse sweep.
 //! - `check`: [`check_derivatives`] against central finite differences.
-//! - `testing` (feature `testing`): [`testing::check_op`] for operation authors.
+//! - `testing` (feature `testing`): `testing::check_op` for operation authors.
 #![warn(missing_docs)]
 
 mod array;

@@ -379,7 +379,7 @@ impl Assembly {
     /// `u = 0` for every stress-free law).
     ///
     /// # Errors
-    /// As [`residual`](Self::residual).
+    /// [`StructureError::Domain`] or [`StructureError::InvalidParameter`], as the residual.
     pub fn load_norm(&self, pressure_pa: f64) -> Result<f64, StructureError> {
         let x: Vec<f64> = self.problem.mesh.nodes_m.iter().flatten().copied().collect();
         let nn = 3 * self.n_nodes();

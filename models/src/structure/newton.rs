@@ -73,8 +73,8 @@ pub struct FemNewtonOptions {
     /// Most chord steps in one solve.
     pub max_chord_steps: usize,
     /// Shorten a Newton step that passes the minimum of the energy along its direction to
-    /// that minimum (a critical-point line search on residuals alone; see
-    /// [`critical_point`]). Off by default: it is for load steps where full steps cycle along a
+    /// that minimum (a critical-point line search on residuals alone, `critical_point` in
+    /// this module). Off by default: it is for load steps where full steps cycle along a
     /// soft mode. Valid only where the residual is an energy's gradient (conservative loads;
     /// the module's pressures act on closed chambers).
     pub energy_line_search: bool,
@@ -82,7 +82,7 @@ pub struct FemNewtonOptions {
     /// negative eigenvalue, read off the factor's inertia. A converged saddle is left along its
     /// direction of negative curvature down to the energy's minimum along it, and from there
     /// steps at indefinite tangents are taken with the tangent shifted positive definite (with
-    /// the energy line search; see [`stability`](super::stability)). Each check costs one
+    /// the energy line search; see the structure's `stability` module). Each check costs one
     /// factorization at the converged state. Off by default. Valid only where the residual is
     /// an energy's gradient; needs a linear solver that reports inertia (the structure's sparse
     /// `LBLᵀ`).

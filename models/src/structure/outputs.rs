@@ -548,7 +548,7 @@ impl Op for StructureOutputVjp {
 /// Which scalar output to build.
 #[derive(Clone, Debug, PartialEq)]
 pub enum OutputKind {
-    /// [`AppliedWork`](self): the work of the pressure loads (J).
+    /// The applied work of the pressure loads (J), `∫ p u·n da` (see the module docs).
     AppliedWork,
     /// The bending angle (rad), positive toward `+z` at the `x = min` end.
     BendingAngle,
