@@ -99,8 +99,8 @@ fn end_face_angle_deg(nodes: &[[f64; 3]], u: &[f64]) -> f64 {
         ata += row * row.transpose();
         atb += row * d[0];
     }
-    let c = ata.lu().solve(&atb).unwrap_or_default();
-    2.0 * c[2].atan().to_degrees()
+    // Fewer than three independent end-face nodes leave the plane undetermined: NaN, not 0.
+    ata.lu().solve(&atb).map_or(f64::NAN, |c| 2.0 * c[2].atan().to_degrees())
 }
 
 /// The outputs at the last of `pressures_pa` on `divisions`, with the cells tagged
