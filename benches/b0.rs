@@ -1,7 +1,7 @@
 //! Benchmark B0 of BENCHMARKS.md (per-node overhead of a compiled program), run with
 //! `cargo bench --bench b0`; prints the same JSON line as `anguilla bench B0`.
 
-use anguilla::models::{BenchOptions, Benchmark, CountingAllocator, run_benchmark};
+use anguilla::models::bench::{BenchOptions, Benchmark, CountingAllocator, run_benchmark};
 use std::process::ExitCode;
 
 #[global_allocator]

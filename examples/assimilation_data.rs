@@ -117,19 +117,20 @@ const WORN_SWEEPS: usize = 24;
 /// Noise s.d. (deg).
 const WORN_NOISE_DEG: f64 = 0.2;
 
-fn module_angles_deg(soft: (anguilla::models::Material, Vec<f64>)) -> Vec<f64> {
-    let options = anguilla::models::BendingOptions {
+fn module_angles_deg(soft: (anguilla::models::structure::Material, Vec<f64>)) -> Vec<f64> {
+    let options = anguilla::models::eel::BendingOptions {
         pressures_pa: WORN_LEVELS_KPA.iter().map(|p| p * 1e3).collect(),
         soft,
         refine: 0,
-        ..anguilla::models::BendingOptions::default()
+        ..anguilla::models::eel::BendingOptions::default()
     };
-    let result = anguilla::models::simulate_bending(&options).expect("the module carries the worn data's pressures");
+    let result =
+        anguilla::models::eel::simulate_bending(&options).expect("the module carries the worn data's pressures");
     result.points.iter().map(|p| p.angle_rad.to_degrees()).collect()
 }
 
 fn worn_actuator() -> std::io::Result<()> {
-    use anguilla::models::Material;
+    use anguilla::models::structure::Material;
     let (gent, p) = Material::from_params("gent", &[("E", WORN_E_PA), ("nu", 0.499), ("Jm", WORN_JM)]).unwrap();
     let worn = module_angles_deg((gent, p));
     let new = module_angles_deg((Material::NEO_HOOKEAN, vec![0.22e6, 0.499]));

@@ -31,9 +31,10 @@
 //! factorizations, time per factorization and per solve, total time, and peak RSS (`VmHWM`).
 
 use anguilla::graph::{Factorization, LinearError, LinearKind, LinearSolver, Predictor, Program, SparsityPattern};
-use anguilla::models::{
-    Assembly, ElementKind, FemNewtonOptions, MODULE_HEIGHT_M, OutputKind, SolveOptions, StepOptions, StructureGraph,
-    baseline_parameters, module_problem, step_to, structure_linear_solver,
+use anguilla::models::eel::{MODULE_HEIGHT_M, baseline_parameters, module_problem};
+use anguilla::models::structure::{
+    Assembly, ElementKind, FemNewtonOptions, OutputKind, SolveOptions, StepOptions, StructureGraph, step_to,
+    structure_linear_solver,
 };
 use anguilla::solvers::FaerLinearSolver;
 use std::sync::{Arc, Mutex};
@@ -231,7 +232,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         if let Err(e) = program.run() {
             eprintln!("one iteration: {}", e.to_string().lines().next().unwrap_or(""));
         }
-        Ok(anguilla::models::StepReport::default())
+        Ok(anguilla::models::structure::StepReport::default())
     } else {
         // One `step_to` per pressure point, as `anguilla simulate bending` runs a sweep.
         let mut at = 0.0;
@@ -248,7 +249,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             },
             ..StepOptions::default()
         };
-        let mut all = anguilla::models::StepReport::default();
+        let mut all = anguilla::models::structure::StepReport::default();
         let mut outcome = Ok(());
         for &kpa in &pressures_kpa {
             let factors_before = stats.lock().unwrap().factors.len();

@@ -9,7 +9,8 @@
 //! `ELEMENT` picks the element (`hex8` is full integration, which locks at ν = 0.499, like
 //! the paper's P1 tetrahedra); `ONE_CHAMBER=1` drops the vacuum (−P) chamber.
 
-use anguilla::models::{BendingOptions, ElementKind, simulate_bending};
+use anguilla::models::eel::{BendingOptions, simulate_bending};
+use anguilla::models::structure::ElementKind;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<f64> = std::env::args().skip(1).map(|a| a.parse()).collect::<Result<_, _>>()?;

@@ -1,7 +1,7 @@
 //! Mesh convergence of the module's bending angle at one pressure on the geometry model's
 //! module mesh, with the observed order and the Richardson estimate of the limit for every
 //! three successive meshes (unequal refinement ratios allowed, see
-//! `anguilla::models::observed_order`).
+//! `anguilla::models::structure::observed_order`).
 //!
 //! ```sh
 //! cargo run --release --example module_convergence            # levels 0 1 2 at 20 kPa
@@ -29,10 +29,10 @@
 //! Progress (per pressure point: pressure, angle, load steps, Newton iterations, elapsed
 //! time) goes to stderr, the table to stdout.
 
+use anguilla::models::eel::{BendingOptions, SOFT_REGION, hex_mesh_problem, simulate_bending};
 use anguilla::models::geometry::{CellTag, DEFAULT_MESH_BUDGET_BYTES, ModuleDimensions, module_mesh_divided};
-use anguilla::models::{
-    Assembly, BendingOptions, ElementKind, OutputKind, SOFT_REGION, SolveOptions, StepOptions, StructureGraph,
-    hex_mesh_problem, observed_order, simulate_bending, step_to,
+use anguilla::models::structure::{
+    Assembly, ElementKind, OutputKind, SolveOptions, StepOptions, StructureGraph, observed_order, step_to,
 };
 
 /// One mesh of the study and where its angle comes from.

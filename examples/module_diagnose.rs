@@ -7,11 +7,9 @@
 //! ```
 
 use anguilla::graph::Program;
+use anguilla::models::eel::{ModuleDesign, ModuleOptions, baseline_parameters, module_design_graph};
 use anguilla::models::geometry::{CellTag, FacetTag};
-use anguilla::models::{
-    ElementKind, Material, ModuleDesign, ModuleOptions, OutputKind, SolveOptions, StepOptions, baseline_parameters,
-    module_design_graph, step_to,
-};
+use anguilla::models::structure::{ElementKind, Material, OutputKind, SolveOptions, StepOptions, step_to};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<f64> = std::env::args().skip(1).map(|a| a.parse()).collect::<Result<_, _>>()?;
@@ -45,7 +43,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let r = step_to(&mut prog, sg.pressure, at, next, &StepOptions::default());
         let reached = match &r {
             Ok(_) => next,
-            Err(anguilla::models::StructureError::LoadNotCarried { reached_pa, .. }) => *reached_pa,
+            Err(anguilla::models::structure::StructureError::LoadNotCarried { reached_pa, .. }) => *reached_pa,
             Err(e) => return Err(e.to_string().into()),
         };
         // The program holds the last converged state.

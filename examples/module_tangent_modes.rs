@@ -24,10 +24,10 @@
 //! 2 mm) for each pressure.
 
 use anguilla::graph::{LinearKind, LinearSolver, Program, SparsityPattern};
+use anguilla::models::eel::{BendingCheckpoint, ModuleDesign, ModuleOptions, baseline_parameters, module_design_graph};
 use anguilla::models::geometry::CellTag;
-use anguilla::models::{
-    BendingCheckpoint, ElementKind, Material, ModuleDesign, ModuleOptions, STRUCTURE_LABEL, SolveOptions, StepOptions,
-    baseline_parameters, module_design_graph, solution_vtu, step_to,
+use anguilla::models::structure::{
+    ElementKind, Material, STRUCTURE_LABEL, SolveOptions, StepOptions, solution_vtu, step_to,
 };
 use anguilla::solvers::FaerLinearSolver;
 use nalgebra::{DMatrix, SymmetricEigen};
@@ -89,7 +89,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for &target in &pressures {
         let reached = match step_to(&mut prog, sg.pressure, at, target, &StepOptions::default()) {
             Ok(_) => target,
-            Err(anguilla::models::StructureError::LoadNotCarried { reached_pa, .. }) => {
+            Err(anguilla::models::structure::StructureError::LoadNotCarried { reached_pa, .. }) => {
                 println!("load not carried beyond {:.3} kPa; analysing the last converged state", reached_pa / 1e3);
                 reached_pa
             }
@@ -253,7 +253,7 @@ fn region_name(md: &ModuleDesign, cell: usize) -> &'static str {
 
 /// Mode-weighted non-affine share of a nodal field over the cells, the cell where the field is
 /// largest, and the share of `Σ‖φ_c‖²` in the 20 largest cells.
-fn roughness(asm: &anguilla::models::Assembly, u_free: &[f64]) -> (f64, usize, f64) {
+fn roughness(asm: &anguilla::models::structure::Assembly, u_free: &[f64]) -> (f64, usize, f64) {
     let mesh = &asm.problem().mesh;
     let mut full = vec![0.0; 3 * asm.n_nodes()];
     asm.expand(u_free, &mut full);

@@ -3,7 +3,7 @@
 
 mod cli;
 
-use anguilla::models::CountingAllocator;
+use anguilla::models::bench::CountingAllocator;
 use clap::Parser;
 use std::io::Write;
 use std::process::ExitCode;

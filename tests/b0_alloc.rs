@@ -6,7 +6,7 @@
 //! parallel do not count.
 
 use anguilla::graph::{Program, derivative};
-use anguilla::models::{B0Options, build_b0, run_b0};
+use anguilla::models::bench::{B0Options, build_b0, run_b0};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 

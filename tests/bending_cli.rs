@@ -3,7 +3,8 @@
 //! two heights), the shipped worn-actuator data set explained, and bad bending input answered
 //! with one clear line and nothing but `error.txt` in `--out`.
 
-use anguilla::models::{BendingOptions, MODULE_HEIGHT_M, Material, simulate_bending};
+use anguilla::models::eel::{BendingOptions, MODULE_HEIGHT_M, simulate_bending};
+use anguilla::models::structure::Material;
 use cli_common::{bin, files, json, run};
 use std::path::Path;
 

@@ -1,5 +1,6 @@
 //! The models crate's error type.
 
+use crate::eel::EelError;
 use crate::structure::StructureError;
 use anguilla_graph::{EvalError, GraphError};
 use anguilla_solvers::OptimizeError;
@@ -16,6 +17,9 @@ pub enum ModelError {
     /// The structural model failed (bad material, mesh or load; a load it cannot carry).
     #[error(transparent)]
     Structure(#[from] StructureError),
+    /// The eel robot's models failed (the actuator module's design, bending run or checkpoint).
+    #[error(transparent)]
+    Eel(#[from] EelError),
     /// Setting up an optimization or estimation problem failed.
     #[error(transparent)]
     Optimize(#[from] OptimizeError),

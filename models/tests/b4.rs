@@ -2,7 +2,7 @@
 //! from the standard starts, and need no more gradient evaluations than scipy's SLSQP on at
 //! least ten of them.
 
-use anguilla_models::{HS_PROBLEMS, run_b4_problem};
+use anguilla_models::bench::{HS_PROBLEMS, run_b4_problem};
 use anguilla_solvers::{SqpOptions, Status};
 
 /// scipy 1.17.1 SLSQP (`ftol=1e-10, maxiter=500`, analytic gradients) on the same problems:

@@ -2,7 +2,7 @@
 //! object per line.
 
 use super::{CliError, print_line};
-use anguilla::models::{BenchOptions, Benchmark, run_benchmark};
+use anguilla::models::bench::{BenchOptions, Benchmark, run_benchmark};
 use clap::Args;
 
 /// Arguments of `anguilla bench`.
@@ -31,7 +31,7 @@ fn parse_selection(text: &str) -> Result<Selection, String> {
     if text.eq_ignore_ascii_case("all") {
         return Ok(Selection::All);
     }
-    text.parse().map(Selection::One).map_err(|_: anguilla::models::UnknownBenchmark| {
+    text.parse().map(Selection::One).map_err(|_: anguilla::models::bench::UnknownBenchmark| {
         format!("unknown benchmark '{text}' (expected B0 … B6 or all)")
     })
 }

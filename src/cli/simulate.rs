@@ -3,10 +3,10 @@
 
 use super::CliError;
 use anguilla::graph::LinearKind;
-use anguilla::models::{
-    BendingCheckpoint, BendingOptions, CouponMode, DEFAULT_MODULE_LEVEL, ElementKind, FemNewtonOptions,
-    MODULE_HEIGHT_M, Material, coupon_curve, simulate_bending, solution_vtu,
+use anguilla::models::eel::{
+    BendingCheckpoint, BendingOptions, DEFAULT_MODULE_LEVEL, MODULE_HEIGHT_M, simulate_bending,
 };
+use anguilla::models::structure::{CouponMode, ElementKind, FemNewtonOptions, Material, coupon_curve, solution_vtu};
 use anguilla::solvers::FaerLinearSolver;
 use clap::{Args, Subcommand};
 use std::path::{Path, PathBuf};

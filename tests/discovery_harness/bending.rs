@@ -5,7 +5,8 @@
 //! a pressure-sensor gain and offset `p_obs = g p + p_b`; or Gent strain stiffening of the soft
 //! material (the library's law inside the finite elements, as the physics of the module).
 
-use anguilla::models::{BendingOptions, Material, simulate_bending};
+use anguilla::models::eel::{BendingOptions, simulate_bending};
+use anguilla::models::structure::Material;
 
 /// Pressure levels (Pa) of one sweep: five (each a finite-element solve per model evaluation),
 /// so the held-out rows (every 4th) rotate through them; the reading at rest (0 kPa) is what

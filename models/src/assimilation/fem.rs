@@ -17,10 +17,11 @@
 //! takes, so data simulated at a design and fitted at it use the same mesh.
 
 use super::bending::{BendingAngles, BendingModel};
+use crate::eel::{MODULE_HEIGHT_M, ModuleDesign, ModuleOptions, baseline_parameters};
 use crate::geometry::Design;
 use crate::structure::{
-    ElementKind, FemNewtonOptions, INTERMEDIATE_RTOL, MODULE_HEIGHT_M, Material, ModuleDesign, ModuleOptions,
-    OutputKind, SolveOptions, StepOptions, StructureError, StructureGraph, baseline_parameters, step_to,
+    ElementKind, FemNewtonOptions, INTERMEDIATE_RTOL, Material, OutputKind, SolveOptions, StepOptions, StructureError,
+    StructureGraph, step_to,
 };
 use anguilla_graph::{Program, VarId, derivative};
 use serde::{Deserialize, Serialize};
@@ -171,7 +172,7 @@ impl FemBending {
             if h > 0.0 && h.is_finite() { Ok(()) } else { Err(format!("{what}: height_m = {h} must be positive")) }
         };
         check_height("baseline design", options.height_m)?;
-        let geometry = crate::structure::baseline_geometry().map_err(|e| e.to_string())?;
+        let geometry = crate::eel::baseline_geometry().map_err(|e| e.to_string())?;
         geometry
             .check_design(&Design { height_m: options.height_m, width_deltas_m: [0.0; 4] })
             .map_err(|e| format!("baseline design: {e}"))?;

@@ -63,12 +63,6 @@ pub enum StructureError {
         /// The last solver failure.
         last_failure: String,
     },
-    /// A checkpoint that cannot be read or written, or belongs to another problem.
-    #[error("checkpoint: {0}")]
-    Checkpoint(String),
-    /// The geometry model failed or a design is outside its bounds.
-    #[error(transparent)]
-    Geometry(#[from] crate::geometry::GeometryError),
     /// Building the model's graph failed.
     #[error(transparent)]
     Graph(#[from] GraphError),

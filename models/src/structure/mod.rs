@@ -1,5 +1,6 @@
-//! Nearly incompressible hyperelastic finite elements of the actuator module as an implicit
-//! graph model, with a material library (paper §3, `reference/paper-model-chain.md`).
+//! Nearly incompressible hyperelastic finite elements as an implicit graph model, with a
+//! material library (paper §3, `reference/paper-model-chain.md`). Generic: the actuator module
+//! built on them is the `eel` module.
 //!
 //! - `material`: the laws of `CLI.md` (neo-Hookean as the paper's, Gent, Yeoh, Mooney–Rivlin,
 //!   Ogden, Ogden–Roxburgh softening) with tangents and parameter sensitivities, and
@@ -15,10 +16,7 @@
 //!   [`StructureGraph`] builder.
 //! - `outputs`: applied work, bending angle, chamber volume change, mean displacement (graph
 //!   operations), principal stretch, reactions, strain energy.
-//! - `module`: the actuator module on the geometry model's hexahedral mesh (regions, push–pull
-//!   chamber loads, mid-plane clamp) and the bending experiment.
-//! - `design`: the geometry model (height, width deltas → module nodes) composed with the
-//!   structure solve, so derivatives with respect to the design are graph traversal.
+//! - `convergence`: observed order of convergence and Richardson extrapolation over meshes.
 //! - `sphere`: the octant of a thick-walled sphere under cavity pressure (verification).
 //! - `vtu`: solution output as VTK unstructured grid.
 // Comparisons are written `!(x > 0.0)` on purpose so NaN fails them, and index loops follow
@@ -26,15 +24,12 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
 
 mod assemble;
-mod checkpoint;
 mod convergence;
-mod design;
 mod element;
 mod error;
 mod loads;
 mod material;
 mod mesh;
-mod module;
 mod newton;
 mod op;
 mod outputs;
@@ -44,21 +39,12 @@ mod stepping;
 mod vtu;
 
 pub use assemble::Assembly;
-pub use checkpoint::BendingCheckpoint;
 pub use convergence::{ObservedOrder, observed_order};
-pub use design::{
-    DesignGraph, ModuleDesign, ModuleOptions, baseline_geometry, baseline_module_mesh, baseline_module_mesh_divided,
-    baseline_module_mesh_with_fill, design_module_nodes, module_design_graph, reconstruction_error_m,
-};
 pub use element::{CellShape, ElementKind};
 pub use error::StructureError;
 pub use material::homogeneous::{CouponMode, CouponPoint, coupon_curve};
 pub use material::{Law, MAX_PARAMS, Material, Tangent9};
-pub use module::{
-    BendingOptions, BendingPoint, BendingResult, CONTACT_FILL, DEFAULT_MODULE_LEVEL, FILL_REGION, MAX_MODULE_DIVISIONS,
-    MAX_MODULE_LEVEL, MODULE_HEIGHT_M, MODULE_LENGTH_M, MODULE_WIDTH_M, SOFT_REGION, STIFF_REGION, baseline_parameters,
-    hex_mesh_problem, module_hex_mesh, module_problem, simulate_bending,
-};
+pub use mesh::{FemMesh, PressureLoad, StructureProblem, box_mesh};
 pub use newton::{FemNewton, FemNewtonOptions};
 pub use op::{FemResidual, FemResidualJvp, FemResidualVjp, fem_residual};
 pub use outputs::{
@@ -72,12 +58,16 @@ pub use stepping::{
 };
 pub use vtu::solution_vtu;
 
+/// Internals the eel's tests measure the module mesh with: the bending-angle functional on
+/// prescribed displacement fields, and the facet flux that gives a chamber's volume.
 #[cfg(test)]
-mod angle_tests;
-#[cfg(test)]
-mod contact_tests;
+pub(crate) use {
+    element::shape::facet_rule,
+    loads::flux,
+    outputs::{BendingAngle, Functional},
+};
+
 #[cfg(test)]
 mod sphere_tests;
 #[cfg(test)]
 mod tests;
-pub use mesh::{FemMesh, PressureLoad, StructureProblem, box_mesh};

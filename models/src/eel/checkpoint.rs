@@ -2,8 +2,8 @@
 //! after each point, so a run of hours (the level-2 module) resumes where it stopped instead
 //! of loading from zero again.
 
-use super::StructureError;
-use super::module::{BendingOptions, BendingPoint};
+use super::bending::{BendingOptions, BendingPoint};
+use super::error::EelError;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -75,22 +75,21 @@ impl BendingCheckpoint {
     /// Reads a checkpoint written by [`write`](Self::write).
     ///
     /// # Errors
-    /// [`StructureError::Checkpoint`] naming the file when it cannot be read or parsed.
-    pub fn read(path: &Path) -> Result<Self, StructureError> {
+    /// [`EelError::Checkpoint`] naming the file when it cannot be read or parsed.
+    pub fn read(path: &Path) -> Result<Self, EelError> {
         let text = std::fs::read_to_string(path)
-            .map_err(|e| StructureError::Checkpoint(format!("{}: cannot read: {e}", path.display())))?;
-        serde_json::from_str(&text).map_err(|e| StructureError::Checkpoint(format!("{}: {e}", path.display())))
+            .map_err(|e| EelError::Checkpoint(format!("{}: cannot read: {e}", path.display())))?;
+        serde_json::from_str(&text).map_err(|e| EelError::Checkpoint(format!("{}: {e}", path.display())))
     }
 
     /// Writes the checkpoint to `path` through a temporary file in the same directory, so an
     /// interrupted write leaves the previous checkpoint whole.
     ///
     /// # Errors
-    /// [`StructureError::Checkpoint`] naming the file when it cannot be written.
-    pub fn write(&self, path: &Path) -> Result<(), StructureError> {
-        let fail = |e: std::io::Error| StructureError::Checkpoint(format!("{}: cannot write: {e}", path.display()));
-        let text =
-            serde_json::to_string(self).map_err(|e| StructureError::Checkpoint(format!("{}: {e}", path.display())))?;
+    /// [`EelError::Checkpoint`] naming the file when it cannot be written.
+    pub fn write(&self, path: &Path) -> Result<(), EelError> {
+        let fail = |e: std::io::Error| EelError::Checkpoint(format!("{}: cannot write: {e}", path.display()));
+        let text = serde_json::to_string(self).map_err(|e| EelError::Checkpoint(format!("{}: {e}", path.display())))?;
         let mut temporary = path.as_os_str().to_owned();
         temporary.push(".partial");
         std::fs::write(&temporary, text).map_err(fail)?;
@@ -102,11 +101,11 @@ impl BendingCheckpoint {
     /// it, where the resumed path continues.
     ///
     /// # Errors
-    /// [`StructureError::Checkpoint`] naming the first setting that differs.
-    pub(crate) fn check_matches(&self, options: &BendingOptions, n_free: usize) -> Result<usize, StructureError> {
+    /// [`EelError::Checkpoint`] naming the first setting that differs.
+    pub(crate) fn check_matches(&self, options: &BendingOptions, n_free: usize) -> Result<usize, EelError> {
         let run = BendingCheckpoint::new(options, &[], None, Vec::new());
         let differs = |what: &str, saved: String, given: String| {
-            Err(StructureError::Checkpoint(format!(
+            Err(EelError::Checkpoint(format!(
                 "the checkpoint at {:.4} kPa is of another problem: {what} is {saved} there, {given} here",
                 self.pressure_pa / 1e3
             )))
@@ -149,7 +148,7 @@ impl BendingCheckpoint {
             return differs("the number of unknowns", self.u.len().to_string(), n_free.to_string());
         }
         if !self.pressure_pa.is_finite() || self.u.iter().any(|v| !v.is_finite()) {
-            return Err(StructureError::Checkpoint(format!(
+            return Err(EelError::Checkpoint(format!(
                 "the checkpoint at {} Pa has a pressure or displacement that is not finite",
                 self.pressure_pa
             )));
@@ -157,14 +156,14 @@ impl BendingCheckpoint {
         // The checkpoint was written at one of the points: the path continues after it.
         let reached =
             options.pressures_pa.iter().position(|p| p.to_bits() == self.pressure_pa.to_bits()).ok_or_else(|| {
-                StructureError::Checkpoint(format!(
+                EelError::Checkpoint(format!(
                     "the checkpoint's pressure {:.4} kPa is not one of the pressure points",
                     self.pressure_pa / 1e3
                 ))
             })?;
         let given = options.pressures_pa[..=reached].iter().map(|p| p.to_bits());
         if !given.eq(self.points.iter().map(|p| p[0].to_bits())) {
-            return Err(StructureError::Checkpoint(format!(
+            return Err(EelError::Checkpoint(format!(
                 "the checkpoint's pressure points up to {:.4} kPa differ from the ones given",
                 self.pressure_pa / 1e3
             )));

@@ -5,6 +5,7 @@
 
 use super::*;
 use crate::geometry::{DEFAULT_MESH_BUDGET_BYTES, FacetTag, ModuleDimensions, module_mesh, module_mesh_with_fill};
+use crate::structure::*;
 use anguilla_graph::{Array, CheckOptions, Graph, Program, check_derivatives};
 use std::sync::Arc;
 

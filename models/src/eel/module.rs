@@ -1,6 +1,6 @@
 //! The actuator module as a structural problem, on the geometry model's hexahedral module
 //! mesh ([`crate::geometry::module_mesh`]: chambers as voids, tagged cells and chamber
-//! facets, the mid-plane clamp), and the virtual bending experiment.
+//! facets, the mid-plane clamp); the virtual bending experiment on it is `bending`.
 //!
 //! The bridge ([`hex_mesh_problem`]) maps:
 //! - cells: [`CellTag::Soft`](crate::geometry::CellTag::Soft) → [`SOFT_REGION`], septum and end walls → [`STIFF_REGION`];
@@ -62,11 +62,9 @@
 //! stepping also returned the last converged state after ten sub-steps instead of failing
 //! (reference study §3.1).
 
-use super::StructureError;
-use super::element::{CellShape, ElementKind};
-use super::material::Material;
-use super::mesh::{FemMesh, PressureLoad, StructureProblem};
+use super::error::EelError;
 use crate::geometry::{DEFAULT_MESH_BUDGET_BYTES, FacetTag, HexMesh, ModuleDimensions, module_mesh};
+use crate::structure::{CellShape, ElementKind, FemMesh, Material, PressureLoad, StructureError, StructureProblem};
 
 /// The module's reference height (m): the body's mid-section height, 66.7 mm
 /// ([`ModuleDimensions`]).
@@ -168,9 +166,9 @@ pub fn hex_mesh_problem(mesh: &HexMesh, element: ElementKind) -> Result<Structur
 ///
 /// # Errors
 /// [`StructureError::Mesh`] for a level above [`MAX_MODULE_LEVEL`]; geometry errors.
-pub fn module_hex_mesh(k: usize) -> Result<HexMesh, StructureError> {
+pub fn module_hex_mesh(k: usize) -> Result<HexMesh, EelError> {
     if k > MAX_MODULE_LEVEL {
-        return Err(StructureError::Mesh(format!("module: refinement level {k} is above {MAX_MODULE_LEVEL}")));
+        return Err(StructureError::Mesh(format!("module: refinement level {k} is above {MAX_MODULE_LEVEL}")).into());
     }
     Ok(module_mesh(&ModuleDimensions::default(), k as u32, DEFAULT_MESH_BUDGET_BYTES)?)
 }
@@ -184,9 +182,9 @@ pub fn module_hex_mesh(k: usize) -> Result<HexMesh, StructureError> {
 /// # Errors
 /// [`StructureError::Mesh`] for a non-positive height, a level above [`MAX_MODULE_LEVEL`] or
 /// a non-hexahedral element.
-pub fn module_problem(k: usize, height_m: f64, element: ElementKind) -> Result<StructureProblem, StructureError> {
+pub fn module_problem(k: usize, height_m: f64, element: ElementKind) -> Result<StructureProblem, EelError> {
     if !(height_m > 0.0 && height_m.is_finite()) {
-        return Err(StructureError::Mesh(format!("module: needs a positive height, got {height_m} m")));
+        return Err(StructureError::Mesh(format!("module: needs a positive height, got {height_m} m")).into());
     }
     let mut problem = hex_mesh_problem(&module_hex_mesh(k)?, element)?;
     let scale_y = height_m / MODULE_HEIGHT_M;
@@ -201,206 +199,4 @@ pub fn module_problem(k: usize, height_m: f64, element: ElementKind) -> Result<S
 /// The paper's baseline parameters: soft `(E, ν) = (0.22 MPa, 0.499)`, stiff `(3.7 MPa, 0.12)`.
 pub fn baseline_parameters() -> Vec<Vec<f64>> {
     vec![vec![0.22e6, 0.499], vec![3.7e6, 0.12]]
-}
-
-/// A virtual bending experiment on the module.
-#[derive(Clone, Debug)]
-pub struct BendingOptions {
-    /// Pump pressures `P` (Pa), in loading order.
-    pub pressures_pa: Vec<f64>,
-    /// The soft material and its parameters.
-    pub soft: (Material, Vec<f64>),
-    /// The stiff region's material and parameters (default neo-Hookean 3.7 MPa, 0.12).
-    pub stiff: (Material, Vec<f64>),
-    /// The design's target height H* (m; the geometry model's nested solve stretches the body
-    /// to it), default [`MODULE_HEIGHT_M`].
-    pub height_m: f64,
-    /// Mesh refinement: the geometry's level (see [`module_problem`]), default
-    /// [`DEFAULT_MODULE_LEVEL`].
-    pub refine: usize,
-    /// Elements along every block edge instead of the level's `2^refine`, for meshes between
-    /// levels (`3` lies between levels 1 and 2; see [`crate::geometry::module_mesh_divided`]).
-    pub divisions: Option<usize>,
-    /// Element technology.
-    pub element: ElementKind,
-    /// Solver settings.
-    pub solve: super::SolveOptions,
-    /// The paper's push–pull (+P in the z < 0 chamber, −P in the other); otherwise only the
-    /// z < 0 chamber is pressurized.
-    pub push_pull: bool,
-    /// The design's width deltas δ₁..δ₄ (m; δ₁ the top/bottom FFD rows, δ₄ mid-height),
-    /// default zeros.
-    pub width_deltas_m: [f64; 4],
-    /// Fill the chambers with the third-medium contact fill ([`CONTACT_FILL`]), so the
-    /// vacuum chamber's walls cannot pass through each other.
-    pub contact: bool,
-    /// Print one progress line per pressure point to stderr (pressure, angle, load steps,
-    /// Newton iterations, elapsed time).
-    pub progress: bool,
-    /// Load-stepping settings.
-    pub stepping: super::StepOptions,
-    /// Write a [`BendingCheckpoint`](super::BendingCheckpoint) here after each pressure point
-    /// (replacing the last one).
-    pub checkpoint_path: Option<std::path::PathBuf>,
-    /// Resume from this checkpoint: the pressure points up to its pressure are skipped, and the
-    /// load path continues from its state (it must be of the same problem).
-    pub resume: Option<super::BendingCheckpoint>,
-}
-
-impl Default for BendingOptions {
-    fn default() -> Self {
-        let p = baseline_parameters();
-        BendingOptions {
-            pressures_pa: vec![0.0],
-            soft: (Material::NEO_HOOKEAN, p[0].clone()),
-            stiff: (Material::NEO_HOOKEAN, p[1].clone()),
-            height_m: MODULE_HEIGHT_M,
-            refine: DEFAULT_MODULE_LEVEL,
-            divisions: None,
-            element: ElementKind::Hex8MeanDilatation,
-            solve: super::SolveOptions::default(),
-            push_pull: true,
-            width_deltas_m: [0.0; 4],
-            contact: false,
-            progress: false,
-            stepping: super::StepOptions::default(),
-            checkpoint_path: None,
-            resume: None,
-        }
-    }
-}
-
-/// One point of a bending curve.
-#[derive(Copy, Clone, Debug, PartialEq)]
-pub struct BendingPoint {
-    /// Pump pressure (Pa).
-    pub pressure_pa: f64,
-    /// Signed bending angle 2θ (rad), positive toward +z.
-    pub angle_rad: f64,
-    /// Applied work (J).
-    pub work_j: f64,
-    /// The bending angle with each node of the fit weighted by its volume
-    /// ([`OutputKind::BendingAngleVolumeWeighted`](super::OutputKind::BendingAngleVolumeWeighted),
-    /// rad); NaN for points read from a checkpoint that predates it.
-    pub angle_volume_weighted_rad: f64,
-}
-
-/// The result of [`simulate_bending`].
-#[derive(Debug)]
-pub struct BendingResult {
-    /// The curve, one point per pressure.
-    pub points: Vec<BendingPoint>,
-    /// The problem solved (reference nodes at the design).
-    pub asm: std::sync::Arc<super::Assembly>,
-    /// Free displacements at the last pressure (m).
-    pub peak_u: Vec<f64>,
-    /// Load steps taken in total (converged solves).
-    pub steps: usize,
-}
-
-/// Runs the module at the design (`height_m`, `width_deltas_m`, through the geometry model)
-/// from zero through each pressure with adaptive load stepping and records the bending angle
-/// and applied work.
-///
-/// # Errors
-/// [`StructureError::Geometry`] for a design outside its bounds (the message names
-/// `--height-m` or `--width-deltas-m[k]`); [`StructureError::LoadNotCarried`] when a pressure
-/// cannot be reached; invalid parameters or mesh options otherwise.
-pub fn simulate_bending(options: &BendingOptions) -> Result<BendingResult, StructureError> {
-    let design = crate::geometry::Design { height_m: options.height_m, width_deltas_m: options.width_deltas_m };
-    let md = super::ModuleDesign::with_options(
-        options.refine,
-        options.element,
-        [options.soft.0, options.stiff.0],
-        &design,
-        &super::ModuleOptions { push_pull: options.push_pull, contact: options.contact, divisions: options.divisions },
-    )?;
-    let params = vec![options.soft.1.clone(), options.stiff.1.clone()];
-    let mut dg = super::module_design_graph(&md, &params, 0.0, &options.solve)?;
-    let sg = &mut dg.structure;
-    let angle = sg.output(&super::OutputKind::BendingAngle)?;
-    let work = sg.output(&super::OutputKind::AppliedWork)?;
-    let angle_volume_weighted = sg.output(&super::OutputKind::BendingAngleVolumeWeighted)?;
-    let mut program = anguilla_graph::Program::compile(&sg.graph, &[sg.u, angle, work, angle_volume_weighted])?;
-    let mut at = 0.0;
-    let mut points = Vec::with_capacity(options.pressures_pa.len());
-    let mut steps = 0;
-    let mut next_increment = None;
-    let mut first_point = 0;
-    if let Some(saved) = &options.resume {
-        first_point = saved.check_matches(options, md.asm.n_free())?;
-        program.set_warm_start(super::STRUCTURE_LABEL, &saved.u)?;
-        at = saved.pressure_pa;
-        next_increment = saved.next_increment_pa;
-        points = saved.curve();
-    }
-    let started = std::time::Instant::now();
-    if options.progress {
-        eprintln!(
-            "bending: {}, {} unknowns, {} cells, {}",
-            options.divisions.map_or(format!("level {}", options.refine), |k| format!("{k} divisions")),
-            md.asm.n_free(),
-            md.asm.problem().mesh.n_cells(),
-            options.element
-        );
-    }
-    for (index, &p) in options.pressures_pa.iter().enumerate() {
-        if !p.is_finite() {
-            return Err(StructureError::Mesh(format!("pressure {p} Pa is not finite")));
-        }
-        if index < first_point {
-            continue; // reached before the checkpoint
-        }
-        let iterations_before = program.counter("newton_iterations");
-        // Each point starts from the increment the previous one ended with, so a point past
-        // the previous one's difficulties does not begin by failing the whole span again.
-        let stepping = super::StepOptions {
-            first_increment_pa: options.stepping.first_increment_pa.or(next_increment),
-            ..options.stepping.clone()
-        };
-        let report = match super::step_to(&mut program, sg.pressure, at, p, &stepping) {
-            Ok(r) => r,
-            Err(e) => {
-                if options.progress {
-                    eprintln!(
-                        "bending: {:>7.2} kPa not carried after {:.1} s: {e}",
-                        p / 1e3,
-                        started.elapsed().as_secs_f64()
-                    );
-                }
-                return Err(e);
-            }
-        };
-        steps += report.converged_pa.len();
-        next_increment = Some(report.next_increment_pa).filter(|&d| d > 0.0);
-        at = p;
-        let point = BendingPoint {
-            pressure_pa: p,
-            angle_rad: program.get(angle)?[0],
-            work_j: program.get(work)?[0],
-            angle_volume_weighted_rad: program.get(angle_volume_weighted)?[0],
-        };
-        if options.progress {
-            eprintln!(
-                "bending: {:>7.2} kPa  angle {:>9.4} deg  work {:.4e} J  {} load steps ({} failed)  {} Newton iterations  {:.1} s",
-                p / 1e3,
-                point.angle_rad.to_degrees(),
-                point.work_j,
-                report.converged_pa.len(),
-                report.failures,
-                program.counter("newton_iterations") - iterations_before,
-                started.elapsed().as_secs_f64()
-            );
-        }
-        points.push(point);
-        if let Some(path) = &options.checkpoint_path {
-            super::BendingCheckpoint::new(options, &points, next_increment, program.get(sg.u)?.to_vec()).write(path)?;
-        }
-    }
-    let peak_u = match &options.resume {
-        // Nothing left to solve after the checkpoint: its state is the last one.
-        Some(saved) if first_point == options.pressures_pa.len() => saved.u.clone(),
-        _ => program.get(sg.u)?.to_vec(),
-    };
-    Ok(BendingResult { points, asm: md.asm.clone(), peak_u, steps })
 }

@@ -2,9 +2,9 @@
 //! weighted by the nodes' lumped volumes — on prescribed displacement fields of the module
 //! mesh: no solve, so what is tested is the measure alone.
 
-use super::outputs::{BendingAngle, Functional};
-use super::{Assembly, ElementKind, hex_mesh_problem};
+use super::hex_mesh_problem;
 use crate::geometry::{DEFAULT_MESH_BUDGET_BYTES, ModuleDimensions, module_mesh_divided};
+use crate::structure::{Assembly, BendingAngle, ElementKind, Functional};
 
 /// Both angles (rad) of the module mesh with `divisions` deformed to `field(X)`.
 fn angles(divisions: usize, field: impl Fn([f64; 3]) -> [f64; 3]) -> (f64, f64) {
@@ -41,7 +41,7 @@ fn both_measures_give_twice_a_rigid_rotation_on_every_mesh() {
 /// Both angles (rad) of a uniform box mesh of the module's length, height and width with
 /// `4k × 3k × 2k` cells, centred on the x axis, deformed to `field(X)`.
 fn box_angles(k: usize, field: impl Fn([f64; 3]) -> [f64; 3]) -> (f64, f64) {
-    use super::{Material, PressureLoad, StructureProblem, box_mesh};
+    use crate::structure::{Material, PressureLoad, StructureProblem, box_mesh};
     let [l, h, w] = BOX_M;
     let mut mesh = box_mesh([l, h, w], [4 * k, 3 * k, 2 * k]);
     for p in &mut mesh.nodes_m {

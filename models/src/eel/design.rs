@@ -4,16 +4,13 @@
 //! bending angle and applied work. Every derivative with respect to the design, the
 //! materials and the pressure is graph traversal (the adjoints of the two implicit solves).
 
-use super::StructureError;
-use super::assemble::Assembly;
-use super::element::ElementKind;
-use super::material::Material;
+use super::error::EelError;
 use super::module::{MAX_MODULE_DIVISIONS, MAX_MODULE_LEVEL, hex_mesh_problem};
-use super::stepping::{SolveOptions, StructureGraph};
 use crate::geometry::{
     DEFAULT_MESH_BUDGET_BYTES, Design, EelGeometry, GeometryError, GeometryVars, ModuleDimensions, ModuleMesh,
     NestedOptions, basis_matrix, geometry_model, module_nodes,
 };
+use crate::structure::{Assembly, ElementKind, Material, SolveOptions, StructureError, StructureGraph};
 use anguilla_graph::{Array, Graph, Program, VarId};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock};
@@ -33,7 +30,7 @@ pub fn baseline_geometry() -> Result<Arc<EelGeometry>, GeometryError> {
 ///
 /// # Errors
 /// [`StructureError::Mesh`] for a level above [`MAX_MODULE_LEVEL`]; geometry errors.
-pub fn baseline_module_mesh(level: usize) -> Result<Arc<ModuleMesh>, StructureError> {
+pub fn baseline_module_mesh(level: usize) -> Result<Arc<ModuleMesh>, EelError> {
     baseline_module_mesh_with_fill(level, false)
 }
 
@@ -42,9 +39,11 @@ pub fn baseline_module_mesh(level: usize) -> Result<Arc<ModuleMesh>, StructureEr
 ///
 /// # Errors
 /// As [`baseline_module_mesh`].
-pub fn baseline_module_mesh_with_fill(level: usize, fill: bool) -> Result<Arc<ModuleMesh>, StructureError> {
+pub fn baseline_module_mesh_with_fill(level: usize, fill: bool) -> Result<Arc<ModuleMesh>, EelError> {
     if level > MAX_MODULE_LEVEL {
-        return Err(StructureError::Mesh(format!("module: refinement level {level} is above {MAX_MODULE_LEVEL}")));
+        return Err(
+            StructureError::Mesh(format!("module: refinement level {level} is above {MAX_MODULE_LEVEL}")).into()
+        );
     }
     baseline_module_mesh_divided(1 << level, fill)
 }
@@ -56,13 +55,14 @@ pub fn baseline_module_mesh_with_fill(level: usize, fill: bool) -> Result<Arc<Mo
 /// # Errors
 /// [`StructureError::Mesh`] for zero divisions or more than [`MAX_MODULE_DIVISIONS`];
 /// geometry errors.
-pub fn baseline_module_mesh_divided(divisions: usize, fill: bool) -> Result<Arc<ModuleMesh>, StructureError> {
+pub fn baseline_module_mesh_divided(divisions: usize, fill: bool) -> Result<Arc<ModuleMesh>, EelError> {
     type Cache = Mutex<HashMap<(usize, bool), Arc<ModuleMesh>>>;
     static MESHES: OnceLock<Cache> = OnceLock::new();
     if divisions == 0 || divisions > MAX_MODULE_DIVISIONS {
         return Err(StructureError::Mesh(format!(
             "module: {divisions} divisions per block edge; 1 to {MAX_MODULE_DIVISIONS} are accepted"
-        )));
+        ))
+        .into());
     }
     let cache = MESHES.get_or_init(|| Mutex::new(HashMap::new()));
     if let Some(m) = cache.lock().expect("mesh cache").get(&(divisions, fill)) {
@@ -137,14 +137,14 @@ impl ModuleDesign {
     /// nodes at `design`.
     ///
     /// # Errors
-    /// [`StructureError::Geometry`] for a design outside its bounds (naming the parameter);
+    /// [`EelError::Geometry`] for a design outside its bounds (naming the parameter);
     /// mesh and geometry errors.
     pub fn new(
         level: usize,
         element: ElementKind,
         materials: [Material; 2],
         design: &Design,
-    ) -> Result<Self, StructureError> {
+    ) -> Result<Self, EelError> {
         ModuleDesign::with_loads(level, element, materials, design, true)
     }
 
@@ -158,7 +158,7 @@ impl ModuleDesign {
         materials: [Material; 2],
         design: &Design,
         push_pull: bool,
-    ) -> Result<Self, StructureError> {
+    ) -> Result<Self, EelError> {
         ModuleDesign::with_options(
             level,
             element,
@@ -178,7 +178,7 @@ impl ModuleDesign {
         materials: [Material; 2],
         design: &Design,
         options: &ModuleOptions,
-    ) -> Result<Self, StructureError> {
+    ) -> Result<Self, EelError> {
         let geometry = baseline_geometry()?;
         geometry.check_design(design)?;
         let module = match options.divisions {
@@ -199,7 +199,7 @@ impl ModuleDesign {
     ///
     /// # Errors
     /// As [`baseline_geometry`].
-    pub fn baseline_design() -> Result<Design, StructureError> {
+    pub fn baseline_design() -> Result<Design, EelError> {
         Ok(Design { height_m: baseline_geometry()?.baseline.height_m, width_deltas_m: [0.0; 4] })
     }
 }
@@ -229,7 +229,7 @@ pub fn module_design_graph(
     params: &[Vec<f64>],
     pressure_pa: f64,
     options: &SolveOptions,
-) -> Result<DesignGraph, StructureError> {
+) -> Result<DesignGraph, EelError> {
     StructureGraph::check_params(&md.asm, params)?;
     let mut g = Graph::new();
     let height = g.input_with("height_m", Array::scalar(md.design.height_m));

@@ -1,0 +1,43 @@
+//! The eel robot's models: the actuator module — its mesh on the geometry model's body,
+//! regions, chamber loads and clamp, the design (height, width deltas) composed with the
+//! structure solve, checkpoints of a load path, and the bending study — and later the dynamic
+//! geometry, the energy cost and the co-design.
+//!
+//! The generic finite elements it runs on are [`crate::structure`]; the body and the module
+//! meshes come from [`crate::geometry`].
+//!
+//! - `module`: the actuator module as a structural problem (regions, push–pull chamber loads,
+//!   mid-plane clamp, the contact fill), its dimensions and refinement levels.
+//! - `design`: the geometry model (height, width deltas → module nodes) composed with the
+//!   structure solve, so derivatives with respect to the design are graph traversal.
+//! - `bending`: the virtual bending experiment (angle and applied work over a pressure range).
+//! - `checkpoint`: checkpoints of a bending run's load path.
+//! - `error`: [`EelError`].
+// Comparisons are written `!(x > 0.0)` on purpose so NaN fails them.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
+mod bending;
+mod checkpoint;
+mod design;
+mod error;
+mod module;
+
+pub use bending::{BendingOptions, BendingPoint, BendingResult, simulate_bending};
+pub use checkpoint::BendingCheckpoint;
+pub use design::{
+    DesignGraph, ModuleDesign, ModuleOptions, baseline_geometry, baseline_module_mesh, baseline_module_mesh_divided,
+    baseline_module_mesh_with_fill, design_module_nodes, module_design_graph, reconstruction_error_m,
+};
+pub use error::EelError;
+pub use module::{
+    CONTACT_FILL, DEFAULT_MODULE_LEVEL, FILL_REGION, MAX_MODULE_DIVISIONS, MAX_MODULE_LEVEL, MODULE_HEIGHT_M,
+    MODULE_LENGTH_M, MODULE_WIDTH_M, SOFT_REGION, STIFF_REGION, baseline_parameters, hex_mesh_problem, module_hex_mesh,
+    module_problem,
+};
+
+#[cfg(test)]
+mod angle_tests;
+#[cfg(test)]
+mod contact_tests;
+#[cfg(test)]
+mod tests;
