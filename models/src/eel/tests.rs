@@ -4,8 +4,8 @@
 
 use super::*;
 use crate::geometry::{Design, FacetTag};
-use crate::structure::{ElementKind, Material, OutputKind, SolveOptions, StructureError};
-use anguilla_graph::{CheckOptions, check_derivatives};
+use crate::structure::{Assembly, ElementKind, FemNewtonOptions, Material, OutputKind, SolveOptions};
+use anguilla_graph::{CheckOptions, Program, check_derivatives};
 
 fn level0_design() -> ModuleDesign {
     let design = Design { height_m: MODULE_HEIGHT_M, width_deltas_m: [0.0; 4] };
