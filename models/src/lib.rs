@@ -4,6 +4,8 @@
 //! - `assimilation`: measured data, calibration and discrepancy discovery.
 //! - `bench`: the fixed workloads of BENCHMARKS.md, shared by `anguilla bench` and `benches/`.
 //! - `error`: [`ModelError`].
+//! - [`fluid`]: the unsteady panel method and the boundary layer of the swimming body (public,
+//!   like `geometry`).
 //! - [`geometry`]: B-spline volumes, FFD, sectional parametrization, the nested solve, the eel
 //!   body and actuator-module meshes (a public module: its API is large enough to keep
 //!   namespaced, `anguilla_models::geometry::…`).
@@ -15,6 +17,7 @@
 pub mod assimilation;
 pub mod bench;
 mod error;
+pub mod fluid;
 pub mod geometry;
 pub mod io;
 mod structure;
