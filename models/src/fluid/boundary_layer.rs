@@ -26,10 +26,10 @@
 //!   KS form of `max(c_f, 0)`); `δ* = Hθ`; the kinematic wall shear `τ_w/ρ = ½ Ue² c_f⁺`.
 //!
 //! # No NaN, by construction
-//! - Thwaites' integral and the divisions by the edge speed use
-//!   `Ue_f = u_f ln(1 + e^{Ue/u_f}) = Ue + u_f ln(1 + e^{−Ue/u_f})` (`u_f = 1e-6 m/s` by
-//!   default), equal to `Ue` to rounding once `Ue > 40 u_f` and never below `u_f ln 2`, so a rear
-//!   stagnation point or a line at rest gives huge but finite `θ` and `λ`, not 0/0.
+//! - Divisions by the edge speed use `Ue_f = u_f ln(1 + e^{Ue/u_f}) = Ue + u_f ln(1 + e^{−Ue/u_f})`
+//!   (`u_f = 1e-6 m/s` by default), equal to `Ue` to rounding once `Ue > 40 u_f` and never below
+//!   `u_f ln 2`, and Thwaites' integral gets `u_f⁵ Δs` per interval (a relative `(u_f/Ue)⁵`), so
+//!   a rear stagnation point or a line at rest gives huge but finite `θ` and `λ`, not 0/0.
 //! - The closures see `λ` clamped smoothly to `[−0.1, 0.25]` (softplus of sharpness 1000): the
 //!   poles of `ℓ` (−0.107) and `H` (−0.14) stay out of reach, and past separation (−0.09) the
 //!   friction saturates instead of diverging. The reported `λ` is the unclamped one.
@@ -91,7 +91,8 @@ pub struct BoundaryLayerOptions {
     /// Sharpness of the smooth clamp of `λ` (1000: the clamp moves `λ` by less than 5e-8 at
     /// separation).
     pub lambda_sharpness: f64,
-    /// `u_f` in `Ue_f = u_f ln(1 + e^{Ue/u_f})`, the edge speed integrated and divided by, in m/s.
+    /// `u_f` in `Ue_f = u_f ln(1 + e^{Ue/u_f})`, the edge speed divided by, and in the `u_f⁵ Δs`
+    /// added to each interval of Thwaites' integral, in m/s.
     pub edge_speed_floor_m_s: f64,
     /// `g_f` in `θ₀² = 0.075ν/√(g₀² + g_f²)`, in 1/s.
     pub stagnation_gradient_floor_per_s: f64,
@@ -536,9 +537,14 @@ pub fn thwaites_boundary_layer(
     let gradient = station_gradient(g, ue, h, n)?;
 
     // θ²/ν at stations 1.. from Thwaites' integral; at station 0 the stagnation limit.
-    let a = stations(g, ue_floored, 0, n - 1)?;
     let b = stations(g, ue_floored, 1, n)?;
-    let pieces = interval_integrals(g, a, b, h, options.quadrature)?;
+    // The raw speeds keep the floor out of the integral (where it would bias the first
+    // interval by u_f/Ue); `u_f⁵ Δs` keeps the integral positive on a line at rest.
+    let a_raw = stations(g, ue, 0, n - 1)?;
+    let b_raw = stations(g, ue, 1, n)?;
+    let pieces = interval_integrals(g, a_raw, b_raw, h, options.quadrature)?;
+    let floor_pieces = scale(g, h, options.edge_speed_floor_m_s.powi(5))?;
+    let pieces = add(g, pieces, floor_pieces)?;
     let ones = g.constant(anguilla_graph::Array::filled(g.shape(pieces).clone(), 1.0));
     let integral = linear_recurrence(g, ones, pieces, 1, false)?;
     let b6 = powi(g, b, 6)?;
@@ -597,14 +603,42 @@ pub fn thwaites_boundary_layer(
 pub struct LaminarSeparation {
     /// The first station with `λ ≤ −0.09`.
     pub station: usize,
-    /// The arc length where `λ` crosses −0.09, interpolated linearly between that station and
-    /// the one before, m.
+    /// The arc length where `λ` crosses −0.09 between that station and the one before, m: the
+    /// root of the quadratic through that station and the two before it (the two after it when
+    /// it is the second station), or the first station's arc length when that one already has
+    /// `λ ≤ −0.09`.
     pub arc_length_m: f64,
+}
+
+/// The root of the quadratic through `(s[i], l[i])` for `i` in `points` where it crosses
+/// `level` inside `[s[lo], s[lo + 1]]` (which brackets it), by bisection.
+fn quadratic_crossing(s: &[f64], l: &[f64], points: [usize; 3], lo: usize, level: f64) -> f64 {
+    let [i, j, k] = points;
+    let q = |x: f64| {
+        l[i] * (x - s[j]) * (x - s[k]) / ((s[i] - s[j]) * (s[i] - s[k]))
+            + l[j] * (x - s[i]) * (x - s[k]) / ((s[j] - s[i]) * (s[j] - s[k]))
+            + l[k] * (x - s[i]) * (x - s[j]) / ((s[k] - s[i]) * (s[k] - s[j]))
+            - level
+    };
+    let (mut a, mut b) = (s[lo], s[lo + 1]);
+    // q(a) > 0 ≥ q(b): λ at the bracket's ends are the data the quadratic passes through.
+    for _ in 0..200 {
+        let mid = 0.5 * (a + b);
+        if mid <= a || mid >= b {
+            break;
+        }
+        if q(mid) > 0.0 { a = mid } else { b = mid }
+    }
+    0.5 * (a + b)
 }
 
 /// The laminar separation point of every line (`None` where `λ` stays above −0.09), from the
 /// values of the arc lengths and of [`BoundaryLayer::pressure_gradient_parameter`] after a run
 /// (row-major `[n_lines, n_stations]`). Data, not a graph variable: it is not differentiated.
+///
+/// The crossing is interpolated quadratically (see [`LaminarSeparation`]): λ bends down
+/// steeply towards separation, and a straight line between stations places the crossing early
+/// (0.16° on a cylinder with 6° between stations).
 ///
 /// # Panics
 /// If the slices are not both `n_lines · n_stations` long (a caller bug).
@@ -626,12 +660,16 @@ pub fn laminar_separation(
             let s = &s_m[line * n_stations..(line + 1) * n_stations];
             let l = &lambda[line * n_stations..(line + 1) * n_stations];
             let station = l.iter().position(|&v| v <= SEPARATION_LAMBDA)?;
-            let arc_length_m = if station == 0 {
-                s[0]
-            } else {
-                let (l0, l1) = (l[station - 1], l[station]);
-                let t = (l0 - SEPARATION_LAMBDA) / (l0 - l1);
-                s[station - 1] + t * (s[station] - s[station - 1])
+            let arc_length_m = match station {
+                0 => s[0],
+                // Upstream points where there are two: downstream λ may already be the huge
+                // values of a rear stagnation point.
+                k if k >= 2 => quadratic_crossing(s, l, [k - 2, k - 1, k], k - 1, SEPARATION_LAMBDA),
+                k if k + 1 < n_stations => quadratic_crossing(s, l, [k - 1, k, k + 1], k - 1, SEPARATION_LAMBDA),
+                k => {
+                    let t = (l[k - 1] - SEPARATION_LAMBDA) / (l[k - 1] - l[k]);
+                    s[k - 1] + t * (s[k] - s[k - 1])
+                }
             };
             Some(LaminarSeparation { station, arc_length_m })
         })

@@ -106,7 +106,7 @@ fn flat_plate_gives_thwaites_values_and_blasius_within_two_percent() {
                 worst_blasius = worst_blasius.max((cf / blasius - 1.0).abs()).max((theta / blasius - 1.0).abs());
                 // The KS smoothing raises c_f by at most ln 2/ρ and never lowers it.
                 let excess = v[3][i] - v[0][i];
-                assert!(excess > 0.0 && excess <= 2f64.ln() / 1000.0, "KS excess {excess}");
+                assert!((0.0..=2f64.ln() / 1000.0).contains(&excess), "KS excess {excess}");
             }
         }
         eprintln!(
@@ -184,7 +184,7 @@ fn cylinder_lambda_converges_to_the_closed_form_at_second_order() {
         errors.push(worst);
     }
     let orders: Vec<f64> = errors.windows(2).map(|w| (w[0] / w[1]).log2()).collect();
-    eprintln!("cylinder λ on 0–100°: max errors {errors:.3e?} at 31/61/121/241 stations, observed orders {orders:.2?}");
+    eprintln!("cylinder λ on 0–100°: max errors {errors:?} at 31/61/121/241 stations, observed orders {orders:.2?}");
     assert!(errors[0] < 2e-3, "coarse error {}", errors[0]);
     assert!(orders.iter().all(|&p| p > 1.8), "orders {orders:?}");
 }
@@ -194,6 +194,12 @@ fn separation_deg(s: &[f64], ue: &[f64], r_m: f64, options: &BoundaryLayerOption
     let c = case(s, ue, 1, 1e-6, options);
     let lambda = &run(&c.g, &[c.bl.pressure_gradient_parameter])[0];
     let sep = laminar_separation(s, lambda, 1, s.len())[0].expect("the cylinder separates");
+    if std::env::var("BL_DEBUG").is_ok() {
+        for k in sep.station.saturating_sub(3)..sep.station + 2 {
+            let phi = s[k] / r_m;
+            eprintln!("  {:.3}° λ {:.6} exact {:.6}", phi.to_degrees(), lambda[k], cylinder_lambda(phi));
+        }
+    }
     (sep.arc_length_m / r_m).to_degrees()
 }
 
@@ -243,11 +249,21 @@ fn cylinder_separates_on_a_panel_grid_of_two_stations_per_panel() {
 
 #[test]
 fn separation_point_is_interpolated_between_stations() {
-    let s = [0.0, 1.0, 2.0, 3.0, 0.0, 1.0, 2.0, 3.0];
-    let lambda = [0.075, 0.0, -0.05, -0.13, 0.075, 0.01, -0.02, -0.08];
-    let sep = laminar_separation(&s, &lambda, 2, 4);
-    assert_eq!(sep[0], Some(LaminarSeparation { station: 3, arc_length_m: 2.5 }));
+    // Line 0: λ = 0.075 − 0.01 s² reaches −0.09 at s = √16.5; line 1 never separates; line 2
+    // at its second station (the quadratic through stations 0, 1, 2: 0.075 − 0.2 s).
+    let s = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 0.0, 0.5, 1.0, 1.5, 2.0, 2.5];
+    let parabola = |x: f64| 0.075 - 0.01 * x * x;
+    let mut lambda: Vec<f64> = s[..6].iter().map(|&x| parabola(x)).collect();
+    lambda.extend([0.075, 0.01, -0.02, -0.08, -0.089, -0.05]);
+    lambda.extend(s[12..].iter().map(|&x| 0.075 - 0.2 * x));
+    let sep = laminar_separation(&s, &lambda, 3, 6);
+    let first = sep[0].unwrap();
+    assert_eq!(first.station, 5);
+    assert!((first.arc_length_m - 16.5f64.sqrt()).abs() < 1e-12, "{first:?}");
     assert_eq!(sep[1], None);
+    let third = sep[2].unwrap();
+    assert_eq!(third.station, 2);
+    assert!((third.arc_length_m - 0.825).abs() < 1e-12, "{third:?}");
 }
 
 /// A cylinder-like line past separation (0–115°, uneven stations, a small speed at the
