@@ -132,7 +132,8 @@ impl BoundaryLayerOptions {
         }
         // ℓ's pole is at −0.107 and the clamp overshoots its ends by ~ln 2/sharpness.
         let lowest = -0.107 + 2.0 / self.lambda_sharpness;
-        if !(self.lambda_min > lowest && self.lambda_min < 0.0 && self.lambda_max > 0.0 && self.lambda_max.is_finite()) {
+        if !(self.lambda_min > lowest && self.lambda_min < 0.0 && self.lambda_max > 0.0 && self.lambda_max.is_finite())
+        {
             return Err(GraphError::Invalid(format!(
                 "thwaites_boundary_layer: need {lowest:.4} < lambda_min < 0 < lambda_max (finite), got [{}, {}]",
                 self.lambda_min, self.lambda_max
@@ -194,7 +195,9 @@ pub enum BoundaryLayerError {
         value_m_s: f64,
     },
     /// A station's arc length does not exceed the previous station's.
-    #[error("line {line}, station {station}: arc length {value_m} m does not exceed the previous station's {previous_m} m")]
+    #[error(
+        "line {line}, station {station}: arc length {value_m} m does not exceed the previous station's {previous_m} m"
+    )]
     ArcLengthNotIncreasing {
         /// Line (row) index.
         line: usize,
@@ -563,8 +566,7 @@ pub fn thwaites_boundary_layer(
     let lambda = mul(g, theta_sq_per_nu, gradient)?;
     let theta_sq = mul(g, theta_sq_per_nu, nu)?;
     let theta = sqrt(g, theta_sq)?;
-    let clamped =
-        smooth_clamp(g, lambda, options.lambda_min, options.lambda_max, options.lambda_sharpness)?;
+    let clamped = smooth_clamp(g, lambda, options.lambda_min, options.lambda_max, options.lambda_sharpness)?;
     let (shape_factor, shear) = closures(g, clamped, options.closure_blend_scale)?;
 
     let cf_raw = {
@@ -781,7 +783,7 @@ pub fn panel_stations(
 #[track_caller]
 pub fn panel_mean(g: &mut Graph, station_values: VarId) -> Result<VarId, GraphError> {
     let shape = g.shape(station_values).clone();
-    if shape.rank() != 2 || shape[1] < 3 || shape[1] % 2 == 0 {
+    if shape.rank() != 2 || shape[1] < 3 || shape[1].is_multiple_of(2) {
         return Err(g.shape_error(
             "panel_mean",
             format!("station values must be [n_lines, 2·n_panels + 1] with n_panels ≥ 1, got {shape}"),

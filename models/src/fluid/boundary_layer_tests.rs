@@ -90,10 +90,10 @@ fn flat_plate_gives_thwaites_values_and_blasius_within_two_percent() {
         let c = case(&s, &ue, 2, nu, &BoundaryLayerOptions::default());
         let v = run(&c.g, &[c.bl.skin_friction_raw, c.bl.momentum_thickness_m, c.bl.shape_factor, c.bl.skin_friction]);
         let (mut worst_cf, mut worst_theta, mut worst_blasius) = (0.0f64, 0.0f64, 0.0f64);
-        for line in 0..2 {
+        for (line, speed) in speeds.iter().enumerate() {
             for k in 1..n {
                 let i = line * n + k;
-                let re_x = speeds[line] * s[i] / nu;
+                let re_x = speed * s[i] / nu;
                 let cf = v[0][i] * re_x.sqrt();
                 let theta = v[1][i] * re_x.sqrt() / s[i];
                 // Exact Thwaites: c_f √Re_x = 2·0.22/√0.45, θ √Re_x / x = √0.45, H = 2.61.
@@ -145,9 +145,9 @@ fn stagnation_flow_has_lambda_0075_everywhere() {
     let c = case(&s, &ue, 2, nu, &BoundaryLayerOptions::default());
     let v = run(&c.g, &[c.bl.pressure_gradient_parameter, c.bl.momentum_thickness_m, c.bl.kinematic_wall_shear_m2_s2]);
     let theta0 = (0.075 * nu / a).sqrt();
-    for i in 0..22 {
-        assert!((v[0][i] - 0.075).abs() < 1e-9, "station {i}: λ = {}", v[0][i]);
-        assert!((v[1][i] / theta0 - 1.0).abs() < 1e-9, "station {i}: θ = {}", v[1][i]);
+    for (i, (lambda, theta)) in v[0].iter().zip(&v[1]).enumerate() {
+        assert!((lambda - 0.075).abs() < 1e-9, "station {i}: λ = {lambda}");
+        assert!((theta / theta0 - 1.0).abs() < 1e-9, "station {i}: θ = {theta}");
     }
     // No shear at the stagnation point itself.
     assert_eq!(v[2][0], 0.0);
@@ -296,8 +296,7 @@ fn derivatives_match_finite_differences() {
     let cf = objective(g, c.bl.skin_friction, 1.0);
     let tau = objective(g, c.bl.kinematic_wall_shear_m2_s2, 1e3);
     let delta = objective(g, c.bl.displacement_thickness_m, 1e3);
-    let report =
-        check_derivatives(g, &[cf, tau, delta], &[c.s, c.ue, c.nu], &[], &CheckOptions::rtol(1e-6)).unwrap();
+    let report = check_derivatives(g, &[cf, tau, delta], &[c.s, c.ue, c.nu], &[], &CheckOptions::rtol(1e-6)).unwrap();
     eprintln!("{report}");
     assert!(report.passed);
 }
@@ -372,11 +371,11 @@ fn extreme_lines_stay_finite_with_finite_derivatives() {
     let n = 10;
     let s = stations_m(n, 1.0, 1.0);
     let lines: [Vec<f64>; 5] = [
-        vec![0.0; n],                                                                  // at rest
-        (0..n).map(|k| if k == 5 { 0.0 } else { 1.0 }).collect(),                      // a zero inside
-        (0..n).map(|k| 1e-12 * (k as f64 + 1.0)).collect(),                            // tiny speeds
-        (0..n).map(|k| if k < 4 { 0.01 } else { 50.0 }).collect(),                     // a jump
-        (0..n).map(|k| (1.0 - k as f64 / (n - 1) as f64).max(0.0)).collect(),         // rear stagnation
+        vec![0.0; n],                                                         // at rest
+        (0..n).map(|k| if k == 5 { 0.0 } else { 1.0 }).collect(),             // a zero inside
+        (0..n).map(|k| 1e-12 * (k as f64 + 1.0)).collect(),                   // tiny speeds
+        (0..n).map(|k| if k < 4 { 0.01 } else { 50.0 }).collect(),            // a jump
+        (0..n).map(|k| (1.0 - k as f64 / (n - 1) as f64).max(0.0)).collect(), // rear stagnation
     ];
     let ue: Vec<f64> = lines.concat();
     let s_all: Vec<f64> = (0..5).flat_map(|_| s.clone()).collect();
@@ -412,7 +411,17 @@ fn bad_values_are_errors_naming_line_and_station() {
     let fails = |p: &mut Program, var: VarId, values: &[f64]| {
         p.set(var, values).unwrap();
         let e = p.run().unwrap_err().to_string();
-        p.set(var, if var == c.nu { &[1e-6][..] } else if var == c.s { &s[..] } else { &ue[..] }).unwrap();
+        p.set(
+            var,
+            if var == c.nu {
+                &[1e-6][..]
+            } else if var == c.s {
+                &s[..]
+            } else {
+                &ue[..]
+            },
+        )
+        .unwrap();
         e
     };
     let mut bad = ue.clone();
