@@ -481,3 +481,46 @@ fn check_operation_passes_check_op() {
     let ue = Array::new([2, 3], vec![0.2, 0.7, 0.9, 1.0, 0.8, 0.5]);
     check_op(BoundaryLayerCheck, &[s, ue, Array::scalar(0.7)], Tol::default()).unwrap();
 }
+
+#[test]
+fn boundary_layer_runs_inside_a_scan_with_checked_derivatives() {
+    // Three time steps of edge speeds on the derivative-test lines; the carry accumulates
+    // the wall shear, as the panel method's time loop will.
+    let (s, ue) = derivative_case();
+    let n = s.len() / 2;
+    let n_steps = 3;
+    let speeds: Vec<f64> = (0..n_steps).flat_map(|k| ue.iter().map(move |u| u * (1.0 + 0.1 * k as f64))).collect();
+    let mut g = Graph::new();
+    let s_m = g.input_with("s_m", Array::new([2, n], s.clone()));
+    let nu = g.input_with("nu_m2_s", Array::scalar(1e-6));
+    let ue_steps = g.input_with("ue_m_s", Array::new([n_steps, 2, n], speeds.clone()));
+    let zero = g.constant(Array::scalar(0.0));
+    let out = anguilla_graph::scan(
+        &mut g,
+        &[zero],
+        &[ue_steps],
+        &[s_m, nu],
+        n_steps,
+        |b, carry, x, p| {
+            let bl = thwaites_boundary_layer(b, p[0], x[0], p[1], &BoundaryLayerOptions::default())?;
+            let shear = sum_all(b, bl.kinematic_wall_shear_m2_s2)?;
+            let shear = anguilla_graph::scale(b, shear, 1e3)?;
+            let next = anguilla_ops::add(b, carry[0], shear)?;
+            Ok(anguilla_graph::StepOutputs { carry: vec![next], outputs: vec![] })
+        },
+        anguilla_graph::ScanOptions::new("boundary_layer_steps", 2),
+    )
+    .unwrap();
+    let total = out[0];
+
+    // The same sum from three separate boundary layers.
+    let mut expected = 0.0;
+    for k in 0..n_steps {
+        let c = case(&s, &speeds[k * 2 * n..(k + 1) * 2 * n], 2, 1e-6, &BoundaryLayerOptions::default());
+        expected += 1e3 * run(&c.g, &[c.bl.kinematic_wall_shear_m2_s2])[0].iter().sum::<f64>();
+    }
+    let value = run(&g, &[total])[0][0];
+    assert!((value - expected).abs() <= 1e-12 * expected.abs(), "{value} vs {expected}");
+    let report = check_derivatives(&g, &[total], &[ue_steps, s_m, nu], &[], &CheckOptions::rtol(1e-6)).unwrap();
+    assert!(report.passed, "{report}");
+}
