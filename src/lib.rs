@@ -16,3 +16,9 @@ pub use anguilla_solvers as solvers;
 #[cfg(doctest)]
 #[doc = include_str!("../README.md")]
 struct ReadmeExample;
+
+/// The code blocks of the model author's guide, compiled and run by `cargo test --doc` (each
+/// includes the discipline of `examples/new_discipline/`).
+#[cfg(doctest)]
+#[doc = include_str!("../docs/model-authors.md")]
+struct ModelAuthorsGuide;
