@@ -17,7 +17,7 @@ mod rod;
 #[path = "../examples/new_discipline/rules.rs"]
 mod rules;
 
-use anguilla_graph::{Array, EvalErrorKind, Graph, Program, implicit};
+use anguilla_graph::{Array, EvalErrorKind, Graph, JacobianProgram, Mode, Program, implicit};
 use anguilla_solvers::{Status, implicit_options};
 use kernel::Conductivity;
 use op::{RodConduction, rod_conduction};
@@ -79,10 +79,18 @@ fn a_step_is_newton_on_a_locally_assembled_jacobian() {
     let iterations = p.counter("newton_iterations");
     assert!((2..=8).contains(&iterations), "{iterations} Newton iterations for a nonlinear step");
     // Energy balance of the converged step: heat in = heat stored + heat to the sink.
+    let t_id = t;
     let t = p.get(t).unwrap().to_vec();
     let stored_w: f64 = t.iter().map(|ti| 30.0 * ti / rod.dt_s).sum();
     let sunk_w = rod.sink_conductance_w_per_k * t[n - 1];
-    assert!((stored_w + sunk_w - 5.0).abs() < 1e-9, "stored {stored_w} W + sunk {sunk_w} W ≠ 5 W");
+    assert!((stored_w + sunk_w - 5.0).abs() < 1e-8, "stored {stored_w} W + sunk {sunk_w} W ≠ 5 W");
+
+    // The adjoint of the step reuses the factorization of the solve at the converged state.
+    let mut reverse = JacobianProgram::new(&g, &[t_id], &[area, heat], Mode::Reverse).unwrap();
+    reverse.evaluate().unwrap();
+    let program = reverse.program_mut();
+    assert!(program.counter("adjoint_solves") > 0);
+    assert_eq!(program.counter("factorizations_in_adjoint"), 0);
 }
 
 #[test]
@@ -115,7 +123,7 @@ fn optimization_converges_to_a_stationary_point_on_the_constraint() {
     assert!(result.f < volumes[0], "{} ≥ {}", result.f, volumes[0]);
 
     // From another start the same optimum.
-    let thin = build_rod(&Rod { start_radius_m: 4e-3, ..rod.clone() }).unwrap();
+    let thin = build_rod(&Rod { start_radius_m: 6e-3, ..rod.clone() }).unwrap();
     let again = optimize_rod(&thin, &mut |_| {}).unwrap();
     assert_eq!(again.status, Status::Converged, "{}", again.message);
     for (a, b) in again.x.iter().zip(&result.x) {

@@ -36,7 +36,7 @@ pub fn face_flux(law: Conductivity, dx_m: f64, t_k: &[f64], area_m2: &[f64], f: 
     let k = k0 * (1.0 + beta * 0.5 * (left + right));
     if !(k > 0.0) {
         return Err(EvalError::domain(format!(
-            "rod_conduction: face {f}: conductivity {k:e} W/(m·K) at rises {left} K and {right} K is not positive"
+            "face {f}: conductivity {k:e} W/(m·K) at rises {left} K and {right} K is not positive"
         )));
     }
     let dk_dt = 0.5 * k0 * beta; // the same for both nodes of the face
@@ -54,7 +54,13 @@ pub fn face_flux(law: Conductivity, dx_m: f64, t_k: &[f64], area_m2: &[f64], f: 
 ///
 /// # Errors
 /// As [`face_flux`].
-pub fn conduction(law: Conductivity, dx_m: f64, t_k: &[f64], area_m2: &[f64], c_w: &mut [f64]) -> Result<(), EvalError> {
+pub fn conduction(
+    law: Conductivity,
+    dx_m: f64,
+    t_k: &[f64],
+    area_m2: &[f64],
+    c_w: &mut [f64],
+) -> Result<(), EvalError> {
     c_w.fill(0.0);
     for f in 0..area_m2.len() {
         let q_w = face_flux(law, dx_m, t_k, area_m2, f)?.q_w;
@@ -68,7 +74,6 @@ pub fn conduction(law: Conductivity, dx_m: f64, t_k: &[f64], area_m2: &[f64], c_
 ///
 /// # Errors
 /// As [`face_flux`].
-#[allow(clippy::too_many_arguments)]
 pub fn conduction_jvp(
     law: Conductivity,
     dx_m: f64,
@@ -122,14 +127,14 @@ pub fn conduction_vjp(
 /// Checks `T` is `(n,)` with n ≥ 2 and `A` is `(n − 1,)`; returns n.
 ///
 /// # Errors
-/// A shape error naming the operation `name`.
-pub fn rod_shapes(name: &str, t: &Shape, area: &Shape) -> Result<usize, ShapeError> {
+/// A shape error saying what was expected and what was found.
+pub fn rod_shapes(t: &Shape, area: &Shape) -> Result<usize, ShapeError> {
     let n = match t.dims() {
         [n] if *n >= 2 => *n,
-        _ => return Err(ShapeError::new(format!("{name}: T must have shape (n,) with n ≥ 2, found {t}"))),
+        _ => return Err(ShapeError::new(format!("T must have shape (n,) with n ≥ 2, found {t}"))),
     };
     if area.dims() != [n - 1] {
-        return Err(ShapeError::new(format!("{name}: A must have shape ({},) for {n} nodes, found {area}", n - 1)));
+        return Err(ShapeError::new(format!("A must have shape ({},) for {n} nodes, found {area}", n - 1)));
     }
     Ok(n)
 }

@@ -4,8 +4,8 @@
 use super::kernel::{Conductivity, conduction, conduction_local_jacobian, rod_pattern, rod_shapes};
 use super::rules::{RodConductionJvp, RodConductionVjp};
 use anguilla_graph::{
-    ArrayMut, ArrayRef, Dependence, EvalCtx, EvalError, Graph, GraphError, Op, Shape, ShapeError, Site, Tangent,
-    VarId, arity, materialize,
+    ArrayMut, ArrayRef, Dependence, EvalCtx, EvalError, Graph, GraphError, Op, Shape, ShapeError, Site, Tangent, VarId,
+    arity, materialize,
 };
 
 /// Net heat conducted into each node of a rod, `c_i = q_{i−1} − q_i` (W).
@@ -33,7 +33,7 @@ impl Op for RodConduction {
     }
     fn infer(&self, inputs: &[Shape]) -> Result<Vec<Shape>, ShapeError> {
         let [t, area] = arity::<2>(self, inputs)?;
-        rod_shapes(self.name(), t, area)?;
+        rod_shapes(t, area)?;
         Ok(vec![t.clone()])
     }
     fn evaluate(&self, x: &[ArrayRef<'_>], y: &mut [ArrayMut<'_>], _: &mut EvalCtx<'_>) -> Result<(), EvalError> {
@@ -67,7 +67,8 @@ impl Op for RodConduction {
         if !wanted.iter().any(|w| *w) {
             return Ok(vec![None, None]);
         }
-        let rule = RodConductionVjp { conductivity: self.conductivity, dx_m: self.dx_m, wanted: [wanted[0], wanted[1]] };
+        let rule =
+            RodConductionVjp { conductivity: self.conductivity, dx_m: self.dx_m, wanted: [wanted[0], wanted[1]] };
         let mut bars = g.apply(rule, &[at.input(0), at.input(1), c_bar])?.into_iter();
         Ok(wanted.iter().map(|&w| if w { bars.next() } else { None }).collect())
     }

@@ -79,7 +79,7 @@ pub struct Rod {
 }
 
 impl Default for Rod {
-    /// An aluminium-like rod, 0.2 m long, heated by 5 W ramped up over 100 s, for 300 s.
+    /// An aluminium-like rod, 0.2 m long, heated by 5 W ramped up over 600 s, for 1800 s.
     fn default() -> Self {
         let n_steps = 12;
         let heat_w = (0..n_steps).map(|k| 5.0 * ((k + 1) as f64 / 4.0).min(1.0)).collect();
@@ -91,9 +91,9 @@ impl Default for Rod {
             sink_conductance_w_per_k: 0.5,
             n_radius_ctrl: 4,
             radius_degree: 2,
-            start_radius_m: 6e-3,
+            start_radius_m: 8e-3,
             radius_bounds_m: [1e-3, 15e-3],
-            dt_s: 25.0,
+            dt_s: 150.0,
             heat_w,
             max_rise_k: 40.0,
         }

@@ -35,10 +35,10 @@ impl Op for RodConductionJvp {
     }
     fn infer(&self, inputs: &[Shape]) -> Result<Vec<Shape>, ShapeError> {
         let [t, area, t_dot, area_dot] = arity::<4>(self, inputs)?;
-        rod_shapes(self.name(), t, area)?;
+        rod_shapes(t, area)?;
         if t_dot != t || area_dot != area {
             return Err(ShapeError::new(format!(
-                "rod_conduction_jvp: tangents have shapes {t_dot} and {area_dot}, the primal inputs {t} and {area}"
+                "tangents have shapes {t_dot} and {area_dot}, the primal inputs {t} and {area}"
             )));
         }
         Ok(vec![t.clone()])
@@ -77,9 +77,9 @@ impl Op for RodConductionVjp {
     }
     fn infer(&self, inputs: &[Shape]) -> Result<Vec<Shape>, ShapeError> {
         let [t, area, c_bar] = arity::<3>(self, inputs)?;
-        rod_shapes(self.name(), t, area)?;
+        rod_shapes(t, area)?;
         if c_bar != t {
-            return Err(ShapeError::new(format!("rod_conduction_vjp: c̄ has shape {c_bar}, c has {t}")));
+            return Err(ShapeError::new(format!("c̄ has shape {c_bar}, c has {t}")));
         }
         let shapes = [t, area].into_iter().zip(self.wanted).filter(|(_, w)| *w);
         Ok(shapes.map(|(s, _)| s.clone()).collect())
