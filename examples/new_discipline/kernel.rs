@@ -34,7 +34,7 @@ pub fn face_flux(law: Conductivity, dx_m: f64, t_k: &[f64], area_m2: &[f64], f: 
     let Conductivity { k0_w_per_m_k: k0, beta_per_k: beta } = law;
     let (left, right) = (t_k[f], t_k[f + 1]);
     let k = k0 * (1.0 + beta * 0.5 * (left + right));
-    if !(k > 0.0) {
+    if k.is_nan() || k <= 0.0 {
         return Err(EvalError::domain(format!(
             "face {f}: conductivity {k:e} W/(m·K) at rises {left} K and {right} K is not positive"
         )));
