@@ -169,3 +169,61 @@ fn the_guides_code_blocks_are_excerpts_of_the_example() {
     assert!(block.is_none(), "the guide ends inside a code block");
     assert!(n_excerpts >= 10, "the guide shows {n_excerpts} excerpts");
 }
+
+/// The conduction with rules 0.1 % off (their conductivity is wrong): `check_op` must catch it.
+#[derive(Clone, Debug)]
+struct SlightlyWrongRules(RodConduction);
+
+impl anguilla_graph::Op for SlightlyWrongRules {
+    fn name(&self) -> &'static str {
+        "slightly_wrong_rules"
+    }
+    fn infer(
+        &self,
+        inputs: &[anguilla_graph::Shape],
+    ) -> Result<Vec<anguilla_graph::Shape>, anguilla_graph::ShapeError> {
+        self.0.infer(inputs)
+    }
+    fn evaluate(
+        &self,
+        x: &[anguilla_graph::ArrayRef<'_>],
+        y: &mut [anguilla_graph::ArrayMut<'_>],
+        ctx: &mut anguilla_graph::EvalCtx<'_>,
+    ) -> Result<(), anguilla_graph::EvalError> {
+        self.0.evaluate(x, y, ctx)
+    }
+    fn jvp(
+        &self,
+        g: &mut Graph,
+        at: &anguilla_graph::Site,
+        x_dot: &[anguilla_graph::Tangent],
+    ) -> Result<Vec<anguilla_graph::Tangent>, anguilla_graph::GraphError> {
+        self.wrong().jvp(g, at, x_dot)
+    }
+    fn vjp(
+        &self,
+        g: &mut Graph,
+        at: &anguilla_graph::Site,
+        y_bar: &[anguilla_graph::Tangent],
+        wanted: &[bool],
+    ) -> Result<Vec<anguilla_graph::Tangent>, anguilla_graph::GraphError> {
+        self.wrong().vjp(g, at, y_bar, wanted)
+    }
+}
+
+impl SlightlyWrongRules {
+    fn wrong(&self) -> RodConduction {
+        let mut op = self.0.clone();
+        op.conductivity.k0_w_per_m_k *= 1.001;
+        op
+    }
+}
+
+#[test]
+fn check_op_catches_a_rule_that_is_slightly_wrong() {
+    use anguilla_graph::testing::{Tol, check_op};
+    let op = SlightlyWrongRules(Rod::default().conduction());
+    let inputs = [Array::vector(vec![0.0, 4.0, -2.0, 1.0]), Array::vector(vec![1e-4, 2e-4, 1.5e-4])];
+    let e = check_op(op, &inputs, Tol { second_order: false, ..Tol::default() }).unwrap_err();
+    assert!(e.contains("first derivatives") && e.contains("FAILED"), "{e}");
+}
