@@ -90,7 +90,7 @@ fn calibrate_reports_a_combination_the_data_cannot_see() {
 }
 
 fn expect_error(args: &[&str], data: Option<(&str, &str)>, out: &Path, want: &str) {
-    // A stale output of an earlier run must not survive a failed one.
+    // The outputs of an earlier run survive a failed one byte for byte; only error.txt is added.
     let _ = std::fs::remove_dir_all(out);
     std::fs::create_dir_all(out).unwrap();
     let stale = if args[0] == "discover" {
@@ -113,7 +113,14 @@ fn expect_error(args: &[&str], data: Option<(&str, &str)>, out: &Path, want: &st
     let stderr = String::from_utf8_lossy(&o.stderr).to_string();
     assert_eq!(stderr.lines().count(), 1, "one line: {stderr}");
     assert!(stderr.contains(want), "{args:?}: expected '{want}' in: {stderr}");
-    assert_eq!(files(out), vec!["error.txt".to_string()], "only error.txt is left");
+    let mut expected: Vec<String> = stale.iter().map(|s| s.to_string()).collect();
+    expected.push("error.txt".into());
+    expected.sort();
+    expected.dedup();
+    assert_eq!(files(out), expected, "only error.txt is added");
+    for f in stale {
+        assert_eq!(std::fs::read_to_string(out.join(f)).unwrap(), "{}", "{f} is left as it was");
+    }
     assert!(std::fs::read_to_string(out.join("error.txt")).unwrap().contains(want));
 }
 

@@ -147,7 +147,12 @@ fn a_pressure_the_module_cannot_carry_is_one_clear_line_and_only_error_txt() {
         eprintln!("{}: {:.1} s: {stderr}", args[0], started.elapsed().as_secs_f64());
         assert_eq!(stderr.lines().count(), 1, "one line: {stderr}");
         assert!(stderr.contains("bend.csv:15:") && stderr.contains("cannot carry 4.000000e5 Pa"), "{stderr}");
-        assert_eq!(files(&out), vec!["error.txt".to_string()], "only error.txt is left");
+        // The earlier result is left as it was; only error.txt is added.
+        let earlier = if args[0] == "discover" { "report.json" } else { "calibration.json" };
+        let mut expected = vec!["error.txt".to_string(), earlier.to_string()];
+        expected.sort();
+        assert_eq!(files(&out), expected, "only error.txt is added");
+        assert_eq!(std::fs::read_to_string(out.join(earlier)).unwrap(), "{}");
     }
     // Mullins softening needs a coupon history.
     let out = d.join("out-mullins");

@@ -92,7 +92,8 @@ fn bad_input_is_a_clean_error() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("--height-m = 5 is outside its bounds"), "{err}");
     assert_eq!(err.lines().count(), 1, "{err}");
-    let entries: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
+    let entries: Vec<_> =
+        std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).filter(|n| n != ".anguilla.lock").collect();
     assert_eq!(entries, vec![std::ffi::OsString::from("error.txt")]);
     assert!(std::fs::read_to_string(dir.join("error.txt")).unwrap().contains("--height-m"));
 

@@ -41,9 +41,13 @@ fn run(file: &str, dir: &Path, extra: &[&str]) -> Output {
     anguilla(&args)
 }
 
+/// The file names in `dir`, sorted, without the run lock `.anguilla.lock`.
 fn names(dir: &Path) -> Vec<String> {
-    let mut v: Vec<String> =
-        std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n != ".anguilla.lock")
+        .collect();
     v.sort();
     v
 }
@@ -284,7 +288,7 @@ fn not_converging_exits_3_with_a_summary() {
 }
 
 #[test]
-fn bad_files_leave_only_error_txt_and_name_line_and_column() {
+fn bad_files_add_only_error_txt_and_name_line_and_column() {
     let files = out_dir("bad-files");
     let cases: [(&str, &str, &str); 10] = [
         (
@@ -341,7 +345,9 @@ fn bad_files_leave_only_error_txt_and_name_line_and_column() {
         assert_eq!(stderr.lines().count(), 1, "{name}: one line on stderr: {stderr}");
         assert!(stderr.contains(&format!("{name}.toml")), "{name}: the message names the file: {stderr}");
         assert!(stderr.contains(expected), "{name}: expected '{expected}' in: {stderr}");
-        assert_eq!(names(&dir), ["error.txt"], "{name}: only error.txt is left");
+        // The directory is left as it was found, plus error.txt.
+        assert_eq!(names(&dir), ["error.txt", "summary.json"], "{name}: only error.txt is added");
+        assert_eq!(std::fs::read_to_string(dir.join("summary.json")).unwrap(), "stale", "{name}: left as it was");
         let error = std::fs::read_to_string(dir.join("error.txt")).unwrap();
         assert!(stderr.contains(error.trim()), "{name}: error.txt has the message");
         std::fs::remove_dir_all(&dir).unwrap();
@@ -357,13 +363,15 @@ fn resume_with_a_history_of_another_problem() {
     let out = run(&data("hs071.toml"), &dir, &["--stop-after-iterations", "2"]);
     assert_eq!(out.status.code(), Some(3));
     let recorded = std::fs::read_to_string(dir.join("history.jsonl")).unwrap();
-    // … cannot be resumed by a 2-variable problem: exit 1, the history kept.
+    // … cannot be resumed by a 2-variable problem: exit 1, the history and summary kept.
+    let recorded_summary = std::fs::read(dir.join("summary.json")).unwrap();
     let out = run(&data("hs001.toml"), &dir, &["--resume"]);
     assert_eq!(out.status.code(), Some(1));
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("history.jsonl:1:") && stderr.contains("does not fit"), "{stderr}");
-    assert_eq!(names(&dir), ["error.txt", "history.jsonl"]);
+    assert_eq!(names(&dir), ["error.txt", "history.jsonl", "summary.json"]);
     assert_eq!(std::fs::read_to_string(dir.join("history.jsonl")).unwrap(), recorded);
+    assert_eq!(std::fs::read(dir.join("summary.json")).unwrap(), recorded_summary);
     // A problem of the same sizes that asks for other points leaves the recorded path at once:
     // the history is rewritten from the first line and the run ends as a fresh one would.
     let text = std::fs::read_to_string(data("hs071.toml")).unwrap().replace("x2 = { start = 5.0", "x2 = { start = 4.0");

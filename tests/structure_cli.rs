@@ -66,7 +66,8 @@ fn invalid_parameters_exit_1_with_one_line_and_error_txt() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(err.trim().lines().count(), 1, "{err}");
     assert!(err.contains("Jm") && err.contains("-1"), "{err}");
-    let files: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
+    let files: Vec<_> =
+        std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).filter(|n| n != ".anguilla.lock").collect();
     assert_eq!(files, vec![std::ffi::OsString::from("error.txt")]);
 }
 
@@ -121,8 +122,8 @@ fn bending_runs_a_design_through_the_geometry_model() {
     ]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
-    // Progress on stderr, one line per pressure point.
-    assert!(err.lines().filter(|l| l.contains("kPa") && l.contains("Newton iterations")).count() == 3, "{err}");
+    // Progress lines go to stderr only when it is a terminal; here it is a pipe.
+    assert!(err.is_empty(), "{err}");
     let csv = std::fs::read_to_string(dir.join("bending.csv")).unwrap();
     let rows: Vec<Vec<f64>> = csv.lines().skip(1).map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
     assert_eq!(rows.len(), 3);

@@ -16,6 +16,9 @@ pub struct BenchArgs {
     /// = scalars).
     #[arg(long)]
     pub size: Option<String>,
+    /// `--threads`.
+    #[command(flatten)]
+    pub common: super::run_dir::CommonArgs,
 }
 
 /// Which benchmarks to run.
@@ -41,6 +44,7 @@ fn parse_selection(text: &str) -> Result<Selection, String> {
 /// # Errors
 /// Exit code 1 when a workload fails or `--size` does not fit it.
 pub fn run(args: BenchArgs) -> Result<(), CliError> {
+    args.common.threads()?;
     let selected = match args.name {
         Selection::One(b) => vec![b],
         Selection::All => Benchmark::ALL.to_vec(),

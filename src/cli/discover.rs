@@ -3,7 +3,8 @@
 //! (coupons through the material laws, bending through the module's finite elements); writes
 //! `report.json`, `report.md` and SVG plots.
 
-use super::measured::{ModuleArgs, OutDir, leave_only_error, module_model, provenance, read_data};
+use super::measured::{ModuleArgs, check_compressible, module_model, read_data};
+use super::run_dir::{CommonArgs, RunDir, log_line, provenance, run_in, stderr_is_terminal};
 use super::{CliError, print_line};
 use anguilla::models::assimilation::{
     BendingModel, DiscoverOptions, discover, report_json, report_markdown, write_plots,
@@ -20,8 +21,8 @@ pub struct DiscoverArgs {
     /// Measured data (CSV with the columns of CLI.md).
     #[arg(value_name = "DATA.csv")]
     pub data: PathBuf,
-    /// Output directory: report.json, report.md, fit.svg, residuals_*.svg (on error only
-    /// error.txt).
+    /// Output directory: report.json, report.md, fit.svg, residuals_*.svg (on error the
+    /// directory is left as it was, plus error.txt).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
     /// The baseline law (only neo_hookean, the paper's).
@@ -46,6 +47,9 @@ pub struct DiscoverArgs {
     /// Poisson ratio of the soft material (held fixed).
     #[arg(long, value_name = "NU", default_value_t = 0.499)]
     pub nu: f64,
+    /// `--threads`.
+    #[command(flatten)]
+    pub common: CommonArgs,
 }
 
 const HELP: &str = "\
@@ -65,15 +69,14 @@ it. mullins and viscoelastic apply to coupon experiments only.";
 /// Runs the command.
 ///
 /// # Errors
-/// Exit code 1 for bad data or options, leaving only `error.txt` in `--out`.
+/// Exit code 1 for bad data or options; `--out` is left as it was, plus `error.txt`. The
+/// directory is opened (and locked) before anything is computed.
 pub fn run(args: DiscoverArgs) -> Result<(), CliError> {
-    execute(&args).map_err(|message| {
-        leave_only_error(&args.out, &message, &["report.json", "report.md", "fit.svg"]);
-        CliError::error(message)
-    })
+    run_in(&args.out, |out| execute(&args, out).map_err(CliError::error))
 }
 
-fn execute(args: &DiscoverArgs) -> Result<(), String> {
+fn execute(args: &DiscoverArgs, out: &mut RunDir) -> Result<(), String> {
+    args.common.threads().map_err(|e| e.message)?;
     if !args.baseline.replace('-', "_").eq_ignore_ascii_case("neo_hookean") {
         return Err(format!(
             "--baseline: '{}': only neo_hookean (the paper's law) is a discovery baseline",
@@ -89,6 +92,7 @@ fn execute(args: &DiscoverArgs) -> Result<(), String> {
         return Err(format!("--nu: {} must lie in (-1, 0.5)", args.nu));
     }
     let experiment = read_data(&args.data)?;
+    check_compressible(&experiment, args.compressible)?;
     let fem = module_model(&experiment, &args.module)?;
     let options = DiscoverOptions {
         noise_sd: args.noise_sd.map(|s| s * experiment.response_unit.to_si),
@@ -104,12 +108,10 @@ fn execute(args: &DiscoverArgs) -> Result<(), String> {
     };
     let model: Option<Arc<dyn BendingModel>> = fem.clone().map(|m| m as Arc<dyn BendingModel>);
     let d = discover(&experiment, model.as_ref(), &options).map_err(|e| e.to_string())?;
-    // A log line (stderr, quiet when not a terminal).
-    if let Some(m) = &fem
-        && (std::io::IsTerminal::is_terminal(&std::io::stderr()) || std::env::var_os("ANGUILLA_FEM_LOG").is_some())
-    {
+    // A log line (stderr, quiet when not a terminal unless ANGUILLA_FEM_LOG is set).
+    if let Some(m) = &fem {
         let st = m.stats();
-        eprintln!(
+        let line = format!(
             "discover: {} ({} sweeps, {} failed, {} answered from the last result, {} pressure points, {} cold restarts, {} Newton iterations, {} factorizations, {:.1} s in the finite elements)",
             m.describe(),
             st.sweeps,
@@ -121,17 +123,22 @@ fn execute(args: &DiscoverArgs) -> Result<(), String> {
             st.factorizations,
             st.time.as_secs_f64()
         );
+        if std::env::var_os("ANGUILLA_FEM_LOG").is_some() && !stderr_is_terminal() {
+            eprintln!("{line}");
+        } else {
+            log_line(&line);
+        }
     }
     let mut report = report_json(&d, &experiment, provenance(args.seed));
     if let Some(m) = &fem {
         // What `predict` rebuilds the model from.
         report["bending_model"] = serde_json::to_value(m.options()).map_err(|e| e.to_string())?;
     }
-    let mut out = OutDir::create(&args.out)?;
     let text = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
-    out.write("report.json", &format!("{text}\n"))?;
-    out.write("report.md", &report_markdown(&d, &experiment))?;
-    write_plots(&d, &experiment, &mut |name, contents| out.write(name, contents))?;
+    out.write("report.json", format!("{text}\n")).map_err(|e| e.message)?;
+    out.write("report.md", report_markdown(&d, &experiment)).map_err(|e| e.message)?;
+    write_plots(&d, &experiment, &mut |name, contents| out.write(name, contents).map_err(|e| e.message))?;
+    out.commit().map_err(|e| e.message)?;
     print_line(&json!({"verdict": report["verdict"], "cause": report["cause"], "gain": report["gain"]}).to_string())
         .map_err(|e| e.message)
 }

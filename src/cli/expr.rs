@@ -25,6 +25,9 @@ pub struct ExprArgs {
     /// Also print the Hessian ("hessian": {"x": {"x": …, "y": …}, …}).
     #[arg(long)]
     pub hessian: bool,
+    /// `--threads`.
+    #[command(flatten)]
+    pub common: super::run_dir::CommonArgs,
 }
 
 const GRAMMAR: &str = "\
@@ -59,6 +62,7 @@ enum Stage {
 /// Exit code 1 for malformed `--at`, a malformed expression, an unknown variable, and any
 /// non-finite value or derivative, with the column of the operation at fault.
 pub fn run(args: ExprArgs) -> Result<(), CliError> {
+    args.common.threads()?;
     let point = parse_point(&args.at)?;
     let mut g = Graph::new();
     let inputs: Vec<VarId> = point.iter().map(|(name, value)| g.input_with(name, Array::scalar(*value))).collect();

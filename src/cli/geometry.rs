@@ -2,16 +2,17 @@
 //! writes `geometry.json`, `module.vtu`, `body_panels.vtu` and `cross_sections.svg` (CLI.md).
 
 use super::CliError;
+use super::run_dir::{CommonArgs, RunDir, log_line, provenance, run_in};
 use anguilla::models::geometry::{GeometryRun, run_geometry};
-use anguilla::models::io::{write_atomic, write_vtu};
+use anguilla::models::io::write_vtu;
 use clap::Args;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 /// Arguments of `anguilla geometry`.
 #[derive(Debug, Args)]
 pub struct GeometryArgs {
-    /// Output directory (created if missing). On error it holds only error.txt.
+    /// Output directory (created if missing). On error it is left as it was, plus error.txt.
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
     /// Target mid-section height H* in metres, 0.6·H₀ ≤ H ≤ 2.0·H₀ (H₀ = 0.0667 m measured on
@@ -31,6 +32,9 @@ pub struct GeometryArgs {
     /// it is refused before anything is allocated.
     #[arg(long = "max-memory-mib", value_name = "MIB", default_value_t = 2048.0)]
     pub max_memory_mib: f64,
+    /// `--threads`.
+    #[command(flatten)]
+    pub common: CommonArgs,
 }
 
 fn parse_deltas(text: &str) -> Result<[f64; 4], String> {
@@ -41,43 +45,30 @@ fn parse_deltas(text: &str) -> Result<[f64; 4], String> {
     values.try_into().map_err(|v: Vec<f64>| format!("expected 4 comma-separated values, got {}", v.len()))
 }
 
-/// The files this command writes into `--out`.
-const OUTPUTS: [&str; 4] = ["geometry.json", "module.vtu", "body_panels.vtu", "cross_sections.svg"];
-
 /// Runs the command.
 ///
 /// # Errors
 /// Bad design values, a refinement over the memory budget, failed solves or unwritable files,
-/// as exit code 1 with `DIR/error.txt` holding the message.
+/// as exit code 1; `--out` is left as it was, plus `error.txt` holding the message.
 pub fn run(args: GeometryArgs) -> Result<(), CliError> {
     let start = Instant::now();
-    std::fs::create_dir_all(&args.out)
-        .map_err(|e| CliError::error(format!("--out {}: cannot create the directory: {e}", args.out.display())))?;
-    match produce(&args) {
-        Ok(run) => {
-            let _ = std::fs::remove_file(args.out.join("error.txt"));
-            eprintln!(
-                "geometry: {} FEM nodes ({} unknowns, level {}), {} panels; wrote {} in {:.2} s",
-                run.summary.n_fem_nodes,
-                run.summary.n_fem_dofs,
-                run.summary.refine,
-                run.summary.n_panels,
-                args.out.display(),
-                start.elapsed().as_secs_f64()
-            );
-            Ok(())
-        }
-        Err(message) => {
-            for f in OUTPUTS {
-                let _ = std::fs::remove_file(args.out.join(f));
-            }
-            let _ = write_atomic(&args.out.join("error.txt"), format!("{message}\n").as_bytes());
-            Err(CliError::error(message))
-        }
-    }
+    run_in(&args.out, |out| {
+        args.common.threads()?;
+        let run = produce(&args, out).map_err(CliError::error)?;
+        log_line(&format!(
+            "geometry: {} FEM nodes ({} unknowns, level {}), {} panels; wrote {} in {:.2} s",
+            run.summary.n_fem_nodes,
+            run.summary.n_fem_dofs,
+            run.summary.refine,
+            run.summary.n_panels,
+            args.out.display(),
+            start.elapsed().as_secs_f64()
+        ));
+        Ok(())
+    })
 }
 
-fn produce(args: &GeometryArgs) -> Result<GeometryRun, String> {
+fn produce(args: &GeometryArgs, out: &mut RunDir) -> Result<GeometryRun, String> {
     if !(args.max_memory_mib.is_finite() && args.max_memory_mib > 0.0) {
         return Err(format!("--max-memory-mib = {}: expected a positive number", args.max_memory_mib));
     }
@@ -88,21 +79,21 @@ fn produce(args: &GeometryArgs) -> Result<GeometryRun, String> {
         args.max_memory_mib * 1048576.0,
     )
     .map_err(|e| e.to_string())?;
-    write_outputs(&args.out, &run).map_err(|e| e.to_string())?;
+    write_outputs(out, &run)?;
     Ok(run)
 }
 
-fn write_outputs(dir: &Path, run: &GeometryRun) -> Result<(), anguilla::models::io::IoError> {
-    write_vtu(&dir.join("module.vtu"), &run.module_grid)?;
-    write_vtu(&dir.join("body_panels.vtu"), &run.panel_grid)?;
-    run.cross_sections.write(&dir.join("cross_sections.svg"))?;
-    let mut json = serde_json::to_value(&run.summary).expect("the summary serializes");
-    let command: Vec<String> = std::env::args().collect();
-    json["provenance"] = serde_json::json!({
-        "version": env!("CARGO_PKG_VERSION"),
-        "command": command.join(" "),
-        "seed": 0,
+fn write_outputs(out: &mut RunDir, run: &GeometryRun) -> Result<(), String> {
+    let io = |e: anguilla::models::io::IoError| e.to_string();
+    write_vtu(&out.staged_path("module.vtu").map_err(|e| e.message)?, &run.module_grid).map_err(io)?;
+    write_vtu(&out.staged_path("body_panels.vtu").map_err(|e| e.message)?, &run.panel_grid).map_err(io)?;
+    run.cross_sections.write(&out.staged_path("cross_sections.svg").map_err(|e| e.message)?).map_err(io)?;
+    let mut json = serde_json::to_value(&run.summary).map_err(|e| e.to_string())?;
+    json["frames"] = serde_json::json!({
+        "module.vtu": "module (as solved, and as simulate bending's peak.vtu)",
+        "body_panels.vtu": "body",
     });
-    let text = serde_json::to_string_pretty(&json).expect("a JSON value prints");
-    write_atomic(&dir.join("geometry.json"), format!("{text}\n").as_bytes())
+    json["provenance"] = provenance(0);
+    let text = serde_json::to_string_pretty(&json).map_err(|e| e.to_string())?;
+    out.write("geometry.json", format!("{text}\n")).map_err(|e| e.message)
 }

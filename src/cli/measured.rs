@@ -1,9 +1,8 @@
-//! What `calibrate`, `discover` and `predict` share: reading a data file, provenance, atomic
-//! outputs, and leaving only `error.txt` in `--out` after a failure.
+//! What `calibrate`, `discover` and `predict` share: reading a data file, `KEY=VALUE` lists,
+//! and the module model of bending data.
 
-use anguilla::models::assimilation::{Experiment, read_experiment};
-use anguilla::solvers::write_atomic;
-use serde_json::{Value, json};
+use anguilla::models::assimilation::{Experiment, ExperimentKind, read_experiment};
+use serde_json::Value;
 use std::path::Path;
 
 /// Reads and parses a measured-data CSV (errors name the file, line and column).
@@ -13,60 +12,27 @@ pub fn read_data(path: &Path) -> Result<Experiment, String> {
     read_experiment(&name, &text).map_err(|e| e.to_string())
 }
 
-/// `{"version", "command", "seed"}`.
-pub fn provenance(seed: u64) -> Value {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    json!({"version": env!("CARGO_PKG_VERSION"), "command": format!("anguilla {}", args.join(" ")), "seed": seed})
-}
-
-/// Creates `out`, then writes files into it atomically, remembering their names.
-pub struct OutDir<'a> {
-    dir: &'a Path,
-    written: Vec<String>,
-}
-
-impl<'a> OutDir<'a> {
-    /// Creates the directory (and removes an `error.txt` of an earlier failed run).
-    pub fn create(dir: &'a Path) -> Result<Self, String> {
-        std::fs::create_dir_all(dir).map_err(|e| format!("{}: cannot create: {e}", dir.display()))?;
-        let _ = std::fs::remove_file(dir.join("error.txt"));
-        Ok(OutDir { dir, written: Vec::new() })
+/// Refuses `--compressible` on bending data (the module model has its own kinematics).
+pub fn check_compressible(experiment: &Experiment, compressible: bool) -> Result<(), String> {
+    if compressible && experiment.kind == ExperimentKind::Bending {
+        return Err(format!(
+            "--compressible: applies to coupon experiments only ({} holds bending data, modelled by the module's finite elements)",
+            experiment.file
+        ));
     }
-
-    /// Writes `name` atomically.
-    pub fn write(&mut self, name: &str, contents: &str) -> Result<(), String> {
-        write_atomic(&self.dir.join(name), contents).map_err(|e| e.to_string())?;
-        self.written.push(name.to_string());
-        Ok(())
-    }
-}
-
-/// After an error: removes what this run wrote (and any earlier outputs of the same names) and
-/// leaves `error.txt` with the message.
-pub fn leave_only_error(dir: &Path, message: &str, names: &[&str]) {
-    if std::fs::create_dir_all(dir).is_err() {
-        return;
-    }
-    if let Ok(entries) = std::fs::read_dir(dir) {
-        for entry in entries.flatten() {
-            let name = entry.file_name().to_string_lossy().into_owned();
-            let ours = names.contains(&name.as_str())
-                || (name.starts_with("residuals_") && name.ends_with(".svg"))
-                || (name.starts_with('.') && name.ends_with(".tmp"));
-            if ours {
-                let _ = std::fs::remove_file(entry.path());
-            }
-        }
-    }
-    let _ = std::fs::write(dir.join("error.txt"), format!("{message}\n"));
+    Ok(())
 }
 
 /// Parses `KEY=VALUE,…`.
 pub fn key_values(flag: &str, text: &str) -> Result<Vec<(String, f64)>, String> {
     text.split(',')
         .filter(|s| !s.trim().is_empty())
-        .map(|kv| {
+        .enumerate()
+        .map(|(i, kv)| {
             let (k, v) = kv.split_once('=').ok_or_else(|| format!("{flag}: '{kv}' is not KEY=VALUE"))?;
+            if text.split(',').take(i).filter_map(|e| e.split_once('=')).any(|(seen, _)| seen.trim() == k.trim()) {
+                return Err(format!("{flag}: {} is given twice", k.trim()));
+            }
             let v: f64 =
                 v.trim().parse().map_err(|_| format!("{flag}: {}: '{}' is not a number", k.trim(), v.trim()))?;
             if !v.is_finite() {
@@ -84,9 +50,9 @@ pub struct ModuleArgs {
     /// width_deltas_m = [...]`; each design moves the module mesh through the geometry model).
     #[arg(long, value_name = "F")]
     pub designs: Option<std::path::PathBuf>,
-    /// Module mesh level for bending data (0 is the coarsest).
-    #[arg(long, value_name = "K", default_value_t = 0)]
-    pub refine: usize,
+    /// Module mesh level for bending data (0 is the coarsest) [default: 0].
+    #[arg(long, value_name = "K")]
+    pub refine: Option<usize>,
     /// Pressurize only the z < 0 chamber instead of the paper's push–pull.
     #[arg(long)]
     pub one_chamber: bool,
@@ -104,19 +70,25 @@ pub fn module_model(
     experiment: &Experiment,
     args: &ModuleArgs,
 ) -> Result<Option<std::sync::Arc<anguilla::models::assimilation::FemBending>>, String> {
-    use anguilla::models::assimilation::{ExperimentKind, FemBending, FemBendingOptions};
+    use anguilla::models::assimilation::{FemBending, FemBendingOptions};
     if experiment.kind != ExperimentKind::Bending {
-        if args.designs.is_some() {
-            return Err("--designs: applies to bending experiments only".into());
+        let given = [
+            ("--designs", args.designs.is_some()),
+            ("--refine", args.refine.is_some()),
+            ("--one-chamber", args.one_chamber),
+        ];
+        if let Some((flag, _)) = given.iter().find(|(_, g)| *g) {
+            return Err(format!("{flag}: applies to bending experiments only ({} holds coupon data)", experiment.file));
         }
         return Ok(None);
     }
-    let mut options = FemBendingOptions { refine: args.refine, push_pull: !args.one_chamber, ..Default::default() };
+    let mut options =
+        FemBendingOptions { refine: args.refine.unwrap_or(0), push_pull: !args.one_chamber, ..Default::default() };
     if let Some(path) = &args.designs {
         let name = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|e| format!("{name}: cannot read: {e}"))?;
         let file: DesignsFile = toml::from_str(&text).map_err(|e| {
-            let line = e.span().map(|s| text[..s.start].lines().count().max(1));
+            let line = e.span().map(|s| text[..s.start].matches('\n').count() + 1);
             match line {
                 Some(l) => format!("{name}:{l}: {}", e.message()),
                 None => format!("{name}: {}", e.message()),

@@ -1,9 +1,14 @@
 //! The subcommands of `anguilla` (CLI.md), one file each with its clap `Args` and a
 //! `run(args) -> Result<(), CliError>`, and the error type that carries the exit code.
 //!
-//! To add a command: a file with `FooArgs` and `run`, a variant of [`Command`], and its arm in
-//! [`run`]. Commands print results to stdout with [`print_line`] and return errors as
-//! [`CliError`]; `main` prints the message as one line on stderr and exits with its code.
+//! To add a command: a file with `FooArgs` (flattening [`run_dir::CommonArgs`] for
+//! `--threads`) and `run`, a variant of [`Command`], and its arm in [`run`]. A command with
+//! `--out DIR` runs its body in [`run_dir::run_in`], which locks the directory, stages the
+//! results and moves them in on success, or leaves the directory as it was plus `error.txt`;
+//! JSON files carry [`run_dir::provenance`]; progress goes through [`run_dir::log_line`]
+//! (quiet when stderr is not a terminal). Commands print results to stdout with
+//! [`print_line`] and return errors as [`CliError`]; `main` prints the message as one line on
+//! stderr and exits with its code.
 
 mod bench;
 mod calibrate;
@@ -14,6 +19,7 @@ mod measured;
 mod optimize;
 mod predict;
 mod problem_file;
+pub mod run_dir;
 mod simulate;
 
 use clap::{Parser, Subcommand};
@@ -22,6 +28,8 @@ use std::io::Write;
 
 /// Exit code: the command failed (bad input, failed model).
 pub const EXIT_ERROR: u8 = 1;
+/// Exit code: a usage error (unknown flag, missing argument, malformed value).
+pub const EXIT_USAGE: u8 = 2;
 /// Exit code: `optimize` stopped without converging (its summary is still written).
 pub const EXIT_NOT_CONVERGED: u8 = 3;
 

@@ -3,16 +3,16 @@
 //! `DIR/history.jsonl` as it goes and writes `DIR/summary.json` atomically at the end.
 
 use super::problem_file::{self, Kind, ProblemFile};
+use super::run_dir::{CommonArgs, RunDir, log_line, provenance, run_in, stderr_is_terminal};
 use super::{CliError, EXIT_NOT_CONVERGED, print_line};
 use anguilla::graph::{Graph, VarId};
 use anguilla::solvers::{
     Control, GraphResiduals, History, Iteration, LmIteration, LmOptions, Observer, Problem, RecordingResiduals,
     SqpOptions, Status, check_sizes, levenberg_marquardt, lm_iteration_json, lm_summary_json, sqp, summary_json,
-    write_atomic,
 };
 use clap::Args;
 use serde_json::{Map, Value, json};
-use std::io::{IsTerminal, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// Arguments of `anguilla optimize`.
@@ -22,8 +22,8 @@ pub struct OptimizeArgs {
     /// The problem file (TOML; the schema is below, with --help).
     #[arg(value_name = "PROBLEM.toml")]
     pub problem: PathBuf,
-    /// Output directory, created if missing: history.jsonl and summary.json (or, on error,
-    /// only error.txt).
+    /// Output directory, created if missing: history.jsonl and summary.json (on error the
+    /// directory is left as it was, plus error.txt).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
     /// Continue the run recorded in DIR/history.jsonl: its evaluations are replayed, not
@@ -34,6 +34,9 @@ pub struct OptimizeArgs {
     /// Stop cleanly after N iterations (status iteration_limit, exit 3; resume with --resume).
     #[arg(long, value_name = "N")]
     pub stop_after_iterations: Option<usize>,
+    /// `--threads`.
+    #[command(flatten)]
+    pub common: CommonArgs,
 }
 
 const HELP: &str = "\
@@ -82,70 +85,44 @@ A progress table goes to stderr when it is a terminal; the summary JSON is also 
 stdout.
 
 Exit codes: 0 converged, 3 stopped without converging (summary written), 1 error (a bad problem
-file names its line and column; DIR then holds only error.txt, except that a history being
-resumed is kept), 2 usage.";
+file names its line and column; DIR is left as it was, plus error.txt), 2 usage. A second run
+on a DIR in use is refused (DIR/.anguilla.lock).";
 
 /// Runs the command.
 ///
 /// # Errors
 /// Exit code 3 when the run ended without converging (the summary is written); exit code 1
-/// for a bad problem file, history or output directory, after leaving only `error.txt` in
-/// `--out`.
+/// for a bad problem file, history or output directory, leaving `--out` as it was plus
+/// `error.txt`.
 pub fn run(args: OptimizeArgs) -> Result<(), CliError> {
-    match execute(&args) {
-        Ok(Status::Converged) => Ok(()),
-        Ok(status) => Err(CliError {
+    match run_in(&args.out, |out| execute(&args, out).map_err(CliError::error))? {
+        Status::Converged => Ok(()),
+        status => Err(CliError {
             code: EXIT_NOT_CONVERGED,
             message: format!(
                 "the optimization stopped without converging: {status} (see {})",
                 args.out.join("summary.json").display()
             ),
         }),
-        Err(message) => {
-            leave_only_error(&args.out, &message, args.resume);
-            Err(CliError::error(message))
-        }
     }
 }
 
-/// After an error: removes this run's outputs from `out` and writes `error.txt`. A history
-/// that `--resume` was to continue is the run's input and stays.
-fn leave_only_error(out: &Path, message: &str, resume: bool) {
-    if std::fs::create_dir_all(out).is_err() {
-        return;
-    }
-    let mut remove = vec!["summary.json", ".summary.json.tmp"];
-    if !resume {
-        remove.push("history.jsonl");
-    }
-    for name in remove {
-        let _ = std::fs::remove_file(out.join(name));
-    }
-    let _ = std::fs::write(out.join("error.txt"), format!("{message}\n"));
-}
-
-fn provenance() -> Value {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    json!({
-        "version": env!("CARGO_PKG_VERSION"),
-        "command": format!("anguilla {}", args.join(" ")),
-        "seed": 0,
-    })
-}
-
-fn execute(args: &OptimizeArgs) -> Result<Status, String> {
+/// Reads and checks everything before the history (the one file written as the run goes) is
+/// opened, so a bad problem file leaves a finished run's files untouched.
+fn execute(args: &OptimizeArgs, out: &mut RunDir) -> Result<Status, String> {
+    args.common.threads().map_err(|e| e.message)?;
     let path = args.problem.display().to_string();
     let text = std::fs::read_to_string(&args.problem).map_err(|e| format!("{path}: cannot read: {e}"))?;
     let file = problem_file::read(&path, &text)?;
-    std::fs::create_dir_all(&args.out).map_err(|e| format!("{}: cannot create: {e}", args.out.display()))?;
-    let _ = std::fs::remove_file(args.out.join("error.txt"));
-    let history_path = args.out.join("history.jsonl");
-    let provenance = provenance();
-    let table = std::io::stderr().is_terminal();
+    let history_path = out.path().join("history.jsonl");
+    let provenance = provenance(0);
+    let table = stderr_is_terminal();
     match file.kind {
-        Kind::Minimize(ref options) => minimize(&path, &file.graph, options, args, &history_path, provenance, table),
+        Kind::Minimize(ref options) => {
+            minimize(&path, &file.graph, options, args, out, &history_path, provenance, table)
+        }
         Kind::LeastSquares { residual, ref options } => {
-            least_squares(&path, &file, residual, options, args, &history_path, provenance, table)
+            least_squares(&path, &file, residual, options, args, out, &history_path, provenance, table)
         }
     }
 }
@@ -207,17 +184,20 @@ fn open_history(
     }
 }
 
-fn write_summary(out: &Path, summary: &Value) -> Result<(), String> {
+fn write_summary(out: &mut RunDir, summary: &Value) -> Result<(), String> {
     let text = serde_json::to_string_pretty(summary).map_err(|e| format!("cannot write the summary: {e}"))?;
-    write_atomic(&out.join("summary.json"), &format!("{text}\n")).map_err(|e| e.to_string())?;
+    out.write("summary.json", format!("{text}\n")).map_err(|e| e.message)?;
+    out.commit().map_err(|e| e.message)?;
     print_line(&summary.to_string()).map_err(|e| e.message)
 }
 
+#[allow(clippy::too_many_arguments)]
 fn minimize(
     path: &str,
     graph: &Graph,
     options: &SqpOptions,
     args: &OptimizeArgs,
+    out: &mut RunDir,
     history_path: &Path,
     provenance: Value,
     table: bool,
@@ -229,12 +209,13 @@ fn minimize(
     let mut observer = CliObserver { history, stop_after: args.stop_after_iterations, table };
     let report = sqp(&mut problem, options, &mut observer);
     observer.history.finish().map_err(|e| e.to_string())?;
+    let mut summary = summary_json(&problem, &report, &provenance);
     if problem.replay_diverged() {
-        eprintln!(
-            "warning: the run left the recorded history (the problem or options changed); it continued from there"
-        );
+        let warning = "the run left the recorded history (the problem or options changed); it continued from there";
+        log_line(&format!("warning: {warning}"));
+        summary["warnings"] = json!([warning]);
     }
-    write_summary(&args.out, &summary_json(&problem, &report, &provenance))?;
+    write_summary(out, &summary)?;
     Ok(report.status)
 }
 
@@ -272,6 +253,7 @@ fn least_squares(
     residual: VarId,
     options: &LmOptions,
     args: &OptimizeArgs,
+    out: &mut RunDir,
     history_path: &Path,
     provenance: Value,
     table: bool,
@@ -308,6 +290,6 @@ fn least_squares(
         return Err(e.to_string());
     }
     observer.history.finish().map_err(|e| e.to_string())?;
-    write_summary(&args.out, &lm_summary_json(x_json(&blocks, &report.x), &labels, &report, &provenance))?;
+    write_summary(out, &lm_summary_json(x_json(&blocks, &report.x), &labels, &report, &provenance))?;
     Ok(report.status)
 }

@@ -24,6 +24,9 @@ pub struct PredictArgs {
     /// Evaluate this refitted candidate of the report instead.
     #[arg(long, value_name = "NAME")]
     pub candidate: Option<String>,
+    /// `--threads`.
+    #[command(flatten)]
+    pub common: super::run_dir::CommonArgs,
 }
 
 const HELP: &str = "\
@@ -32,13 +35,16 @@ appended, in the unit of the file's response column (Pa or deg when the file has
 with a load history (mullins, viscoelastic) follow the rows in file order, as discover does.
 With a verdict of none the report has no extended model and the baseline is evaluated.
 Bending reports are evaluated through the module finite-element model recorded in their
-bending_model (mesh level, chambers, designs).";
+bending_model (mesh level, chambers, designs).
+What is evaluated is the section's model_state; a report whose readable model or params no
+longer match it (edited by hand) is refused, naming the section.";
 
 /// Runs the command.
 ///
 /// # Errors
 /// Exit code 1 for an unreadable report or data file, or rows the model cannot evaluate.
 pub fn run(args: PredictArgs) -> Result<(), CliError> {
+    args.common.threads()?;
     let report_text = std::fs::read_to_string(&args.report)
         .map_err(|e| CliError::error(format!("{}: cannot read: {e}", args.report.display())))?;
     let report: serde_json::Value = serde_json::from_str(&report_text)

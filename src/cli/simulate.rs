@@ -2,15 +2,21 @@
 //! curves (uniaxial, equibiaxial, pure shear), as CLI.md fixes them.
 
 use super::CliError;
+use super::run_dir::{CommonArgs, RunDir, log_line, provenance, run_in, stderr_is_terminal};
 use anguilla::graph::LinearKind;
 use anguilla::models::{
-    BendingCheckpoint, BendingOptions, CouponMode, DEFAULT_MODULE_LEVEL, ElementKind, FemNewtonOptions,
-    MODULE_HEIGHT_M, Material, coupon_curve, simulate_bending, solution_vtu,
+    BendingCheckpoint, BendingOptions, CouponMode, DEFAULT_MODULE_LEVEL, ElementKind, FemNewtonOptions, Material,
+    ModuleDesign, coupon_curve, simulate_bending, solution_vtu,
 };
 use anguilla::solvers::FaerLinearSolver;
 use clap::{Args, Subcommand};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Arc;
+
+/// The most points a `--stretch` range may have (each is a point of the written curve).
+const MAX_STRETCH_POINTS: usize = 1_000_000;
+/// The most points a `--pressures-kpa` range may have (each is a finite-element solve).
+const MAX_PRESSURE_POINTS: usize = 10_000;
 
 /// Arguments of `anguilla simulate`.
 #[derive(Debug, Args)]
@@ -63,6 +69,9 @@ pub struct CouponArgs {
     /// Output directory.
     #[arg(long)]
     pub out: PathBuf,
+    /// `--threads`.
+    #[command(flatten)]
+    pub common: CommonArgs,
 }
 
 /// Arguments of the bending experiment.
@@ -76,9 +85,10 @@ pub struct BendingArgs {
     #[command(flatten)]
     pub material: MaterialArgs,
     /// Target mid-section height H* in m (the geometry model's nested solve stretches the
-    /// body to it), within [0.6, 2.0]·H0.
-    #[arg(long, default_value_t = MODULE_HEIGHT_M, allow_hyphen_values = true)]
-    pub height_m: f64,
+    /// body to it), within [0.6, 2.0]·H0 [default: H0, the baseline geometry's own measured
+    /// height, 0.0667004927 m, as `anguilla geometry` reports it].
+    #[arg(long, allow_hyphen_values = true)]
+    pub height_m: Option<f64>,
     /// The paper's width variables d1,d2,d3,d4 in m (translations of the outer FFD width
     /// sections; d1 the top/bottom rows, d4 mid-height), each within [−0.4·w0/2, w0/2].
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true, default_value = "0,0,0,0")]
@@ -118,10 +128,10 @@ pub struct BendingArgs {
     /// factor): past a buckling point, leave the unstable branch along its buckling mode.
     #[arg(long)]
     pub seek_stable: bool,
-    /// Threads for the sparse factorizations (default 1: bitwise reproducible; more is faster
-    /// on large meshes, and may change the last bits).
-    #[arg(long, default_value_t = 1)]
-    pub threads: usize,
+    /// `--threads N`: threads for the sparse factorizations (default 1: bitwise reproducible;
+    /// more is faster on large meshes, and may change the last bits).
+    #[command(flatten)]
+    pub common: CommonArgs,
     /// Write DIR/checkpoint.json (the converged state and the curve so far) after each
     /// pressure point, for --resume.
     #[arg(long)]
@@ -135,8 +145,9 @@ pub struct BendingArgs {
     pub out: PathBuf,
 }
 
-/// Parses `start:stop:step`, inclusive of stop.
-fn parse_range(text: &str, flag: &str) -> Result<Vec<f64>, CliError> {
+/// Parses `start:stop:step`, inclusive of stop, of at most `max_points` points (checked before
+/// anything is allocated).
+fn parse_range(text: &str, flag: &str, max_points: usize) -> Result<Vec<f64>, CliError> {
     let bad = || CliError::error(format!("{flag}: expected start:stop:step, got '{text}'"));
     let parts: Vec<f64> =
         text.split(':').map(|p| p.trim().parse::<f64>().map_err(|_| bad())).collect::<Result<_, _>>()?;
@@ -144,7 +155,14 @@ fn parse_range(text: &str, flag: &str) -> Result<Vec<f64>, CliError> {
     if !(a.is_finite() && b.is_finite() && s.is_finite()) || s == 0.0 || (b - a) * s < 0.0 {
         return Err(CliError::error(format!("{flag}: '{text}' has a zero step or one pointing away from stop")));
     }
-    let n = ((b - a) / s + 1e-9).floor() as usize;
+    let steps = ((b - a) / s + 1e-9).floor();
+    if !(steps.is_finite() && steps + 2.0 <= max_points as f64) {
+        return Err(CliError::error(format!(
+            "{flag}: '{text}' has {:.4e} points; at most {max_points} are accepted (use a larger step)",
+            steps + 1.0
+        )));
+    }
+    let n = steps as usize;
     let mut v: Vec<f64> = (0..=n).map(|k| a + s * k as f64).collect();
     if let Some(last) = v.last_mut()
         && (b - *last).abs() < 1e-9 * s.abs()
@@ -165,35 +183,24 @@ fn material(args: &MaterialArgs, default: Option<&str>) -> Result<(Material, Vec
         let (k, v) = item
             .split_once('=')
             .ok_or_else(|| CliError::error(format!("--param: expected KEY=VALUE, got '{item}'")))?;
-        if k.trim() == "base" {
+        let k = k.trim();
+        if (k == "base" && base.is_some()) || pairs.iter().any(|(seen, _)| seen == k) {
+            return Err(CliError::error(format!("--param: {k} is given twice")));
+        }
+        if k == "base" {
             base = Some(v.trim().to_string());
             continue;
         }
         let value: f64 =
             v.trim().parse().map_err(|_| CliError::error(format!("--param: {k} = '{v}' is not a number")))?;
+        if !value.is_finite() {
+            return Err(CliError::error(format!("--param: {k} = {value} is not finite")));
+        }
         pairs.push((k.trim().to_string(), value));
     }
     let refs: Vec<(&str, f64)> = pairs.iter().map(|(k, v)| (k.as_str(), *v)).collect();
     Material::from_params_with_base(&args.material, base.as_deref(), &refs)
         .map_err(|e| CliError::error(format!("--param: {e}")))
-}
-
-/// Writes `contents` to `dir/name` atomically (temporary file, then rename).
-fn write_atomic(dir: &Path, name: &str, contents: &str) -> Result<(), CliError> {
-    let tmp = dir.join(format!(".{name}.tmp"));
-    std::fs::write(&tmp, contents)
-        .and_then(|()| std::fs::rename(&tmp, dir.join(name)))
-        .map_err(|e| CliError::error(format!("{}: cannot write: {e}", dir.join(name).display())))
-}
-
-/// Runs `body`; on error leaves only `error.txt` (the message) in `out`.
-fn with_out(out: &Path, body: impl FnOnce() -> Result<(), CliError>) -> Result<(), CliError> {
-    std::fs::create_dir_all(out).map_err(|e| CliError::error(format!("{}: cannot create: {e}", out.display())))?;
-    let result = body();
-    if let Err(e) = &result {
-        let _ = write_atomic(out, "error.txt", &format!("{}\n", e.message));
-    }
-    result
 }
 
 /// A line plot of the bending curve as SVG (angle in degrees against pressure in kPa).
@@ -237,92 +244,102 @@ pub fn run(args: SimulateArgs) -> Result<(), CliError> {
 }
 
 fn coupon(args: CouponArgs, mode: CouponMode) -> Result<(), CliError> {
-    let out = args.out.clone();
-    with_out(&out, || {
+    run_in(&args.out, |out| {
+        args.common.threads()?;
+        let stretches = parse_range(&args.stretch, "--stretch", MAX_STRETCH_POINTS)?;
         let (m, p) = material(&args.material, None)?;
-        let stretches = parse_range(&args.stretch, "--stretch")?;
         let curve = coupon_curve(&m, &p, mode, &stretches, args.incompressible)
             .map_err(|e| CliError::error(format!("{mode}: {e}")))?;
         let mut csv = String::from("stretch,nominal_stress_pa\n");
         for pt in curve {
             csv.push_str(&format!("{},{}\n", pt.stretch, pt.nominal_stress_pa));
         }
-        write_atomic(&out, &format!("{}.csv", mode.name()), &csv)
+        out.write(&format!("{}.csv", mode.name()), csv)
     })
 }
 
 fn bending(args: BendingArgs) -> Result<(), CliError> {
-    let out = args.out.clone();
-    with_out(&out, || {
-        let soft = material(&args.material, Some("E=220000,nu=0.499"))?;
-        let width_deltas_m: [f64; 4] = args.width_deltas_m.as_slice().try_into().map_err(|_| {
-            CliError::error(format!(
-                "--width-deltas-m: expected four values D1,D2,D3,D4, got {}",
-                args.width_deltas_m.len()
-            ))
-        })?;
-        let element: ElementKind =
-            args.element.parse().map_err(|e: String| CliError::error(format!("--element: {e}")))?;
-        let pressures_kpa = parse_range(&args.pressures_kpa, "--pressures-kpa")?;
-        let mut options = BendingOptions {
-            pressures_pa: pressures_kpa.iter().map(|p| p * 1e3).collect(),
-            soft,
-            height_m: args.height_m,
-            refine: args.refine,
-            divisions: args.divisions,
-            element,
-            push_pull: !args.one_chamber,
-            contact: args.contact,
-            width_deltas_m,
-            progress: true,
-            ..BendingOptions::default()
-        };
-        options.solve.newton.verbose = args.verbose;
-        if args.max_newton_iterations == 0 {
-            return Err(CliError::error("--max-newton-iterations: must be at least 1"));
+    run_in(&args.out, |out| bending_in(&args, out))
+}
+
+fn bending_in(args: &BendingArgs, out: &mut RunDir) -> Result<(), CliError> {
+    let threads = args.common.threads()?;
+    let soft = material(&args.material, Some("E=220000,nu=0.499"))?;
+    let width_deltas_m: [f64; 4] = args.width_deltas_m.as_slice().try_into().map_err(|_| {
+        CliError::error(format!(
+            "--width-deltas-m: expected four values D1,D2,D3,D4, got {}",
+            args.width_deltas_m.len()
+        ))
+    })?;
+    let element: ElementKind = args.element.parse().map_err(|e: String| CliError::error(format!("--element: {e}")))?;
+    let pressures_kpa = parse_range(&args.pressures_kpa, "--pressures-kpa", MAX_PRESSURE_POINTS)?;
+    if args.max_newton_iterations == 0 {
+        return Err(CliError::error("--max-newton-iterations: must be at least 1"));
+    }
+    // The baseline is the geometry's own measured height, so the default design does not
+    // stretch the body.
+    let height_m = match args.height_m {
+        Some(h) => h,
+        None => {
+            ModuleDesign::baseline_design().map_err(|e| CliError::error(format!("simulate bending: {e}")))?.height_m
         }
-        options.solve.newton.max_iterations = args.max_newton_iterations;
-        options.solve.newton.energy_line_search = args.energy_line_search;
-        options.solve.newton.seek_stable = args.seek_stable;
-        if args.threads == 0 {
-            return Err(CliError::error("--threads: must be at least 1"));
+    };
+    let mut options = BendingOptions {
+        pressures_pa: pressures_kpa.iter().map(|p| p * 1e3).collect(),
+        soft,
+        height_m,
+        refine: args.refine,
+        divisions: args.divisions,
+        element,
+        push_pull: !args.one_chamber,
+        contact: args.contact,
+        width_deltas_m,
+        progress: stderr_is_terminal(),
+        provenance: Some(provenance(0)),
+        ..BendingOptions::default()
+    };
+    options.solve.newton.verbose = args.verbose;
+    options.solve.newton.max_iterations = args.max_newton_iterations;
+    options.solve.newton.energy_line_search = args.energy_line_search;
+    options.solve.newton.seek_stable = args.seek_stable;
+    if threads > 1 {
+        options.solve.linear_solver =
+            Some(Arc::new(FaerLinearSolver::new(LinearKind::SparseLblt).with_threads(threads)));
+    }
+    // The checkpoint is live (it must survive a killed run), so it goes straight into --out.
+    options.checkpoint_path = args.checkpoint.then(|| out.path().join("checkpoint.json"));
+    if let Some(path) = &args.resume {
+        options.resume = Some(BendingCheckpoint::read(path).map_err(|e| CliError::error(format!("--resume: {e}")))?);
+    }
+    let started = std::time::Instant::now();
+    let result = simulate_bending(&options).map_err(|e| CliError::error(format!("simulate bending: {e}")))?;
+    log_line(&format!(
+        "simulate bending: {} cells, {} unknowns, {} element, {} load steps, {:.2} s",
+        result.asm.problem().mesh.n_cells(),
+        result.asm.n_free(),
+        element,
+        result.steps,
+        started.elapsed().as_secs_f64()
+    ));
+    let mut csv = String::from("pressure_kpa,angle_deg,work_j,angle_volume_weighted_deg\n");
+    let mut plot = Vec::new();
+    for (pt, kpa) in result.points.iter().zip(&pressures_kpa) {
+        let row = [pt.angle_rad.to_degrees(), pt.work_j, pt.angle_volume_weighted_rad.to_degrees()];
+        // A resumed old checkpoint has no volume-weighted angle (NaN, documented); the others
+        // must be finite.
+        if !(row[0].is_finite() && row[1].is_finite()) {
+            return Err(CliError::error(format!(
+                "simulate bending: at {kpa} kPa the angle ({} deg) or work ({} J) is not finite",
+                row[0], row[1]
+            )));
         }
-        if args.threads > 1 {
-            options.solve.linear_solver =
-                Some(Arc::new(FaerLinearSolver::new(LinearKind::SparseLblt).with_threads(args.threads)));
-        }
-        options.checkpoint_path = args.checkpoint.then(|| out.join("checkpoint.json"));
-        if let Some(path) = &args.resume {
-            options.resume =
-                Some(BendingCheckpoint::read(path).map_err(|e| CliError::error(format!("--resume: {e}")))?);
-        }
-        let started = std::time::Instant::now();
-        let result = simulate_bending(&options).map_err(|e| CliError::error(format!("simulate bending: {e}")))?;
-        eprintln!(
-            "simulate bending: {} cells, {} unknowns, {} element, {} load steps, {:.2} s",
-            result.asm.problem().mesh.n_cells(),
-            result.asm.n_free(),
-            element,
-            result.steps,
-            started.elapsed().as_secs_f64()
-        );
-        let mut csv = String::from("pressure_kpa,angle_deg,work_j,angle_volume_weighted_deg\n");
-        let mut plot = Vec::new();
-        for (pt, kpa) in result.points.iter().zip(&pressures_kpa) {
-            csv.push_str(&format!(
-                "{},{},{},{}\n",
-                kpa,
-                pt.angle_rad.to_degrees(),
-                pt.work_j,
-                pt.angle_volume_weighted_rad.to_degrees()
-            ));
-            plot.push((*kpa, pt.angle_rad.to_degrees()));
-        }
-        let vtu = solution_vtu(&result.asm, &result.peak_u).map_err(|e| CliError::error(format!("peak.vtu: {e}")))?;
-        write_atomic(&out, "peak.vtu", &vtu)?;
-        write_atomic(&out, "bending.svg", &bending_svg(&plot))?;
-        write_atomic(&out, "bending.csv", &csv)
-    })
+        csv.push_str(&format!("{},{},{},{}\n", kpa, row[0], row[1], row[2]));
+        plot.push((*kpa, row[0]));
+    }
+    let vtu = solution_vtu(&result.asm, &result.peak_u).map_err(|e| CliError::error(format!("peak.vtu: {e}")))?;
+    out.write("peak.vtu", vtu)?;
+    out.write("bending.svg", bending_svg(&plot))?;
+    out.write("bending.csv", csv)
 }
 
 #[cfg(test)]
@@ -331,11 +348,19 @@ mod tests {
 
     #[test]
     fn ranges_are_inclusive_of_stop() {
-        assert_eq!(parse_range("0:45:5", "r").unwrap().len(), 10);
-        assert_eq!(parse_range("1:2:0.25", "r").unwrap(), vec![1.0, 1.25, 1.5, 1.75, 2.0]);
-        assert_eq!(parse_range("2:1:-0.5", "r").unwrap(), vec![2.0, 1.5, 1.0]);
-        assert!(parse_range("0:1:0", "r").is_err());
-        assert!(parse_range("0:1", "r").is_err());
-        assert!(parse_range("0:1:-1", "r").is_err());
+        assert_eq!(parse_range("0:45:5", "r", 100).unwrap().len(), 10);
+        assert_eq!(parse_range("1:2:0.25", "r", 100).unwrap(), vec![1.0, 1.25, 1.5, 1.75, 2.0]);
+        assert_eq!(parse_range("2:1:-0.5", "r", 100).unwrap(), vec![2.0, 1.5, 1.0]);
+        assert!(parse_range("0:1:0", "r", 100).is_err());
+        assert!(parse_range("0:1", "r", 100).is_err());
+        assert!(parse_range("0:1:-1", "r", 100).is_err());
+    }
+
+    #[test]
+    fn ranges_with_too_many_points_are_refused_before_allocating() {
+        let e = parse_range("1:2:1e-9", "--stretch", MAX_STRETCH_POINTS).unwrap_err();
+        assert!(e.message.contains("at most 1000000"), "{}", e.message);
+        assert!(parse_range("0:1e300:1e-300", "--stretch", MAX_STRETCH_POINTS).is_err());
+        assert_eq!(parse_range("0:9:1", "r", 11).unwrap().len(), 10);
     }
 }

@@ -28,10 +28,17 @@ pub fn json(path: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
-/// The file names in `dir`, sorted.
+/// The advisory lock file every run with `--out` keeps in its directory.
+pub const LOCK_FILE: &str = ".anguilla.lock";
+
+/// The file names in `dir`, sorted, without the lock file (anything else, hidden temporary
+/// or staging names included, is listed).
 pub fn files(dir: &Path) -> Vec<String> {
-    let mut v: Vec<String> =
-        std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n != LOCK_FILE)
+        .collect();
     v.sort();
     v
 }

@@ -69,7 +69,8 @@ pub struct Calibration {
     pub poorly_determined: Vec<PoorlyDetermined>,
     /// Predictions at every row (SI).
     pub predictions: Vec<f64>,
-    /// Whether the fit converged.
+    /// Whether the fit converged to values the data determine (false when a modulus ends on
+    /// the bound of its search range, as on all-zero or negative stresses).
     pub converged: bool,
 }
 
@@ -238,9 +239,18 @@ pub fn calibrate_with(
     })?;
     let p = direct.values_at(&f.z);
     let se = f.std_errors();
+    // A fit variable the optimum leaves on a bound of its box is not determined by the data
+    // (the box is ours, not the law's: ν at 0.4999 on incompressible coupons, a modulus 12
+    // e-folds from the data's scale on all-zero or negative stresses).
+    let at_bound: Vec<bool> = (0..free.len())
+        .map(|k| {
+            let near = |b: f64| (f.z[k] - b).abs() <= 1e-9 * (1.0 + b.abs());
+            near(direct.lower[k]) || near(direct.upper[k])
+        })
+        .collect();
     let mut ci95 = Vec::new();
     for (k, &j) in free.iter().enumerate() {
-        let interval = se.as_ref().map(|se| {
+        let interval = se.as_ref().filter(|_| !at_bound[k]).map(|se| {
             let (a, b) = (f.z[k] - 1.96 * se[k], f.z[k] + 1.96 * se[k]);
             if log[k] { [a.exp(), b.exp()] } else { [a, b] }
         });
@@ -266,6 +276,17 @@ pub fn calibrate_with(
         }
         None => (vec![], vec![]),
     };
+    let mut poorly_determined = poorly_determined;
+    for (k, &j) in free.iter().enumerate() {
+        if at_bound[k] {
+            poorly_determined.push(PoorlyDetermined {
+                combination: BTreeMap::from([(keys[j].to_string(), 1.0)]),
+                singular_value: 0.0,
+            });
+        }
+    }
+    // A modulus on its bound is no fit at all.
+    let modulus_at_bound = (0..free.len()).any(|k| at_bound[k] && log[k]);
     let rmse = f.rmse(&y, &rows);
     Ok(Calibration {
         material: law.name().to_string(),
@@ -276,7 +297,7 @@ pub fn calibrate_with(
         singular_values,
         poorly_determined,
         predictions: f.predictions.clone(),
-        converged: f.converged,
+        converged: f.converged && !modulus_at_bound,
     })
 }
 

@@ -33,13 +33,34 @@ fn nice_ticks(lo: f64, hi: f64) -> Vec<f64> {
     let raw = span / 5.0;
     let mag = 10f64.powf(raw.log10().floor());
     let step = [1.0, 2.0, 5.0, 10.0].iter().map(|m| m * mag).find(|s| span / s <= 6.0).unwrap_or(10.0 * mag);
-    let mut t = (lo / step).ceil() * step;
-    let mut out = Vec::new();
-    while t <= hi + 1e-9 * step {
-        out.push(if t.abs() < 1e-12 * step { 0.0 } else { t });
-        t += step;
+    // Ticks by index, not by repeated addition: a step below the spacing of floating-point
+    // numbers at `lo` (constant data far from zero) never advances a running sum.
+    let first = (lo / step).ceil();
+    let count = ((hi + 1e-9 * step) / step).floor() - first + 1.0;
+    if !(count.is_finite() && count >= 1.0) {
+        return vec![];
     }
-    out
+    (0..count.min(12.0) as usize)
+        .map(|k| {
+            let t = (first + k as f64) * step;
+            if t.abs() < 1e-12 * step { 0.0 } else { t }
+        })
+        .collect()
+}
+
+/// `[lo, hi]` widened when it is empty or narrower than floating-point resolution at its
+/// magnitude (constant data), so that the axis has a span to divide: `[lo, lo + 1]` as for any
+/// constant, or ± a thousandth of the value where 1 is below that resolution.
+fn axis_range(lo: f64, hi: f64) -> (f64, f64) {
+    let scale = lo.abs().max(hi.abs());
+    if hi - lo > 1e-12 * scale {
+        return (lo, hi);
+    }
+    if lo + 1.0 - lo == 1.0 && hi <= lo {
+        return (lo, lo + 1.0);
+    }
+    let half = 0.5f64.max(1e-3 * scale);
+    (0.5 * (lo + hi) - half, 0.5 * (lo + hi) + half)
 }
 
 fn esc(s: &str) -> String {
@@ -66,12 +87,8 @@ pub fn svg(title: &str, x_label: &str, y_label: &str, series: &[Series], zero_li
     if !x0.is_finite() {
         (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
     }
-    if x1 - x0 <= 0.0 {
-        x1 = x0 + 1.0;
-    }
-    if y1 - y0 <= 0.0 {
-        y1 = y0 + 1.0;
-    }
+    (x0, x1) = axis_range(x0, x1);
+    (y0, y1) = axis_range(y0, y1);
     let pad = 0.05 * (y1 - y0);
     let (y0, y1) = (y0 - pad, y1 + pad);
     let px = |x: f64| l + (x - x0) / (x1 - x0) * (w - l - r);
@@ -216,6 +233,13 @@ mod tests {
         assert_eq!(a, svg("t", "x", "y", &s, true));
         assert!(a.starts_with("<svg") && a.ends_with("</svg>\n") && a.contains("a&lt;b"));
         let ticks = nice_ticks(0.0, 1.0);
+        // Constant data far from zero: a span below the float spacing there still gives a
+        // handful of ticks (it used to loop, allocating without bound).
+        assert!(nice_ticks(1e5, 1e5 + 1e-11).len() <= 12);
+        let (a, b) = axis_range(2.5e5, 2.5e5);
+        assert!(b > a && nice_ticks(a, b).len() >= 2, "{a} {b}");
+        let (a, b) = axis_range(1e17, 1e17);
+        assert!(b > a && !nice_ticks(a, b).is_empty(), "{a} {b}");
         assert_eq!((ticks.len(), ticks[0], ticks[5]), (6, 0.0, 1.0));
     }
 }

@@ -130,30 +130,52 @@ pub fn predict_rows(
     bending: Option<&Arc<dyn BendingModel>>,
 ) -> Result<Vec<f64>, AssimilationError> {
     let bad = |m: String| AssimilationError::InvalidOption { option: "--report".into(), message: m };
-    let state = match which {
+    let Some(kind) = report["experiment"].as_str() else {
+        return Err(bad("no \"experiment\" field: not a report.json written by `anguilla discover`".into()));
+    };
+    if kind != experiment.kind.name() {
+        return Err(bad(format!("the report is for a {kind} experiment, the data are {}", experiment.kind.name())));
+    }
+    let (section, what) = match which {
         None => match &report["extended"] {
-            Value::Null => &report["baseline"]["model_state"],
-            ext => &ext["model_state"],
+            Value::Null => (&report["baseline"], "baseline".to_string()),
+            ext => (ext, "extended".to_string()),
         },
-        Some("baseline") => &report["baseline"]["model_state"],
+        Some("baseline") => (&report["baseline"], "baseline".to_string()),
         Some(name) => report["candidates"]
             .as_array()
             .and_then(|a| a.iter().find(|c| c["name"] == name))
-            .map(|c| &c["model_state"])
+            .map(|c| (c, format!("candidate '{name}'")))
             .ok_or_else(|| bad(format!("the report has no candidate '{name}'")))?,
     };
-    if report["experiment"].as_str() != Some(experiment.kind.name()) {
-        return Err(bad(format!(
-            "the report is for a {} experiment, the data are {}",
-            report["experiment"].as_str().unwrap_or("?"),
-            experiment.kind.name()
-        )));
+    let state = &section["model_state"];
+    if state.is_null() {
+        return Err(bad(format!("the {what} has no model_state")));
     }
     let spec: ModelSpec =
-        serde_json::from_value(state["spec"].clone()).map_err(|e| bad(format!("model_state: {e}")))?;
-    let z: Vec<f64> = serde_json::from_value(state["z"].clone()).map_err(|e| bad(format!("model_state: {e}")))?;
+        serde_json::from_value(state["spec"].clone()).map_err(|e| bad(format!("{what}: model_state: {e}")))?;
+    let z: Vec<f64> =
+        serde_json::from_value(state["z"].clone()).map_err(|e| bad(format!("{what}: model_state: {e}")))?;
     if z.len() != spec.n_params() {
-        return Err(bad("model_state: parameter count does not match the model".into()));
+        return Err(bad(format!("{what}: model_state: parameter count does not match the model")));
+    }
+    // What predict evaluates is model_state; a report whose readable model or params say
+    // otherwise (edited by hand) is refused rather than silently ignored.
+    let model_name = spec.extension.map_or("neo_hookean", |e| e.name());
+    let shown_name = section.get("model").or_else(|| section.get("name")).and_then(Value::as_str);
+    if shown_name.is_some_and(|n| n != model_name) {
+        return Err(bad(format!(
+            "the {what}'s model is '{}' but its model_state is '{model_name}' (edit model_state, not the readable fields)",
+            shown_name.unwrap_or_default()
+        )));
+    }
+    if let Some(shown) = section.get("params")
+        && *shown != params_json(&spec, &z)
+    {
+        return Err(bad(format!(
+            "the {what}'s params differ from its model_state (edit model_state, not the readable fields): {shown} vs {}",
+            params_json(&spec, &z)
+        )));
     }
     let name = spec.name();
     let resp = response_for(spec, experiment, bending).map_err(|f| row_err(experiment, name, f))?;

@@ -128,6 +128,30 @@ pub enum BenchRecord {
     NotAvailable(NotAvailable),
 }
 
+/// The memory a `--size` may imply (bytes, estimated): a larger workload is refused before
+/// anything is allocated.
+pub const BENCH_MEMORY_BUDGET_BYTES: f64 = 8.0 * 1024.0 * 1024.0 * 1024.0;
+/// Estimated bytes per hexahedral cell of B1/B2 (element tangents, assembly and factor).
+const BYTES_PER_HEX_CELL: f64 = 20e3;
+/// Estimated bytes per unknown of B3's grid (matrix, factor and work arrays).
+const BYTES_PER_GRID_UNKNOWN: f64 = 2e3;
+
+/// Refuses a workload whose estimated memory exceeds [`BENCH_MEMORY_BUDGET_BYTES`].
+fn check_memory(bench: &str, options: &BenchOptions, bytes: f64) -> Result<(), ModelError> {
+    if bytes.is_finite() && bytes <= BENCH_MEMORY_BUDGET_BYTES {
+        return Ok(());
+    }
+    Err(ModelError::InvalidOption {
+        option: "--size".into(),
+        message: format!(
+            "{bench} at size '{}' needs about {:.3e} GiB of memory, more than the {} GiB a benchmark may use",
+            options.size.as_deref().unwrap_or("default"),
+            bytes / 1024f64.powi(3),
+            BENCH_MEMORY_BUDGET_BYTES / 1024f64.powi(3)
+        ),
+    })
+}
+
 /// Runs one benchmark, passing each record to `emit` as it is produced (some benchmarks
 /// produce one per problem).
 ///
@@ -151,6 +175,8 @@ pub fn run_benchmark(
                         ),
                     })?;
             }
+            // Every node of the chain holds a value (and its tape entries) of `elements` numbers.
+            check_memory("B0", options, 64.0 * b0.nodes as f64 * b0.elements as f64)?;
             emit(&BenchRecord::B0(run_b0(&b0, options.allocations)?));
             return Ok(());
         }
@@ -158,6 +184,9 @@ pub fn run_benchmark(
             let mut b1 = B1Options::default();
             if let Some(size) = &options.size {
                 b1.sizes = parse_b1_sizes(size)?;
+            }
+            for [a, b, c] in &b1.sizes {
+                check_memory("B1", options, BYTES_PER_HEX_CELL * *a as f64 * *b as f64 * *c as f64)?;
             }
             for size in b1.sizes {
                 emit(&BenchRecord::B1(run_b1_size(size, b1.repetitions)?));
@@ -173,6 +202,8 @@ pub fn run_benchmark(
                     message: format!("B2 takes the cells as NXxNYxNZ (default 40x8x8), got '{size}'"),
                 })?;
             }
+            let [a, b, c] = b2.cells;
+            check_memory("B2", options, BYTES_PER_HEX_CELL * a as f64 * b as f64 * c as f64)?;
             emit(&BenchRecord::B2(run_b2(&b2)?));
             return Ok(());
         }
@@ -184,6 +215,8 @@ pub fn run_benchmark(
                     message: format!("B3 takes the interior grid points per side (a positive integer), got '{size}'"),
                 })?;
             }
+            // n² unknowns of a five-point Laplacian and its sparse factor.
+            check_memory("B3", options, BYTES_PER_GRID_UNKNOWN * b3.n as f64 * b3.n as f64)?;
             emit(&BenchRecord::B3(run_b3(&b3)?));
             return Ok(());
         }
@@ -235,6 +268,17 @@ mod tests {
         let options = BenchOptions { size: Some("-3".into()), allocations: || 0 };
         let e = run_benchmark(Benchmark::B3, &options, &mut |_| {}).unwrap_err();
         assert!(e.to_string().starts_with("--size: B3 takes the interior grid points per side"), "{e}");
+    }
+
+    #[test]
+    fn a_size_beyond_the_memory_budget_is_refused_before_allocating() {
+        for (bench, size) in
+            [(Benchmark::B0, "100000000000"), (Benchmark::B1, "100000x100000x100000"), (Benchmark::B3, "4000000000")]
+        {
+            let options = BenchOptions { size: Some(size.into()), allocations: || 0 };
+            let e = run_benchmark(bench, &options, &mut |_| panic!("nothing runs")).unwrap_err();
+            assert!(e.to_string().contains("GiB of memory"), "{bench}: {e}");
+        }
     }
 
     #[test]

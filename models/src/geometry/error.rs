@@ -29,8 +29,10 @@ pub enum GeometryError {
     },
     /// A mesh whose estimated memory exceeds the budget (checked before allocating).
     #[error(
-        "refinement level {level} needs about {needed_mib:.0} MiB for {n_nodes} nodes, more than the {budget_mib:.0} MiB \
-         budget; use a lower --refine"
+        "refinement level {level} needs about {} MiB for {} nodes, more than the {budget_mib:.0} MiB \
+         budget; use a lower --refine",
+        readable(*.needed_mib),
+        readable(*.n_nodes)
     )]
     MeshTooLarge {
         /// The requested refinement level.
@@ -51,4 +53,10 @@ pub enum GeometryError {
     /// Running the geometry's graph failed (including the nested solve).
     #[error(transparent)]
     Eval(#[from] EvalError),
+}
+
+/// A count or size for a message: whole numbers up to a billion, four significant digits in
+/// scientific notation beyond (a level of 99 implies a 90-digit node count).
+fn readable(v: f64) -> String {
+    if v.abs() < 1e9 { format!("{v:.0}") } else { format!("{v:.3e}") }
 }

@@ -7,7 +7,7 @@ use super::design::{Design, EelGeometry};
 use super::error::GeometryError;
 use super::mesh_fem::{LevelCounts, module_mesh_counts};
 use super::mesh_panel::PanelMeshOptions;
-use super::model::{NestedOptions, geometry_model, mesh_nodes};
+use super::model::{NestedOptions, geometry_model, mesh_nodes, module_nodes};
 use super::module::ModuleDimensions;
 use crate::io::{CellType, DataArray, DataValues, LinePlot, Series, UnstructuredGrid};
 use anguilla_graph::{Graph, Program, Shape};
@@ -63,7 +63,9 @@ pub struct GeometryRun {
     pub summary: GeometrySummary,
     /// The module mesh: hexahedra (cell data `tag` = cell tag code, `kind` = 0) then facets as
     /// quads (`tag` = facet tag code, `kind` = 1); point data `displacement_m` (design minus
-    /// baseline) and `param` (body parametric coordinates). Body frame, m.
+    /// baseline) and `param` (body parametric coordinates). Module frame (as the finite
+    /// elements solve it and `simulate bending`'s `peak.vtu` shows it: x from the module's
+    /// start, the clamp plane fixed), m.
     pub module_grid: UnstructuredGrid,
     /// The panel surface: quads with cell data `chordwise`, `spanwise`. Body frame, m.
     pub panel_grid: UnstructuredGrid,
@@ -105,7 +107,10 @@ pub fn run_geometry(
     let vars = geometry_model(&mut g, &geo, h, d, &NestedOptions::default())?;
     let fem = mesh_nodes(&mut g, &fem_basis, vars.body_points)?;
     let pan = mesh_nodes(&mut g, &panel_basis, vars.body_points)?;
-    let mut prog = Program::compile(&g, &[vars.stretches, vars.measures, vars.body_points, fem, pan])?;
+    // The module mesh as the finite elements solve it (and `simulate bending`'s peak.vtu
+    // shows it): the module frame, clamp plane at x = 40 mm.
+    let fem_module = module_nodes(&mut g, &geo, &module, vars.body_points)?;
+    let mut prog = Program::compile(&g, &[vars.stretches, vars.measures, vars.body_points, fem, pan, fem_module])?;
     prog.set(h, &[design.height_m])?;
     prog.set(d, &design.width_deltas_m)?;
     prog.run()?;
@@ -115,6 +120,7 @@ pub fn run_geometry(
     let body_ctrl = triples(prog.get(vars.body_points)?);
     let fem_x = triples(prog.get(fem)?);
     let pan_x = triples(prog.get(pan)?);
+    let module_x = triples(prog.get(fem_module)?);
 
     let base_ctrl = geo.body_points(geo.ffd.volume().control_points());
     let fem_x0 = fem_basis.apply(&base_ctrl);
@@ -156,7 +162,7 @@ pub fn run_geometry(
     debug_assert_eq!(counts.n_fem_nodes, mesh.n_nodes());
 
     // The module grid.
-    let mut mg = UnstructuredGrid { points: fem_x.clone(), ..Default::default() };
+    let mut mg = UnstructuredGrid { points: module_x.clone(), ..Default::default() };
     let (mut tags, mut kinds) = (Vec::new(), Vec::new());
     for (c, t) in mesh.cells.iter().zip(&mesh.cell_tags) {
         mg.push_cell(CellType::Hexahedron, c);
@@ -170,7 +176,13 @@ pub fn run_geometry(
     }
     mg.cell_data.push(DataArray { name: "tag".into(), components: 1, values: DataValues::Int32(tags) });
     mg.cell_data.push(DataArray { name: "kind".into(), components: 1, values: DataValues::Int32(kinds) });
-    let disp: Vec<f64> = fem_x.iter().zip(&fem_x0).flat_map(|(a, b)| [a[0] - b[0], a[1] - b[1], a[2] - b[2]]).collect();
+    // The baseline in the module frame is the body-frame baseline less the module origin.
+    let o = module.origin_m;
+    let disp: Vec<f64> = module_x
+        .iter()
+        .zip(&fem_x0)
+        .flat_map(|(a, b)| [a[0] - (b[0] - o[0]), a[1] - (b[1] - o[1]), a[2] - (b[2] - o[2])])
+        .collect();
     mg.point_data.push(DataArray { name: "displacement_m".into(), components: 3, values: DataValues::Float64(disp) });
     mg.point_data.push(DataArray {
         name: "param".into(),

@@ -18,19 +18,30 @@ pub use vtk::{CellType, DataArray, DataValues, UnstructuredGrid, parse_vtu, read
 
 use std::io::Write;
 use std::path::Path;
+use std::sync::atomic::{AtomicU64, Ordering};
 
-/// Writes `contents` to `path` atomically: a temporary file beside it, then a rename.
+/// Writes `contents` to `path` atomically: a temporary file beside it (named for this process
+/// and call, so concurrent writers never share one), synced, then renamed over `path`. The one
+/// atomic writer of the workspace: the CLI's results, checkpoints, plots and meshes all go
+/// through it.
 ///
 /// # Errors
-/// [`IoError::Io`] naming the path.
+/// [`IoError::Io`] naming the path; the temporary file is removed.
 pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), IoError> {
+    static CALLS: AtomicU64 = AtomicU64::new(0);
     let io = |e: std::io::Error| IoError::Io { path: path.display().to_string(), message: e.to_string() };
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
-    let tmp = path.with_file_name(format!(".{name}.tmp{}", std::process::id()));
-    {
-        let mut f = std::fs::File::create(&tmp).map_err(io)?;
-        f.write_all(contents).map_err(io)?;
-        f.sync_all().map_err(io)?;
+    let call = CALLS.fetch_add(1, Ordering::Relaxed);
+    let tmp = path.with_file_name(format!(".{name}.tmp-{}-{call}", std::process::id()));
+    let written = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(contents)?;
+        f.sync_all()?;
+        drop(f);
+        std::fs::rename(&tmp, path)
+    })();
+    if written.is_err() {
+        let _ = std::fs::remove_file(&tmp);
     }
-    std::fs::rename(&tmp, path).map_err(io)
+    written.map_err(io)
 }

@@ -43,14 +43,19 @@ fn ticks(lo: f64, hi: f64) -> Vec<f64> {
     let raw = span / 6.0;
     let mag = 10f64.powf(raw.log10().floor());
     let step = [1.0, 2.0, 2.5, 5.0, 10.0].iter().map(|m| m * mag).find(|&s| s >= raw).unwrap_or(10.0 * mag);
-    let first = (lo / step).ceil() * step;
-    let mut out = Vec::new();
-    let mut t = first;
-    while t <= hi + 1e-9 * span {
-        out.push(if t.abs() < 1e-12 * span { 0.0 } else { t });
-        t += step;
+    // By index, not by repeated addition (which stalls when the step is below the spacing of
+    // floating-point numbers at `lo`), and never more than a screenful.
+    let first = (lo / step).ceil();
+    let count = ((hi + 1e-9 * span) / step).floor() - first + 1.0;
+    if !(count.is_finite() && count >= 1.0) {
+        return vec![];
     }
-    out
+    (0..count.min(16.0) as usize)
+        .map(|k| {
+            let t = (first + k as f64) * step;
+            if t.abs() < 1e-12 * span { 0.0 } else { t }
+        })
+        .collect()
 }
 
 fn esc(s: &str) -> String {

@@ -44,6 +44,10 @@ pub struct BendingCheckpoint {
     pub soft: (String, Vec<f64>),
     /// The stiff material's name and parameters.
     pub stiff: (String, Vec<f64>),
+    /// Which program wrote it, and how (`{"version", "command", "seed"}`); not compared on
+    /// resume.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub provenance: Option<serde_json::Value>,
 }
 
 impl BendingCheckpoint {
@@ -69,6 +73,7 @@ impl BendingCheckpoint {
             width_deltas_m: options.width_deltas_m,
             soft: (options.soft.0.name().to_string(), options.soft.1.clone()),
             stiff: (options.stiff.0.name().to_string(), options.stiff.1.clone()),
+            provenance: options.provenance.clone(),
         }
     }
 
@@ -88,13 +93,10 @@ impl BendingCheckpoint {
     /// # Errors
     /// [`StructureError::Checkpoint`] naming the file when it cannot be written.
     pub fn write(&self, path: &Path) -> Result<(), StructureError> {
-        let fail = |e: std::io::Error| StructureError::Checkpoint(format!("{}: cannot write: {e}", path.display()));
         let text =
             serde_json::to_string(self).map_err(|e| StructureError::Checkpoint(format!("{}: {e}", path.display())))?;
-        let mut temporary = path.as_os_str().to_owned();
-        temporary.push(".partial");
-        std::fs::write(&temporary, text).map_err(fail)?;
-        std::fs::rename(&temporary, path).map_err(fail)
+        crate::io::write_atomic(path, text.as_bytes())
+            .map_err(|e| StructureError::Checkpoint(format!("{}: cannot write: {e}", path.display())))
     }
 
     /// Checks that the checkpoint belongs to the problem and pressure points `options`

@@ -245,6 +245,8 @@ pub struct BendingOptions {
     /// Resume from this checkpoint: the pressure points up to its pressure are skipped, and the
     /// load path continues from its state (it must be of the same problem).
     pub resume: Option<super::BendingCheckpoint>,
+    /// Recorded in each checkpoint as its `provenance` (the program and command line).
+    pub provenance: Option<serde_json::Value>,
 }
 
 impl Default for BendingOptions {
@@ -266,6 +268,7 @@ impl Default for BendingOptions {
             stepping: super::StepOptions::default(),
             checkpoint_path: None,
             resume: None,
+            provenance: None,
         }
     }
 }

@@ -1,6 +1,6 @@
 //! Run histories and summaries: one JSON line per iteration appended as the run goes, read
-//! back for hot starts (the recorded evaluations are replayed instead of re-evaluated), and a
-//! final summary written atomically (temporary file, then rename).
+//! back for hot starts (the recorded evaluations are replayed instead of re-evaluated), and the
+//! final summary's JSON (the caller writes it, atomically).
 //!
 //! A history line holds the iterate (`x` by variable name, `f`, `constraints` by name), its
 //! measures (`optimality`, `feasibility`, `step`, `step_length`, `merit`, `elastic`), the wall
@@ -377,21 +377,6 @@ pub fn check_sizes(r: &EvaluationRecord, n: usize, m: usize, n_g: usize) -> Resu
             Outcome::Failed(_) => true,
         };
     if ok { Ok(()) } else { Err(format!("an evaluation does not fit this problem ({n} variables, {m} constraints)")) }
-}
-
-/// Writes `contents` to `path` atomically: a temporary file in the same directory, synced,
-/// then renamed over `path`.
-///
-/// # Errors
-/// [`OptimizeError::Io`] when writing or renaming fails.
-pub fn write_atomic(path: &Path, contents: &str) -> Result<(), OptimizeError> {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
-    let tmp = path.with_file_name(format!(".{name}.tmp"));
-    let mut f = File::create(&tmp).map_err(|e| io_error(&tmp, e))?;
-    f.write_all(contents.as_bytes()).map_err(|e| io_error(&tmp, e))?;
-    f.sync_all().map_err(|e| io_error(&tmp, e))?;
-    drop(f);
-    std::fs::rename(&tmp, path).map_err(|e| io_error(path, e))
 }
 
 /// The summary of an SQP run: `status`, `x` by name, `f`, `optimality`, `feasibility`,

@@ -23,7 +23,7 @@ pub use error::OptimizeError;
 pub use functions::{Functions, GraphFunctions};
 pub use history::{
     History, check_sizes, constraints_json, evaluation_from_json, evaluation_json, iteration_json, summary_json,
-    variables_json, write_atomic,
+    variables_json,
 };
 pub use problem::Problem;
 pub use spec::{

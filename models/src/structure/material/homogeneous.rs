@@ -132,6 +132,13 @@ pub fn coupon_curve(
             pk[(0, 0)]
         };
         let w0 = Material { mullins: false, ..*material }.energy(p, &f)?;
+        // Overflowing parameters (E = 1e308) or stretches far outside the law's range give
+        // infinities or NaN here, not an error: refuse them naming the point and parameters.
+        if !(nominal.is_finite() && a.is_finite() && w0.is_finite()) {
+            return Err(StructureError::Domain(format!(
+                "at stretch {stretch} the nominal stress is {nominal} Pa (lateral stretch {a}): not finite for {material} with parameters {p:?}"
+            )));
+        }
         w_max = w_max.max(w0);
         out.push(CouponPoint { stretch, nominal_stress_pa: nominal, lateral_stretch: a });
     }
