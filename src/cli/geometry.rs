@@ -2,7 +2,7 @@
 //! writes `geometry.json`, `module.vtu`, `body_panels.vtu` and `cross_sections.svg` (CLI.md).
 
 use super::CliError;
-use super::run_dir::{CommonArgs, RunDir, log_line, provenance, run_in};
+use super::run_dir::{CommonArgs, RunDir, log_line, physical_memory_bytes, provenance, run_in};
 use anguilla::models::geometry::{GeometryRun, run_geometry};
 use anguilla::models::io::write_vtu;
 use clap::Args;
@@ -71,6 +71,16 @@ pub fn run(args: GeometryArgs) -> Result<(), CliError> {
 fn produce(args: &GeometryArgs, out: &mut RunDir) -> Result<GeometryRun, String> {
     if !(args.max_memory_mib.is_finite() && args.max_memory_mib > 0.0) {
         return Err(format!("--max-memory-mib = {}: expected a positive number", args.max_memory_mib));
+    }
+    // A budget beyond the machine would let a huge --refine through to the allocator.
+    if let Some(physical) = physical_memory_bytes()
+        && args.max_memory_mib * 1048576.0 > physical
+    {
+        return Err(format!(
+            "--max-memory-mib = {}: more than this machine's {:.0} MiB of memory",
+            args.max_memory_mib,
+            physical / 1048576.0
+        ));
     }
     let run = run_geometry(
         args.height_m,

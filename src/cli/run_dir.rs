@@ -75,6 +75,15 @@ pub fn log_line(line: &str) {
     }
 }
 
+/// The machine's physical memory in bytes (`MemTotal` of `/proc/meminfo`), when it can be
+/// read: the ceiling of any memory budget a user passes.
+pub fn physical_memory_bytes() -> Option<f64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemTotal:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024.0)
+}
+
 /// `message` as one line: its lines joined with "; ", cut to a readable length (the cut is
 /// marked with the number of characters left out).
 pub fn one_line(message: &str) -> String {

@@ -61,7 +61,7 @@ pub struct CouponArgs {
     #[command(flatten)]
     pub material: MaterialArgs,
     /// Stretches start:stop:step (inclusive of stop; a negative step unloads).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub stretch: String,
     /// Exact incompressible kinematics (otherwise the lateral faces are solved traction free).
     #[arg(long)]
@@ -78,7 +78,7 @@ pub struct CouponArgs {
 #[derive(Debug, Args)]
 pub struct BendingArgs {
     /// Pump pressures start:stop:step in kPa (inclusive of stop).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub pressures_kpa: String,
     /// The soft material (the stiff septum and end walls stay neo-Hookean E = 3.7 MPa,
     /// ν = 0.12).

@@ -136,7 +136,7 @@ pub fn coupon_curve(
         // infinities or NaN here, not an error: refuse them naming the point and parameters.
         if !(nominal.is_finite() && a.is_finite() && w0.is_finite()) {
             return Err(StructureError::Domain(format!(
-                "at stretch {stretch} the nominal stress is {nominal} Pa (lateral stretch {a}): not finite for {material} with parameters {p:?}"
+                "at stretch {stretch:?} the nominal stress is {nominal:?} Pa (lateral stretch {a:?}): not finite for {material} with parameters {p:?}"
             )));
         }
         w_max = w_max.max(w0);
