@@ -4,10 +4,8 @@
 use super::CliError;
 use super::run_dir::{CommonArgs, RunDir, log_line, provenance, run_in, stderr_is_terminal};
 use anguilla::graph::LinearKind;
-use anguilla::models::{
-    BendingCheckpoint, BendingOptions, CouponMode, DEFAULT_MODULE_LEVEL, ElementKind, FemNewtonOptions, Material,
-    ModuleDesign, coupon_curve, simulate_bending, solution_vtu,
-};
+use anguilla::models::eel::{BendingCheckpoint, BendingOptions, DEFAULT_MODULE_LEVEL, ModuleDesign, simulate_bending};
+use anguilla::models::structure::{CouponMode, ElementKind, FemNewtonOptions, Material, coupon_curve, solution_vtu};
 use anguilla::solvers::FaerLinearSolver;
 use clap::{Args, Subcommand};
 use std::path::PathBuf;
