@@ -221,7 +221,16 @@ fn sizes_are_checked_against_memory_before_allocating() {
     let d = tmp("sizes");
     let out = d.join("out");
     assert_fails(
-        &anguilla_limited(&["simulate", "uniaxial", "--stretch", "1:2:1e-9", "--out", s(&out)]),
+        &anguilla_limited(&[
+            "simulate",
+            "uniaxial",
+            "--param",
+            "E=1e5,nu=0.45",
+            "--stretch",
+            "1:2:1e-9",
+            "--out",
+            s(&out),
+        ]),
         1,
         "--stretch: '1:2:1e-9' has",
     );
@@ -236,6 +245,18 @@ fn sizes_are_checked_against_memory_before_allocating() {
         assert_fails(&o, 1, "GiB of memory");
         assert!(o.stdout.is_empty());
     }
+    // A memory budget beyond the machine does not let a huge mesh through to the allocator.
+    assert_fails(
+        &anguilla_limited(&["geometry", "--max-memory-mib", "1e308", "--refine", "12", "--out", s(&out)]),
+        1,
+        "more than this machine's",
+    );
+    // A negative start is the stretch's error, not a usage error.
+    assert_fails(
+        &anguilla(&["simulate", "uniaxial", "--param", "E=1e5,nu=0.45", "--stretch", "-1:2:0.5", "--out", s(&out)]),
+        1,
+        "stretch -1 is not positive",
+    );
     let e = assert_fails(&anguilla(&["geometry", "--refine", "99", "--out", s(&out)]), 1, "refinement level 99");
     assert!(!e.chars().collect::<Vec<_>>().windows(13).any(|w| w.iter().all(char::is_ascii_digit)), "readable: {e}");
 }
