@@ -578,7 +578,7 @@ fn nothing_but_the_final_error_line_reaches_a_redirected_stderr() {
             o("bend-bad"),
         ],
         vec!["calibrate".into(), c.clone(), "--material".into(), "nope".into(), "--out".into(), o("cal-bad")],
-        vec!["discover".into(), c.clone(), "--noise-sd".into(), "-1".into(), "--out".into(), o("disc-bad")],
+        vec!["discover".into(), c.clone(), "--noise-sd".into(), "0".into(), "--out".into(), o("disc-bad")],
         vec!["predict".into(), "--report".into(), c.clone(), c.clone()],
     ];
     for args in &failures {
