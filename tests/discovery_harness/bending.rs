@@ -75,6 +75,23 @@ pub fn truth(effect: Effect, e_pa: f64, levels_pa: &[f64]) -> Vec<f64> {
     }
 }
 
+/// The noise-free measured angle (rad) of a module whose soft material stiffens (Gent, `jm`)
+/// and that carries a measurement effect too (a threshold or an angle gain and offset).
+pub fn truth_with_gent(effect: Effect, jm: f64, e_pa: f64, levels_pa: &[f64]) -> Vec<f64> {
+    let (gent, p) = Material::from_params("gent", &[("E", e_pa), ("nu", NU), ("Jm", jm)]).unwrap();
+    match effect {
+        Effect::Deadband { p0_pa } => {
+            let s = p0_pa / 8.0;
+            let p_eff: Vec<f64> = levels_pa.iter().map(|&q| s * softplus((q - p0_pa) / s)).collect();
+            fem_angles(gent, &p, &p_eff)
+        }
+        Effect::AngleBias { k, offset_rad } => {
+            fem_angles(gent, &p, levels_pa).into_iter().map(|t| k * t + offset_rad).collect()
+        }
+        other => panic!("no compound bending truth for {other:?}"),
+    }
+}
+
 /// RMS of what is left after refitting the baseline's soft modulus to `y` (rad) at `levels_pa`
 /// (equal weights), through the library's calibration on the finite elements (a measurement of
 /// the trial's signal, not part of its truth).

@@ -24,6 +24,10 @@ pub enum Hidden {
     Outside(&'static str),
     /// A library effect in actuator-bending data through the module finite elements.
     Bending(&'static str),
+    /// Two library effects at once in coupon data, each at a detectable signal-to-noise ratio.
+    Compound(&'static str, &'static str),
+    /// Two library effects at once in actuator-bending data.
+    BendingCompound(&'static str, &'static str),
 }
 
 impl Hidden {
@@ -33,6 +37,19 @@ impl Hidden {
             Hidden::Library(n) | Hidden::Bending(n) => Some(n),
             _ => None,
         }
+    }
+
+    /// The pair of effects hidden, if a compound.
+    pub fn pair(self) -> Option<(&'static str, &'static str)> {
+        match self {
+            Hidden::Compound(a, b) | Hidden::BendingCompound(a, b) => Some((a, b)),
+            _ => None,
+        }
+    }
+
+    /// Whether the trial runs through the module finite elements.
+    pub fn is_bending(self) -> bool {
+        matches!(self, Hidden::Bending(_) | Hidden::BendingCompound(..))
     }
 }
 
@@ -271,10 +288,108 @@ fn make_bending_trial(id: usize, seed: u64, name: &'static str) -> Trial {
     }
 }
 
+/// Builds a bending trial hiding a measurement effect (`deadband` or `angle_bias`) and Gent
+/// stiffening at once: sizes drawn from the single trials' ranges, the noise set so that each
+/// effect alone leaves a residual with a signal-to-noise ratio of at least 4–12 after refitting
+/// the baseline.
+fn make_bending_compound_trial(id: usize, seed: u64, a: &'static str, b: &'static str) -> Trial {
+    use bending::{Effect, LEVELS_PA, SWEEPS};
+    assert_eq!(b, "gent", "bending compounds pair a measurement effect with gent");
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let e_pa = 0.22e6 * ((2.0 * uniform(&mut rng) - 1.0) * 1.15f64.ln()).exp();
+    let u = uniform(&mut rng);
+    let effect = match a {
+        "deadband" => Effect::Deadband { p0_pa: 2.5e3 + 2.0e3 * u },
+        "angle_bias" => {
+            Effect::AngleBias { k: 1.0 + 0.1 * (uniform(&mut rng) - 0.5), offset_rad: (1.0 + 2.0 * u).to_radians() }
+        }
+        other => panic!("no bending compound with {other}"),
+    };
+    let jm = 1.5 + 2.5 * uniform(&mut rng);
+    let levels = bending::truth_with_gent(effect, jm, e_pa, &LEVELS_PA);
+    let alone_a = bending::truth(effect, e_pa, &LEVELS_PA);
+    let alone_b = bending::truth(Effect::Gent { jm }, e_pa, &LEVELS_PA);
+    let snr_target = 4.0 + 8.0 * uniform(&mut rng);
+    let weaker =
+        bending::baseline_residual_rms(&LEVELS_PA, &alone_a).min(bending::baseline_residual_rms(&LEVELS_PA, &alone_b));
+    let sigma = weaker / snr_target;
+    let mut pressures = Vec::with_capacity(SWEEPS * LEVELS_PA.len());
+    let mut y_obs = Vec::with_capacity(SWEEPS * LEVELS_PA.len());
+    for _ in 0..SWEEPS {
+        for (p, t) in LEVELS_PA.iter().zip(&levels) {
+            pressures.push(*p);
+            y_obs.push(t + sigma * gauss(&mut rng));
+        }
+    }
+    Trial {
+        id,
+        seed,
+        hidden: Hidden::BendingCompound(a, b),
+        points: Vec::new(),
+        y_obs,
+        sigma,
+        snr: weaker / sigma,
+        strength: 1.0 / jm,
+        give_noise: id.is_multiple_of(3),
+        cyclic: false,
+        truth_param: Some(("kappa", 1.0 / jm)),
+        pressures_pa: Some(pressures),
+        unit_si: std::f64::consts::PI / 180.0,
+    }
+}
+
+/// Builds a coupon trial hiding Gent stiffening and a second-invariant term at once on the
+/// three-mode design: `W = Gent((1 − f)μ, J_m) + (fμ/2)(I₂ − 3)`, each effect's size set so
+/// that it alone leaves a residual with a signal-to-noise ratio of 4–12 after refitting the
+/// baseline.
+fn make_compound_trial(id: usize, seed: u64, a: &'static str, b: &'static str) -> Trial {
+    assert_eq!((a, b), ("gent", "mooney_rivlin"), "coupon compounds pair gent with mooney_rivlin");
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let points = static_design();
+    let mu = 0.3e6 * ((2.0 * uniform(&mut rng) - 1.0) * 1.25f64.ln()).exp();
+    let sigma = 0.01 * rms(&nh(&points, mu));
+    let strength_for = |hidden: Hidden, target: f64| {
+        let (lo, hi) = strength_range(hidden);
+        let snr_of = |s: f64| residual_rms(&points, &truth_with(hidden, &points, mu, s, 0.5)) / sigma;
+        let (mut x, mut y) = (lo.ln(), hi.ln());
+        for _ in 0..60 {
+            let c = 0.5 * (x + y);
+            if snr_of(c.exp()) < target { x = c } else { y = c }
+        }
+        (0.5 * (x + y)).exp()
+    };
+    let snr_a = 4.0 + 8.0 * uniform(&mut rng);
+    let snr_b = 4.0 + 8.0 * uniform(&mut rng);
+    let kappa = strength_for(Hidden::Library("gent"), snr_a);
+    let f = strength_for(Hidden::Library("mooney_rivlin"), snr_b);
+    let law = Law::GentMooneyRivlin { mu_g: (1.0 - f) * mu, jm: 1.0 / kappa, c01: f * mu / 2.0 };
+    let y: Vec<f64> = points.iter().map(|p| truth::stress(law, p.mode, p.stretch)).collect();
+    let snr = residual_rms(&points, &y) / sigma;
+    let y_obs: Vec<f64> = y.iter().map(|v| v + sigma * gauss(&mut rng)).collect();
+    Trial {
+        id,
+        seed,
+        hidden: Hidden::Compound(a, b),
+        points,
+        y_obs,
+        sigma,
+        snr,
+        strength: kappa,
+        give_noise: id.is_multiple_of(3),
+        cyclic: false,
+        truth_param: Some(("kappa", kappa)),
+        pressures_pa: None,
+        unit_si: 1e3,
+    }
+}
+
 /// Builds trial `id` from its seed.
 pub fn make_trial(id: usize, seed: u64, hidden: Hidden) -> Trial {
-    if let Hidden::Bending(name) = hidden {
-        return make_bending_trial(id, seed, name);
+    match hidden {
+        Hidden::Bending(name) => return make_bending_trial(id, seed, name),
+        Hidden::Compound(a, b) => return make_compound_trial(id, seed, a, b),
+        Hidden::BendingCompound(a, b) => return make_bending_compound_trial(id, seed, a, b),
+        _ => {}
     }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let cyclic = match hidden {
@@ -483,6 +598,13 @@ pub struct Summary {
     /// Bending trials among the library trials, and how many of them were named correctly.
     pub bending: usize,
     pub bending_correct: usize,
+    /// Compound trials, how many were answered with both names (`explained` with exactly the
+    /// two, or `ambiguous` with both among its names), and how many `explained` exactly.
+    pub compound: usize,
+    pub compound_both: usize,
+    pub compound_exact: usize,
+    /// Single-effect library trials answered with a second name.
+    pub second_name: usize,
 }
 
 impl Summary {
@@ -498,16 +620,22 @@ impl Summary {
             && self.correct > 0
             && self.gain_ok * 10 >= self.correct * 9
             && self.gain_mismatch == 0
+            && self.compound_both * 10 >= self.compound * 8
+            && self.second_name <= 1
     }
 
     pub fn line(&self, name: &str) -> String {
         format!(
-            "{name}: correct {}/{} (bending {}/{}; ambiguous incl. truth {}), null false {}/{}, outside unexplained {}/{} (violations {}), held-out ≤ 1.15σ in {}/{} correct, gain mismatches {} → {}",
+            "{name}: correct {}/{} (bending {}/{}; ambiguous incl. truth {}; a second name on {}), compound with both names {}/{} (explained exactly {}), null false {}/{}, outside unexplained {}/{} (violations {}), held-out ≤ 1.15σ in {}/{} correct, gain mismatches {} → {}",
             self.correct,
             self.library,
             self.bending_correct,
             self.bending,
             self.ambiguous_with_truth,
+            self.second_name,
+            self.compound_both,
+            self.compound,
+            self.compound_exact,
             self.null_false,
             self.null,
             self.outside_unexplained,
@@ -541,6 +669,16 @@ pub fn score(trials: &[Trial], answers: &[Answer], gains: Option<&[(f64, f64)]>)
                 } else if a.verdict == "ambiguous" && a.cause.iter().any(|c| c == name) {
                     s.ambiguous_with_truth += 1;
                 }
+                if matches!(a.verdict.as_str(), "explained" | "ambiguous") && a.cause.len() > 1 {
+                    s.second_name += 1;
+                }
+            }
+            Hidden::Compound(x, y) | Hidden::BendingCompound(x, y) => {
+                s.compound += 1;
+                let has = |n: &str| a.cause.iter().any(|c| c == n);
+                let exact = a.verdict == "explained" && a.cause.len() == 2 && has(x) && has(y);
+                s.compound_exact += usize::from(exact);
+                s.compound_both += usize::from(exact || (a.verdict == "ambiguous" && has(x) && has(y)));
             }
             Hidden::Nothing => {
                 s.null += 1;
@@ -566,6 +704,21 @@ pub fn score(trials: &[Trial], answers: &[Answer], gains: Option<&[(f64, f64)]>)
         }
     }
     s
+}
+
+/// The compound trials: `coupon` coupon trials (Gent stiffening with a Mooney–Rivlin term on
+/// three-mode data), then `bending` bending trials (a deadband with Gent stiffening, an angle
+/// offset with Gent stiffening, alternating).
+pub fn compound_plan(coupon: usize, bending: usize) -> Vec<Hidden> {
+    let mut v = vec![Hidden::Compound("gent", "mooney_rivlin"); coupon];
+    for k in 0..bending {
+        v.push(if k % 2 == 0 {
+            Hidden::BendingCompound("deadband", "gent")
+        } else {
+            Hidden::BendingCompound("angle_bias", "gent")
+        });
+    }
+    v
 }
 
 /// The trial plan: 40 coupon library trials (seven or six per effect), 20 null, 10 outside,
@@ -599,7 +752,7 @@ pub fn plan(bending: usize) -> Vec<Hidden> {
 /// order.
 pub fn run_all(trials: &[Trial], root: &Path) -> Vec<Outcome> {
     let mut queue: Vec<usize> = (0..trials.len()).collect();
-    queue.sort_by_key(|&k| !matches!(trials[k].hidden, Hidden::Bending(_)));
+    queue.sort_by_key(|&k| !trials[k].hidden.is_bending());
     let next = std::sync::atomic::AtomicUsize::new(0);
     let results = std::sync::Mutex::new(vec![None; trials.len()]);
     std::thread::scope(|scope| {

@@ -57,11 +57,32 @@ fn invariant_stress(mode: Mode, l: f64, w: impl Fn(f64, f64) -> (f64, f64)) -> f
 /// The material truths.
 #[derive(Copy, Clone, Debug, PartialEq)]
 pub enum Law {
-    NeoHookean { mu: f64 },
-    Gent { mu: f64, jm: f64 },
-    Yeoh { c10: f64, c20: f64, c30: f64 },
-    MooneyRivlin { c10: f64, c01: f64 },
-    Ogden { mu1: f64, alpha: f64 },
+    NeoHookean {
+        mu: f64,
+    },
+    Gent {
+        mu: f64,
+        jm: f64,
+    },
+    Yeoh {
+        c10: f64,
+        c20: f64,
+        c30: f64,
+    },
+    MooneyRivlin {
+        c10: f64,
+        c01: f64,
+    },
+    Ogden {
+        mu1: f64,
+        alpha: f64,
+    },
+    /// Gent stiffening with a second-invariant term: `W = Gent(μ_g, J_m) + C01 (I₂ − 3)`.
+    GentMooneyRivlin {
+        mu_g: f64,
+        jm: f64,
+        c01: f64,
+    },
 }
 
 pub fn stress(law: Law, mode: Mode, l: f64) -> f64 {
@@ -73,6 +94,9 @@ pub fn stress(law: Law, mode: Mode, l: f64) -> f64 {
             (c10 + 2.0 * c20 * x + 3.0 * c30 * x * x, 0.0)
         }),
         Law::MooneyRivlin { c10, c01 } => invariant_stress(mode, l, |_, _| (c10, c01)),
+        Law::GentMooneyRivlin { mu_g, jm, c01 } => {
+            invariant_stress(mode, l, |i1, _| (0.5 * mu_g * jm / (jm - i1 + 3.0), c01))
+        }
         Law::Ogden { mu1, alpha } => {
             let [a, _, c] = stretches(mode, l);
             mu1 * (a.powf(alpha) - c.powf(alpha)) / a

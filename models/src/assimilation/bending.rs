@@ -42,6 +42,13 @@ pub trait BendingModel: fmt::Debug + Send + Sync {
         params: &[f64],
         pressures_pa: &[f64],
     ) -> Result<BendingAngles, (usize, String)>;
+
+    /// A model with the same options and solver state of its own, for work on another thread
+    /// whose results must not depend on what this one solved before (`None`: none can be made;
+    /// callers then share this one, in order).
+    fn fresh(&self) -> Option<Arc<dyn BendingModel>> {
+        None
+    }
 }
 
 /// What a [`BendingResponse`] evaluates: an extension model, or a directly parameterized law
@@ -67,10 +74,15 @@ impl BendingResponse {
     /// # Errors
     /// An extension that does not apply to bending (the first row is named).
     pub fn new(spec: ModelSpec, experiment: &Experiment, model: Arc<dyn BendingModel>) -> Result<Self, RowFailure> {
-        if let Some(e) = spec.extension
-            && let Err(why) = e.applicability(experiment)
+        for (e, _) in spec.parts() {
+            if let Err(why) = e.applicability(experiment) {
+                return Err(RowFailure { row: 0, message: format!("{e}: {why}") });
+            }
+        }
+        if let (Some(a), Some(b)) = (spec.extension, spec.second)
+            && let Err(why) = a.combination(b, experiment)
         {
-            return Err(RowFailure { row: 0, message: format!("{e}: {why}") });
+            return Err(RowFailure { row: 0, message: format!("{a}+{b}: {why}") });
         }
         Ok(BendingResponse { source: Source::Spec(spec), rows: experiment.rows.clone(), model })
     }
@@ -80,9 +92,10 @@ impl BendingResponse {
         BendingResponse { source: Source::Direct(law), rows: experiment.rows.clone(), model }
     }
 
-    fn extension(&self) -> Option<Extension> {
+    /// The part of the model matching `which`, with the index of its first fit variable.
+    fn part(&self, which: impl Fn(Extension) -> bool) -> Option<(Extension, usize)> {
         match &self.source {
-            Source::Spec(s) => s.extension,
+            Source::Spec(s) => s.part(which),
             Source::Direct(_) => None,
         }
     }
@@ -121,14 +134,16 @@ impl Response for BendingResponse {
                 // the effective pressures within ±50% of the data's.
                 let (mut lo, mut hi) = super::model::spec_bounds(s);
                 let p_max = self.rows.iter().map(|r| r.x.abs()).fold(0.0, f64::max).max(1.0);
-                match s.extension {
-                    Some(Extension::Gent) => hi[1] = 1.0,
-                    Some(Extension::Deadband) => hi[1] = 0.9 * p_max,
-                    Some(Extension::PressureBias) => {
-                        (lo[1], hi[1]) = (-0.5, 1.0);
-                        (lo[2], hi[2]) = (-0.5 * p_max, 0.5 * p_max);
+                for (e, at) in s.parts() {
+                    match e {
+                        Extension::Gent => hi[at] = 1.0,
+                        Extension::Deadband => hi[at] = 0.9 * p_max,
+                        Extension::PressureBias => {
+                            (lo[at], hi[at]) = (-0.5, 1.0);
+                            (lo[at + 1], hi[at + 1]) = (-0.5 * p_max, 0.5 * p_max);
+                        }
+                        _ => {}
                     }
-                    _ => {}
                 }
                 (lo, hi)
             }
@@ -146,7 +161,8 @@ impl Response for BendingResponse {
     }
     fn evaluate(&self, z: &[f64], y: &mut [f64], mut jac: Option<&mut [f64]>) -> Result<(), RowFailure> {
         let nz = self.n_params();
-        let extension = self.extension();
+        let on_pressure = self.part(|e| matches!(e, Extension::Deadband | Extension::PressureBias));
+        let on_angle = self.part(|e| e == Extension::AngleBias);
         let (material, p, dp) = match &self.source {
             Source::Spec(s) => s.bending_material(z),
             Source::Direct(d) => d.material_at(z),
@@ -155,9 +171,9 @@ impl Response for BendingResponse {
         let mut p_eff = vec![0.0; self.rows.len()];
         let mut dpe = vec![vec![0.0; nz]; self.rows.len()];
         for (i, r) in self.rows.iter().enumerate() {
-            let (v, d) = match extension {
-                Some(Extension::Deadband) => {
-                    let p0 = z[1];
+            let (v, d) = match on_pressure {
+                Some((Extension::Deadband, at)) => {
+                    let p0 = z[at];
                     if p0 <= 0.0 {
                         (r.x.max(0.0), if r.x > 0.0 { -1.0 } else { 0.0 })
                     } else {
@@ -166,27 +182,27 @@ impl Response for BendingResponse {
                         (s * softplus(u), softplus(u) / 8.0 - logistic(u) * r.x / p0)
                     }
                 }
-                Some(Extension::PressureBias) => {
+                Some((_, at)) => {
                     // p_obs = g p + p_b with g = e^{z₁}, so p = (p_obs − p_b)/g.
-                    let g = z[1].exp();
-                    let v = (r.x - z[2]) / g;
-                    dpe[i][2] = -1.0 / g;
+                    let g = z[at].exp();
+                    let v = (r.x - z[at + 1]) / g;
+                    dpe[i][at + 1] = -1.0 / g;
                     (v, -v)
                 }
-                _ => (r.x, 0.0),
+                None => (r.x, 0.0),
             };
             p_eff[i] = v;
-            if matches!(extension, Some(Extension::Deadband | Extension::PressureBias)) {
-                dpe[i][1] = d;
+            if let Some((_, at)) = on_pressure {
+                dpe[i][at] = d;
             }
         }
         // One model call per design, at its distinct effective pressures.
         let mut designs: Vec<Option<&str>> = self.rows.iter().map(|r| r.design.as_deref()).collect();
         designs.sort();
         designs.dedup();
-        let (k, offset) = match extension {
-            Some(Extension::AngleBias) => (z[1].exp(), z[2]),
-            _ => (1.0, 0.0),
+        let (k, offset) = match on_angle {
+            Some((_, at)) => (z[at].exp(), z[at + 1]),
+            None => (1.0, 0.0),
         };
         for design in designs {
             let idx: Vec<usize> = (0..self.rows.len()).filter(|&i| self.rows[i].design.as_deref() == design).collect();
@@ -209,9 +225,9 @@ impl Response for BendingResponse {
                         d += out.d_pressure[at] * dpe[i][c];
                         *v = k * d;
                     }
-                    if extension == Some(Extension::AngleBias) {
-                        row[1] = k * theta;
-                        row[2] = 1.0;
+                    if let Some((_, at)) = on_angle {
+                        row[at] = k * theta;
+                        row[at + 1] = 1.0;
                     }
                 }
             }
@@ -289,15 +305,28 @@ mod tests {
     fn bending_jacobians_match_finite_differences() {
         let e = data(&(0..16).map(|k| (3.0 * k as f64, 0.0)).collect::<Vec<_>>());
         let model: Arc<dyn BendingModel> = Arc::new(Analytic);
-        for (ext, z) in [
+        let singles = [
             (None, vec![0.22e6f64.ln()]),
             (Some(Extension::Gent), vec![0.22e6f64.ln(), 0.05]),
             (Some(Extension::Deadband), vec![0.22e6f64.ln(), 4e3]),
             (Some(Extension::AngleBias), vec![0.22e6f64.ln(), 0.1, 0.05]),
             (Some(Extension::PressureBias), vec![0.22e6f64.ln(), 0.1, 2e3]),
-        ] {
-            let spec =
-                ModelSpec { extension: ext, nu: 0.45, incompressible: true, scales: scales_for(&e, 0.22e6, 0.45) };
+        ];
+        // Compounds: a law with a measurement effect, an angle effect with a pressure effect.
+        let pairs = [
+            (Some(Extension::Gent), Some(Extension::Deadband), vec![0.22e6f64.ln(), 0.05, 4e3]),
+            (Some(Extension::Gent), Some(Extension::AngleBias), vec![0.22e6f64.ln(), 0.05, 0.1, 0.05]),
+            (Some(Extension::Deadband), Some(Extension::AngleBias), vec![0.22e6f64.ln(), 4e3, 0.1, 0.05]),
+            (Some(Extension::Gent), Some(Extension::PressureBias), vec![0.22e6f64.ln(), 0.05, 0.1, 2e3]),
+        ];
+        for (ext, second, z) in singles.into_iter().map(|(e, z)| (e, None, z)).chain(pairs) {
+            let spec = ModelSpec {
+                extension: ext,
+                second,
+                nu: 0.45,
+                incompressible: true,
+                scales: scales_for(&e, 0.22e6, 0.45),
+            };
             let r = BendingResponse::new(spec, &e, model.clone()).unwrap();
             let n = r.n_rows();
             let nz = z.len();
@@ -315,7 +344,7 @@ mod tests {
                     let fd = (yp[i] - ym[i]) / (2.0 * h);
                     assert!(
                         (j[i * nz + k] - fd).abs() <= 1e-5 * (fd.abs() + 1e-3),
-                        "{ext:?} col {k} row {i}: {} vs {fd}",
+                        "{ext:?} {second:?} col {k} row {i}: {} vs {fd}",
                         j[i * nz + k]
                     );
                 }

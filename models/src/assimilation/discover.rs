@@ -58,6 +58,8 @@ pub struct DiscoverOptions {
     /// Refit only this many candidates, the best by their score tests (`None`: every
     /// applicable one — cheap for coupons; a structural model may want 3).
     pub max_refits: Option<usize>,
+    /// Try compound causes (pairs of extensions) when the best single one leaves structure.
+    pub compounds: bool,
 }
 
 impl Default for DiscoverOptions {
@@ -72,6 +74,7 @@ impl Default for DiscoverOptions {
             library: Extension::ALL.to_vec(),
             start_e_pa: 0.22e6,
             max_refits: None,
+            compounds: true,
         }
     }
 }
@@ -101,11 +104,20 @@ impl Verdict {
     }
 }
 
-/// A refitted candidate.
+/// A refitted candidate: one extension, or two (a compound cause).
 #[derive(Clone, Debug)]
 pub struct Candidate {
-    /// The extension.
+    /// The extension (the first of a compound).
     pub extension: Extension,
+    /// The second extension of a compound.
+    pub second: Option<Extension>,
+    /// A compound's likelihood-ratio reference: the single candidate it extends (the better
+    /// fitting of its two parts), and the compound's AICc minus that candidate's.
+    pub nested_in: Option<(Extension, f64)>,
+    /// The training-RMSE reduction (SI) each cause accounts for: a single candidate's is the
+    /// baseline's RMSE minus its own; a compound's splits its reduction symmetrically,
+    /// `½[(RMSE₀ − RMSE_A) + (RMSE_B − RMSE_AB)]` for `A`, so the two add up to the whole.
+    pub contributions: Vec<(Extension, f64)>,
     /// Its fit.
     pub fit: Fit,
     /// AICc.
@@ -126,6 +138,21 @@ pub struct Candidate {
     pub diagnostics: Vec<Diagnostic>,
     /// Post-check failures (empty when it passes).
     pub post_check_failures: Vec<String>,
+}
+
+impl Candidate {
+    /// Its causes (one, or two for a compound).
+    pub fn causes(&self) -> Vec<Extension> {
+        std::iter::once(self.extension).chain(self.second).collect()
+    }
+
+    /// Its report name (`gent`, or `gent+mooney_rivlin` for a compound).
+    pub fn name(&self) -> String {
+        match self.second {
+            None => self.extension.name().into(),
+            Some(b) => format!("{}+{b}", self.extension),
+        }
+    }
 }
 
 /// The result of [`discover`].
@@ -236,8 +263,17 @@ struct Ctx<'a> {
 
 impl Ctx<'_> {
     fn response(&self, spec: ModelSpec) -> Result<Arc<dyn Response>, AssimilationError> {
+        self.response_with(spec, self.bending)
+    }
+
+    /// The response of `spec` through `bending` (a model of the candidate's own, or the shared one).
+    fn response_with(
+        &self,
+        spec: ModelSpec,
+        bending: Option<&Arc<dyn BendingModel>>,
+    ) -> Result<Arc<dyn Response>, AssimilationError> {
         let name = spec.name();
-        response_for(spec, self.experiment, self.bending).map_err(|f| row_error(self.experiment, name, f))
+        response_for(spec, self.experiment, bending).map_err(|f| row_error(self.experiment, &name, f))
     }
 
     fn starts_for(&self, spec: &ModelSpec, ln_e: f64, costly: bool) -> Vec<Vec<f64>> {
@@ -260,6 +296,64 @@ impl Ctx<'_> {
             // there, and spread starts mostly find loads the structure cannot carry.
             None => starts(spec, ln_e, if params.len() > 1 && !costly { 3 } else { 0 }),
         }
+    }
+
+    /// Starts of a refit: those of [`Ctx::starts_for`], the screening's local fit (kept inside
+    /// the box), and a coarse grid over the extension's nonlinear parameters. A costly
+    /// (structural) model runs Levenberg–Marquardt from the two starts with the smallest
+    /// residual (one evaluation each; the null's is the baseline's), so that a refit whose
+    /// null sits far from the optimum still reaches it.
+    fn refit_starts(
+        &self,
+        spec: &ModelSpec,
+        response: &Arc<dyn Response>,
+        baseline: &Fit,
+        local: Option<&[f64]>,
+        train: &[usize],
+    ) -> Vec<Vec<f64>> {
+        let ln_e = baseline.z[0];
+        let mut out = self.starts_for(spec, ln_e, response.costly());
+        let (lo, hi) = response.bounds();
+        let inside = |z: &[f64]| -> Vec<f64> {
+            z.iter()
+                .enumerate()
+                .map(|(k, &v)| {
+                    let margin = 1e-3 * (hi[k].min(lo[k] + 1e6) - lo[k]);
+                    v.clamp(lo[k] + margin, hi[k] - margin)
+                })
+                .collect()
+        };
+        if let Some(z) = local
+            && z.iter().all(|v| v.is_finite())
+        {
+            out.push(inside(z));
+        }
+        let Some(ext) = spec.extension else { return out };
+        let mut null: Vec<f64> = spec.params().iter().map(|p| p.null).collect();
+        null[0] = ln_e;
+        for point in coarse_grid(ext, hi[1]) {
+            let mut z = null.clone();
+            for (k, v) in point {
+                z[k] = v;
+            }
+            out.push(inside(&z));
+        }
+        if !response.costly() || out.len() <= 2 {
+            return out;
+        }
+        // One evaluation per start; the null is the baseline's fit.
+        let mut ranked: Vec<(f64, Vec<f64>)> = vec![(baseline.rss, out[0].clone())];
+        let mut pred = vec![0.0; response.n_rows()];
+        for z in &out[1..] {
+            if response.evaluate(z, &mut pred, None).is_ok() {
+                let rss: f64 = train.iter().map(|&i| (self.y[i] - pred[i]).powi(2)).sum();
+                if rss.is_finite() {
+                    ranked.push((rss, z.clone()));
+                }
+            }
+        }
+        ranked.sort_by(|a, b| a.0.total_cmp(&b.0));
+        ranked.into_iter().take(2).map(|(_, z)| z).collect()
     }
 
     fn fit_rows(
@@ -297,6 +391,21 @@ impl Ctx<'_> {
     }
 }
 
+/// Coarse grid points over an extension's nonlinear parameters (fit variable index and value;
+/// the others stay at their nulls), `hi1` the upper bound of its first parameter: strain
+/// stiffening at `J_m` of about 7 and 2.5, Yeoh and Ogden curvatures either way, a
+/// second-invariant share of 20% and 50%, a threshold at 15% and 40% of its range. Linear
+/// effects (gains and offsets) need none: the local fit is their optimum to first order.
+fn coarse_grid(ext: Extension, hi1: f64) -> Vec<Vec<(usize, f64)>> {
+    match ext {
+        Extension::Gent | Extension::Deadband => vec![vec![(1, 0.15 * hi1)], vec![(1, 0.4 * hi1)]],
+        Extension::Yeoh => vec![vec![(2, 0.2)], vec![(2, 0.6)], vec![(1, -0.3), (2, 0.5)]],
+        Extension::Ogden => vec![vec![(1, 1.5)], vec![(1, 4.0)], vec![(1, -0.8)]],
+        Extension::MooneyRivlin => vec![vec![(1, 0.2)], vec![(1, 0.5)]],
+        _ => vec![],
+    }
+}
+
 /// Cross-validation by linearized refits: for each fold, the least-squares step `δ` of
 /// `J_R δ ≈ y_R − ŷ_R` over the remaining rows `R` (the full fit's Jacobian and predictions),
 /// kept inside the bounds, predicts the fold's rows as `ŷ + J δ`.
@@ -326,6 +435,33 @@ fn linearized_cv_rmse(
         }
     }
     (sse / count.max(1) as f64).sqrt()
+}
+
+/// `f` over `items` on `threads` threads (in order when 1), results in item order: the work
+/// is divided by an atomic counter, so what each item computes does not depend on the threads.
+fn parallel_map<T: Sync, R: Send>(items: &[T], threads: usize, f: impl Fn(&T) -> R + Sync) -> Vec<R> {
+    if threads <= 1 || items.len() <= 1 {
+        return items.iter().map(f).collect();
+    }
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let results: std::sync::Mutex<Vec<Option<R>>> = std::sync::Mutex::new((0..items.len()).map(|_| None).collect());
+    std::thread::scope(|scope| {
+        for _ in 0..threads.min(items.len()) {
+            scope.spawn(|| {
+                loop {
+                    let k = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                    if k >= items.len() {
+                        break;
+                    }
+                    let r = f(&items[k]);
+                    if let Ok(mut v) = results.lock() {
+                        v[k] = Some(r);
+                    }
+                }
+            });
+        }
+    });
+    results.into_inner().unwrap_or_default().into_iter().map(|r| r.expect("every item ran")).collect()
 }
 
 /// Standard normal draws (Box–Muller) from a seeded generator.
@@ -358,8 +494,13 @@ pub fn discover(
     let sigma2_known = options.noise_sd.map(|s| s * s);
     // Baseline: a first fit fixes the data scales, a second fits with them.
     let provisional = scales_for(experiment, options.start_e_pa, options.nu);
-    let mut spec =
-        ModelSpec { extension: None, nu: options.nu, incompressible: options.incompressible, scales: provisional };
+    let mut spec = ModelSpec {
+        extension: None,
+        second: None,
+        nu: options.nu,
+        incompressible: options.incompressible,
+        scales: provisional,
+    };
     let ln_e0 = initial_ln_e(&ctx, &spec, &train, options)?;
     let base_resp = ctx.response(spec.clone())?;
     let baseline = ctx.fit_rows(&base_resp, &train, &[vec![ln_e0]], &y)?;
@@ -379,35 +520,52 @@ pub fn discover(
     let mut scores = Vec::new();
     let mut candidates = Vec::new();
     let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
-    // Screening: a score test of every applicable extension at its null.
-    let mut screened = Vec::new();
+    // Screening: a score test of every applicable extension at its null. A costly (structural)
+    // model screens and refits the candidates on two threads, each candidate with a model of
+    // its own (so its solves, and its results, do not depend on the other candidates').
+    let mut applicable = Vec::new();
     for &ext in &options.library {
-        if let Err(why) = ext.applicability(experiment) {
-            skipped.push((ext, why.to_string()));
-            continue;
+        match ext.applicability(experiment) {
+            Err(why) => skipped.push((ext, why.to_string())),
+            Ok(()) => applicable.push(ext),
         }
+    }
+    let costly = base_resp.costly();
+    let threads = if costly { 2 } else { 1 };
+    let mut responses = Vec::new();
+    for &ext in &applicable {
         let cspec = spec.with(Some(ext));
-        let resp = ctx.response(cspec.clone())?;
-        let (p, stat) = match score_test(ext, &baseline, &resp, &y, &train, sigma2) {
+        let own = if costly { bending.and_then(|m| m.fresh()) } else { None };
+        responses.push((ext, cspec.clone(), ctx.response_with(cspec, own.as_ref().or(bending))?));
+    }
+    let tests =
+        parallel_map(&responses, threads, |(ext, _, resp)| score_test(*ext, &baseline, resp, &y, &train, sigma2));
+    let mut screened = Vec::new();
+    for ((ext, cspec, resp), test) in responses.into_iter().zip(tests) {
+        let (p, stat, local) = match test {
             Some(s) => {
-                let ps = (s.p_value, s.statistic);
+                let ps = (s.p_value, s.statistic, s.local_fit.clone());
                 scores.push(s);
                 ps
             }
-            None => (1.0, 0.0),
+            None => (1.0, 0.0, None),
         };
-        screened.push((ext, cspec, resp, p, stat));
+        screened.push((ext, cspec, resp, p, stat, local));
     }
     // Refits of the best-scored candidates (all of them unless `max_refits` limits it).
     // Ties in p (tails below the smallest double) go to the larger statistic.
     screened.sort_by(|a, b| a.3.total_cmp(&b.3).then(b.4.total_cmp(&a.4)).then(a.0.cmp(&b.0)));
     let keep = options.max_refits.unwrap_or(screened.len()).min(screened.len());
-    for (ext, _, _, p, _) in &screened[keep..] {
+    for (ext, _, _, p, _, _) in &screened[keep..] {
         skipped.push((*ext, format!("not refitted: its score test (p = {p:.2e}) ranks below the {keep} refitted")));
     }
     screened.truncate(keep);
-    for (ext, cspec, resp, _, _) in screened {
-        let fit = match ctx.fit_rows(&resp, &train, &ctx.starts_for(&cspec, baseline.z[0], resp.costly()), &y) {
+    let fits = parallel_map(&screened, threads, |(_, cspec, resp, _, _, local)| {
+        let starts = ctx.refit_starts(cspec, resp, &baseline, local.as_deref(), &train);
+        ctx.fit_rows(resp, &train, &starts, &y)
+    });
+    for ((ext, cspec, resp, _, _, _), fit) in screened.into_iter().zip(fits) {
+        let fit = match fit {
             Ok(f) => f,
             Err(e) => {
                 skipped.push((ext, format!("refit failed: {e}")));
@@ -449,8 +607,12 @@ pub fn discover(
         let pr: Vec<f64> = train.iter().map(|&i| fit.predictions[i]).collect();
         let diags = diagnose(experiment, &train, &rr, &pr, k, options.noise_sd);
         let cv = ctx.cv_rmse(&resp, &folds, &train, &fit);
+        let removed = baseline.rmse(&y, &train) - fit.rmse(&y, &train);
         candidates.push(Candidate {
             extension: ext,
+            second: None,
+            nested_in: None,
+            contributions: vec![(ext, removed)],
             fit,
             aicc: a,
             delta_aicc: a - baseline_aicc,
@@ -475,7 +637,7 @@ pub fn discover(
     let supported: Vec<usize> = (0..candidates.len())
         .filter(|&i| candidates[i].p_adjusted < options.alpha && candidates[i].delta_aicc <= -10.0)
         .collect();
-    let (verdict, cause, extended) = if supported.is_empty() {
+    let (mut verdict, mut cause, mut extended) = if supported.is_empty() {
         if detected {
             notes.push("the residual diagnostics reject the baseline, but no library extension is supported (ΔAICc ≤ −10 and an adjusted p below the level)".into());
             (Verdict::Unexplained, vec![], None)
@@ -484,47 +646,101 @@ pub fn discover(
             (Verdict::None, vec![], None)
         }
     } else {
-        // The simplest supported candidate within 2 AICc units of the best (an extra parameter
-        // that buys less than 2 units is not supported by the data, Burnham & Anderson).
-        let best_aicc = candidates[supported[0]].aicc;
-        let within: Vec<usize> = supported.iter().copied().filter(|&i| candidates[i].aicc - best_aicc < 2.0).collect();
-        let k_min = within.iter().map(|&i| candidates[i].fit.z.len()).min().unwrap_or(0);
-        let best = within.iter().copied().find(|&i| candidates[i].fit.z.len() == k_min).unwrap_or(supported[0]);
-        let b = &candidates[best];
-        if best != supported[0] {
-            notes.push(format!(
-                "{} is chosen over {}: it has fewer parameters and its AICc is within 2 units",
-                b.extension, candidates[supported[0]].extension
-            ));
+        select(&candidates, &supported, &mut notes)
+    };
+    // Compound causes: when the best supported single extension still leaves structured
+    // residuals, pairs of the best-supported candidates are refitted; a pair replaces the
+    // single verdict only when its second effect earns its place.
+    let structured = supported.first().is_some_and(|_| {
+        let best = best_single(&candidates, &supported);
+        verdict == Verdict::Unexplained && rejects(&candidates[best].diagnostics, options.alpha)
+    });
+    if options.compounds && structured {
+        let ctx_c =
+            CompoundCtx { ctx: &ctx, spec: &spec, train: &train, folds: &folds, baseline: &baseline, sigma2_known };
+        let mut compounds = compound_candidates(&ctx_c, &candidates, &supported, options, &mut skipped);
+        let adj = holm(&compounds.iter().map(|c| c.p_value).collect::<Vec<_>>());
+        for (c, a) in compounds.iter_mut().zip(adj) {
+            c.p_adjusted = a;
         }
-        if !b.post_check_failures.is_empty() {
-            notes.push(format!(
-                "the best-supported extension, {}, fails its post-checks ({}), so the discrepancy stays unexplained",
-                b.extension,
-                b.post_check_failures.join("; ")
-            ));
-            (Verdict::Unexplained, vec![], None)
-        } else {
-            let alts: Vec<usize> = within
-                .iter()
-                .copied()
-                .filter(|&i| {
-                    i != best && candidates[i].fit.z.len() == k_min && candidates[i].post_check_failures.is_empty()
-                })
-                .collect();
-            if alts.is_empty() {
-                (Verdict::Explained, vec![b.extension], Some(best))
-            } else {
-                let mut cause = vec![b.extension];
-                cause.extend(alts.iter().map(|&i| candidates[i].extension));
-                notes.push(format!(
-                    "{} fit within 2 AICc units of each other with as many parameters and pass the post-checks; the data cannot separate them",
-                    cause.iter().map(|e| e.name()).collect::<Vec<_>>().join(" and ")
-                ));
-                (Verdict::Ambiguous, cause, Some(best))
+        for c in &mut compounds {
+            c.post_check_failures = post_checks(c, baseline_cv_rmse, options.alpha);
+            let (inner, d_aicc) = c.nested_in.expect("compounds name their nested single");
+            if let Some(single) = candidates.iter().find(|s| s.second.is_none() && s.extension == inner) {
+                if !(c.cv_rmse < single.cv_rmse) {
+                    c.post_check_failures.push(format!("it does not cross-validate better than {inner} alone"));
+                }
+                if !(d_aicc <= -10.0) {
+                    c.post_check_failures.push(format!(
+                        "its second effect buys {d_aicc:.1} AICc units over {inner} alone (needs ≤ −10)"
+                    ));
+                }
             }
         }
-    };
+        compounds.sort_by(|a, b| a.aicc.total_cmp(&b.aicc).then(a.extension.cmp(&b.extension)));
+        let ok: Vec<usize> = (0..compounds.len())
+            .filter(|&i| compounds[i].p_adjusted < options.alpha && compounds[i].post_check_failures.is_empty())
+            .collect();
+        if let Some(&first) = ok.first() {
+            let best = &compounds[first];
+            let k = best.fit.z.len();
+            let alts: Vec<usize> = ok[1..]
+                .iter()
+                .copied()
+                .filter(|&i| compounds[i].aicc - best.aicc < 2.0 && compounds[i].fit.z.len() <= k)
+                .collect();
+            let mut names = best.causes();
+            for &i in &alts {
+                for e in compounds[i].causes() {
+                    if !names.contains(&e) {
+                        names.push(e);
+                    }
+                }
+            }
+            let shares: Vec<String> = best
+                .contributions
+                .iter()
+                .map(|(e, r)| format!("{e} {:.3e}", r / experiment.response_unit.to_si))
+                .collect();
+            notes.push(format!(
+                "no single extension leaves noise-like residuals; {} together do (their second effect lowers the AICc by {:.1} against {} alone and passes the post-checks; training-RMSE reduction by cause, in {}: {})",
+                best.causes().iter().map(|e| e.name()).collect::<Vec<_>>().join(" and "),
+                -best.nested_in.map_or(0.0, |n| n.1),
+                best.nested_in.map_or("?".to_string(), |n| n.0.to_string()),
+                experiment.response_unit.unit,
+                shares.join(", ")
+            ));
+            verdict = if alts.is_empty() { Verdict::Explained } else { Verdict::Ambiguous };
+            if !alts.is_empty() {
+                notes.push(format!(
+                    "{} also fit within 2 AICc units and pass the post-checks; the data cannot separate them",
+                    alts.iter().map(|&i| compounds[i].name()).collect::<Vec<_>>().join(", ")
+                ));
+            }
+            cause = names;
+            extended = Some(best.name());
+        } else if !compounds.is_empty() {
+            notes.push(format!(
+                "no pair of extensions explains it either ({})",
+                compounds
+                    .iter()
+                    .map(|c| format!(
+                        "{}: {}",
+                        c.name(),
+                        if c.post_check_failures.is_empty() {
+                            "not significant".to_string()
+                        } else {
+                            c.post_check_failures.join("; ")
+                        }
+                    ))
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            ));
+        }
+        candidates.extend(compounds);
+        candidates.sort_by(|a, b| a.aicc.total_cmp(&b.aicc).then(a.extension.cmp(&b.extension)));
+    }
+    let extended = extended.and_then(|name| candidates.iter().position(|c| c.name() == name));
     Ok(Discovery {
         y,
         train,
@@ -542,6 +758,211 @@ pub fn discover(
         notes,
         noise_sd: options.noise_sd,
     })
+}
+
+/// The single candidate the selection rule picks among the supported ones: the simplest within
+/// 2 AICc units of the best (an extra parameter that buys less than 2 units is not supported
+/// by the data, Burnham & Anderson).
+fn best_single(candidates: &[Candidate], supported: &[usize]) -> usize {
+    let best_aicc = candidates[supported[0]].aicc;
+    let within: Vec<usize> = supported.iter().copied().filter(|&i| candidates[i].aicc - best_aicc < 2.0).collect();
+    let k_min = within.iter().map(|&i| candidates[i].fit.z.len()).min().unwrap_or(0);
+    within.iter().copied().find(|&i| candidates[i].fit.z.len() == k_min).unwrap_or(supported[0])
+}
+
+/// The verdict among single candidates (`supported` not empty), with the extended model's name.
+fn select(
+    candidates: &[Candidate],
+    supported: &[usize],
+    notes: &mut Vec<String>,
+) -> (Verdict, Vec<Extension>, Option<String>) {
+    let best_aicc = candidates[supported[0]].aicc;
+    let within: Vec<usize> = supported.iter().copied().filter(|&i| candidates[i].aicc - best_aicc < 2.0).collect();
+    let k_min = within.iter().map(|&i| candidates[i].fit.z.len()).min().unwrap_or(0);
+    let best = best_single(candidates, supported);
+    let b = &candidates[best];
+    if best != supported[0] {
+        notes.push(format!(
+            "{} is chosen over {}: it has fewer parameters and its AICc is within 2 units",
+            b.extension, candidates[supported[0]].extension
+        ));
+    }
+    if !b.post_check_failures.is_empty() {
+        notes.push(format!(
+            "the best-supported extension, {}, fails its post-checks ({}), so the discrepancy stays unexplained by one extension",
+            b.extension,
+            b.post_check_failures.join("; ")
+        ));
+        return (Verdict::Unexplained, vec![], None);
+    }
+    let alts: Vec<usize> = within
+        .iter()
+        .copied()
+        .filter(|&i| i != best && candidates[i].fit.z.len() == k_min && candidates[i].post_check_failures.is_empty())
+        .collect();
+    if alts.is_empty() {
+        return (Verdict::Explained, vec![b.extension], Some(b.name()));
+    }
+    let mut cause = vec![b.extension];
+    cause.extend(alts.iter().map(|&i| candidates[i].extension));
+    notes.push(format!(
+        "{} fit within 2 AICc units of each other with as many parameters and pass the post-checks; the data cannot separate them",
+        cause.iter().map(|e| e.name()).collect::<Vec<_>>().join(" and ")
+    ));
+    (Verdict::Ambiguous, cause, Some(b.name()))
+}
+
+/// What the compound refits share.
+struct CompoundCtx<'a> {
+    ctx: &'a Ctx<'a>,
+    spec: &'a ModelSpec,
+    train: &'a [usize],
+    folds: &'a [Vec<usize>],
+    baseline: &'a Fit,
+    sigma2_known: Option<f64>,
+}
+
+/// Refits pairs of the best-supported single candidates (the best few by AICc that improve on
+/// the baseline, at least one of each pair supported; for coupons `mooney_rivlin` always
+/// joins, the second-invariant term that one-mode laws miss on multi-mode data), each from the
+/// two singles' optima combined and from each single's optimum with the other part at its
+/// null. The likelihood ratio refers each pair to its better-fitting part.
+fn compound_candidates(
+    cc: &CompoundCtx<'_>,
+    candidates: &[Candidate],
+    supported: &[usize],
+    options: &DiscoverOptions,
+    skipped: &mut Vec<(Extension, String)>,
+) -> Vec<Candidate> {
+    let ctx = cc.ctx;
+    let experiment = ctx.experiment;
+    let y = ctx.y;
+    let nt = cc.train.len();
+    let coupon = experiment.kind == super::experiment::ExperimentKind::Coupon;
+    let pool_size = if coupon { 4 } else { 3 };
+    let mut pool: Vec<usize> = (0..candidates.len())
+        .filter(|&i| candidates[i].second.is_none() && candidates[i].delta_aicc < 0.0)
+        .take(pool_size)
+        .collect();
+    if coupon
+        && let Some(i) = candidates.iter().position(|c| c.second.is_none() && c.extension == Extension::MooneyRivlin)
+        && !pool.contains(&i)
+    {
+        pool.push(i);
+    }
+    let mut out = Vec::new();
+    let mut jobs = Vec::new();
+    let base_rmse = cc.baseline.rmse(y, cc.train);
+    for (u, &i) in pool.iter().enumerate() {
+        for &j in &pool[u + 1..] {
+            let (ci, cj) = (&candidates[i], &candidates[j]);
+            if !(supported.contains(&i) || supported.contains(&j)) {
+                continue;
+            }
+            if ci.extension.combination(cj.extension, experiment).is_err() {
+                continue;
+            }
+            let pair = cc.spec.with_pair(ci.extension, cj.extension);
+            let law_pair = pair.parts().iter().filter(|(e, _)| e.changes_law()).count() == 2;
+            if law_pair && !cc.spec.incompressible {
+                continue;
+            }
+            let own = if ctx.bending.is_some() { ctx.bending.and_then(|m| m.fresh()) } else { None };
+            let Ok(resp) = ctx.response_with(pair.clone(), own.as_ref().or(ctx.bending)) else { continue };
+            // Starts: both optima combined, then each optimum with the other part at its null.
+            let (lo, hi) = bounds(&pair);
+            let compose = |ln_e: f64, with_a: bool, with_b: bool| {
+                let mut z: Vec<f64> = pair.params().iter().map(|p| p.null).collect();
+                z[0] = ln_e;
+                for (part, at) in pair.parts() {
+                    let single = if part == ci.extension { ci } else { cj };
+                    let keep = if part == pair.extension.expect("pair") { with_a } else { with_b };
+                    if keep {
+                        z[at..at + part.params().len()].copy_from_slice(&single.fit.z[1..]);
+                    } else if let Some(nu) = part.params().iter().position(|p| p.nuisance) {
+                        z[at + nu] = single.fit.z[1 + nu];
+                    }
+                }
+                for k in 0..z.len() {
+                    z[k] = z[k].clamp(lo[k], hi[k]);
+                }
+                z
+            };
+            let first = pair.extension.expect("pair");
+            let (fa, fb) = if ci.extension == first { (ci, cj) } else { (cj, ci) };
+            let better_a = fa.fit.rss <= fb.fit.rss;
+            let mut starts = vec![compose(if better_a { fa.fit.z[0] } else { fb.fit.z[0] }, true, true)];
+            if better_a {
+                starts.push(compose(fa.fit.z[0], true, false));
+                starts.push(compose(fb.fit.z[0], false, true));
+            } else {
+                starts.push(compose(fb.fit.z[0], false, true));
+                starts.push(compose(fa.fit.z[0], true, false));
+            }
+            if resp.costly() {
+                starts.truncate(2);
+            }
+            jobs.push((pair, resp, starts, i, j));
+        }
+    }
+    let threads = if jobs.first().is_some_and(|j| j.1.costly()) { 2 } else { 1 };
+    let fits = parallel_map(&jobs, threads, |(_, resp, starts, _, _)| ctx.fit_rows(resp, cc.train, starts, y));
+    for ((pair, resp, _, i, j), fit) in jobs.into_iter().zip(fits) {
+        {
+            let (ci, cj) = (&candidates[i], &candidates[j]);
+            let first = pair.extension.expect("pair");
+            let (fa, fb) = if ci.extension == first { (ci, cj) } else { (cj, ci) };
+            let better_a = fa.fit.rss <= fb.fit.rss;
+            let name = pair.name();
+            let fit = match fit {
+                Ok(f) => f,
+                Err(e) => {
+                    skipped.push((first, format!("{name}: refit failed: {e}")));
+                    continue;
+                }
+            };
+            let k = pair.n_params();
+            let (inner, added) = if better_a { (fa, fb) } else { (fb, fa) };
+            let a = aicc(fit.rss, nt, k, cc.sigma2_known);
+            let lr = lr_stat(inner.fit.rss, fit.rss, nt, cc.sigma2_known);
+            let ext_b = added.extension;
+            let n_tested = ext_b.n_tested() as f64;
+            let (mut p, reference) = if ext_b.boundary_null() && n_tested == 1.0 {
+                (0.5 * chi2_sf(lr, 1.0), "boundary_mixture")
+            } else {
+                (chi2_sf(lr, n_tested), "chi2")
+            };
+            if ext_b.params().iter().any(|q| q.nuisance) {
+                p = (p * NUISANCE_GRID.len() as f64).min(1.0);
+            }
+            let rr = fit.residuals(y, cc.train);
+            let pr: Vec<f64> = cc.train.iter().map(|&i| fit.predictions[i]).collect();
+            let diags = diagnose(experiment, cc.train, &rr, &pr, k, options.noise_sd);
+            let cv = ctx.cv_rmse(&resp, cc.folds, cc.train, &fit);
+            let (ra, rb, rab) = (fa.fit.rmse(y, cc.train), fb.fit.rmse(y, cc.train), fit.rmse(y, cc.train));
+            let contributions = vec![
+                (fa.extension, 0.5 * ((base_rmse - ra) + (rb - rab))),
+                (fb.extension, 0.5 * ((base_rmse - rb) + (ra - rab))),
+            ];
+            out.push(Candidate {
+                extension: first,
+                second: pair.second,
+                nested_in: Some((inner.extension, a - inner.aicc)),
+                contributions,
+                fit,
+                aicc: a,
+                delta_aicc: a - aicc(cc.baseline.rss, nt, 1, cc.sigma2_known),
+                cv_rmse: cv,
+                lr,
+                p_value: p,
+                p_adjusted: 1.0,
+                reference,
+                diagnostics: diags,
+                post_check_failures: Vec::new(),
+            });
+        }
+    }
+    out
 }
 
 /// The post-checks of a candidate (failures as phrases).
@@ -564,24 +985,30 @@ fn post_checks(c: &Candidate, baseline_cv: f64, alpha: f64) -> Vec<String> {
         None => out.push("its parameters are not identifiable (rank-deficient Jacobian)".into()),
         Some(se) => {
             // Every tested parameter inside its box with a finite standard error, and at least
-            // one of them at least two standard errors from its null.
-            let tested: Vec<usize> = (1..params.len()).filter(|&k| !params[k].nuisance).collect();
-            let mut away = false;
-            for &k in &tested {
-                let z = c.fit.z[k];
-                if z <= lo[k] || z >= hi[k] {
-                    out.push(format!("{} ends at its bound", params[k].name));
-                } else if !(se[k].is_finite() && se[k] > 0.0) {
-                    out.push(format!("{} has no finite standard error", params[k].name));
-                } else if (z - params[k].null).abs() >= 2.0 * se[k] {
-                    away = true;
+            // one of each part's at least two standard errors from its null.
+            let checked = out.len();
+            let mut undetermined = Vec::new();
+            for (part, at) in spec.parts() {
+                let tested: Vec<usize> = (at..at + part.params().len()).filter(|&k| !params[k].nuisance).collect();
+                let mut away = false;
+                for &k in &tested {
+                    let z = c.fit.z[k];
+                    if z <= lo[k] || z >= hi[k] {
+                        out.push(format!("{} ends at its bound", params[k].name));
+                    } else if !(se[k].is_finite() && se[k] > 0.0) {
+                        out.push(format!("{} has no finite standard error", params[k].name));
+                    } else if (z - params[k].null).abs() >= 2.0 * se[k] {
+                        away = true;
+                    }
+                }
+                if !away {
+                    undetermined.push(tested.iter().map(|&k| params[k].name).collect::<Vec<_>>().join(", "));
                 }
             }
-            if !away && out.is_empty() {
-                let names: Vec<&str> = tested.iter().map(|&k| params[k].name).collect();
+            if !undetermined.is_empty() && out.len() == checked {
                 out.push(format!(
                     "{} not determined (every estimate within 2 standard errors of its null)",
-                    names.join(", ")
+                    undetermined.join("; ")
                 ));
             }
         }

@@ -152,6 +152,65 @@ impl Extension {
     }
 }
 
+impl Extension {
+    /// Whether the extension changes the material law (`gent`, `yeoh`, `ogden`,
+    /// `mooney_rivlin`, `mullins`), as opposed to adding memory or a measurement effect.
+    pub fn changes_law(self) -> bool {
+        matches!(
+            self,
+            Extension::Gent | Extension::Yeoh | Extension::Ogden | Extension::MooneyRivlin | Extension::Mullins
+        )
+    }
+
+    /// What a measurement effect acts on (`Some("pressure")` or `Some("angle")`).
+    fn acts_on(self) -> Option<&'static str> {
+        match self {
+            Extension::Deadband | Extension::PressureBias => Some("pressure"),
+            Extension::AngleBias => Some("angle"),
+            _ => None,
+        }
+    }
+
+    /// Whether `self` and `other` combine into a compound model of this experiment (two
+    /// causes at once), and why not:
+    ///
+    /// - coupons: a stiffening law (`gent`, `yeoh`, `ogden`) with a second-invariant term
+    ///   (`mooney_rivlin`: `P = (1 − f)P_law + f P_I₂`, incompressible kinematics), or any law
+    ///   with `viscoelastic` memory;
+    /// - bending: a law with a measurement effect, or an angle effect with a pressure effect
+    ///   (the finite elements carry one law at a time, so two laws do not combine there).
+    ///
+    /// `mullins` does not combine in this version.
+    pub fn combination(self, other: Extension, e: &Experiment) -> Result<(), &'static str> {
+        use Extension::*;
+        let (a, b) = if self <= other { (self, other) } else { (other, self) };
+        if a == b {
+            return Err("an extension does not combine with itself");
+        }
+        if a == Mullins || b == Mullins {
+            return Err("mullins does not combine with another extension in this version");
+        }
+        match e.kind {
+            ExperimentKind::Coupon => match (a, b) {
+                (Gent | Yeoh | Ogden, MooneyRivlin) => Ok(()),
+                (Gent | Yeoh | Ogden | MooneyRivlin, Viscoelastic) => Ok(()),
+                _ => Err(
+                    "not a combination of a stiffening law with a second-invariant term or with viscoelastic memory",
+                ),
+            },
+            ExperimentKind::Bending => {
+                if a.changes_law() && b.changes_law() {
+                    return Err("the module model carries one material law at a time");
+                }
+                if a.acts_on().is_some() && a.acts_on() == b.acts_on() {
+                    return Err("both act on the same measured quantity");
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
 impl std::fmt::Display for Extension {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.name())

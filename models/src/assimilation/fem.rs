@@ -123,6 +123,8 @@ pub struct FemBending {
     // Few keys (designs × laws): a list, since `Material` is not `Hash`.
     sweeps: Mutex<Vec<(Key, Arc<Mutex<Sweep>>)>>,
     stats: Mutex<FemBendingStats>,
+    /// The models made by [`BendingModel::fresh`] (their work counts in [`FemBending::stats`]).
+    forks: Mutex<Vec<Arc<FemBending>>>,
 }
 
 impl std::fmt::Debug for FemBending {
@@ -182,7 +184,12 @@ impl FemBending {
             }
             geometry.check_design(&design_of(d)).map_err(|e| format!("design '{name}': {e}"))?;
         }
-        Ok(FemBending { options, sweeps: Mutex::new(Vec::new()), stats: Mutex::new(FemBendingStats::default()) })
+        Ok(FemBending {
+            options,
+            sweeps: Mutex::new(Vec::new()),
+            stats: Mutex::new(FemBendingStats::default()),
+            forks: Mutex::new(Vec::new()),
+        })
     }
 
     /// The options (stored in reports so predictions rebuild the same model).
@@ -190,9 +197,23 @@ impl FemBending {
         &self.options
     }
 
-    /// Work done so far.
+    /// Work done so far (by this model and the ones made from it by `fresh`).
     pub fn stats(&self) -> FemBendingStats {
         let mut st = self.stats.lock().map(|s| *s).unwrap_or_default();
+        if let Ok(forks) = self.forks.lock() {
+            for f in forks.iter() {
+                let o = f.stats();
+                st.sweeps += o.sweeps;
+                st.cached += o.cached;
+                st.failed_sweeps += o.failed_sweeps;
+                st.points += o.points;
+                st.programs += o.programs;
+                st.cold_restarts += o.cold_restarts;
+                st.newton_iterations += o.newton_iterations;
+                st.factorizations += o.factorizations;
+                st.time += o.time;
+            }
+        }
         if let Ok(sweeps) = self.sweeps.lock() {
             for (_, s) in sweeps.iter() {
                 if let Ok(s) = s.lock() {
@@ -313,6 +334,17 @@ impl Sweep {
 }
 
 impl BendingModel for FemBending {
+    fn fresh(&self) -> Option<Arc<dyn BendingModel>> {
+        let fork = Arc::new(FemBending {
+            options: self.options.clone(),
+            sweeps: Mutex::new(Vec::new()),
+            stats: Mutex::new(FemBendingStats::default()),
+            forks: Mutex::new(Vec::new()),
+        });
+        self.forks.lock().ok()?.push(fork.clone());
+        Some(fork)
+    }
+
     fn describe(&self) -> String {
         format!(
             "module FEM, refine {}, {}",
@@ -443,6 +475,7 @@ mod tests {
         let model: Arc<dyn BendingModel> = Arc::new(FemBending::new(FemBendingOptions::default()).unwrap());
         let spec = ModelSpec {
             extension: Some(Extension::Gent),
+            second: None,
             nu: 0.499,
             incompressible: true,
             scales: scales_for(&e, 0.22e6, 0.499),

@@ -31,13 +31,16 @@ pub struct Scales {
     pub time_s: f64,
 }
 
-/// A model: the baseline or the baseline with one extension, in fit coordinates
-/// `z = [ln_E, extension parameters…]`.
+/// A model: the baseline, the baseline with one extension, or with two (a compound cause), in
+/// fit coordinates `z = [ln_E, extension parameters…, second extension's parameters…]`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ModelSpec {
     /// The extension (`None` for the baseline).
     #[serde(with = "extension_name")]
     pub extension: Option<Extension>,
+    /// A second extension (a compound model; see [`Extension::combination`]).
+    #[serde(default, skip_serializing_if = "Option::is_none", with = "second_name")]
+    pub second: Option<Extension>,
     /// Poisson ratio of the soft material (held fixed).
     pub nu: f64,
     /// Coupon kinematics: incompressible (exact) or compressible.
@@ -61,19 +64,66 @@ mod extension_name {
     }
 }
 
+mod second_name {
+    use super::Extension;
+    use serde::{Deserialize, Deserializer, Serializer};
+    pub fn serialize<S: Serializer>(e: &Option<Extension>, s: S) -> Result<S::Ok, S::Error> {
+        match e {
+            Some(e) => s.serialize_str(e.name()),
+            None => s.serialize_none(),
+        }
+    }
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Extension>, D::Error> {
+        match Option::<String>::deserialize(d)? {
+            None => Ok(None),
+            Some(s) => Extension::parse(&s)
+                .map(Some)
+                .ok_or_else(|| serde::de::Error::custom(format!("unknown extension '{s}'"))),
+        }
+    }
+}
+
 /// The baseline's fit variable.
 pub const LN_E: ParamInfo = ParamInfo { name: "ln_E", lower: 0.0, upper: 27.6, null: 12.0, nuisance: false };
 
 impl ModelSpec {
-    /// The model's name (`neo_hookean` or the extension's).
-    pub fn name(&self) -> &'static str {
-        self.extension.map_or("neo_hookean", |e| e.name())
+    /// The model's name (`neo_hookean`, the extension's, or `first+second`).
+    pub fn name(&self) -> String {
+        match (self.extension, self.second) {
+            (None, _) => "neo_hookean".into(),
+            (Some(e), None) => e.name().into(),
+            (Some(a), Some(b)) => format!("{a}+{b}"),
+        }
+    }
+
+    /// The model's extensions, each with the index of its first fit variable in `z`.
+    pub fn parts(&self) -> Vec<(Extension, usize)> {
+        let mut out = Vec::new();
+        let mut at = 1;
+        for e in self.extension.into_iter().chain(self.second) {
+            out.push((e, at));
+            at += e.params().len();
+        }
+        out
+    }
+
+    /// The first part satisfying `which`, with its offset in `z`.
+    pub(crate) fn part(&self, which: impl Fn(Extension) -> bool) -> Option<(Extension, usize)> {
+        self.parts().into_iter().find(|&(e, _)| which(e))
+    }
+
+    /// The one-extension model of part `e` (offset `at`) and its fit variables `[ln_E, ψ_e…]`
+    /// taken from the compound's `z`.
+    pub(crate) fn view(&self, e: Extension, at: usize, z: &[f64]) -> (ModelSpec, Vec<f64>) {
+        let mut zv = vec![z[0]];
+        zv.extend_from_slice(&z[at..at + e.params().len()]);
+        (ModelSpec { extension: Some(e), second: None, ..self.clone() }, zv)
     }
 
     /// Fit parameters in order.
     pub fn params(&self) -> Vec<ParamInfo> {
         let mut v = vec![LN_E];
-        if let Some(e) = self.extension {
+        for (e, _) in self.parts() {
             v.extend_from_slice(e.params());
         }
         v
@@ -81,12 +131,18 @@ impl ModelSpec {
 
     /// Number of fit parameters.
     pub fn n_params(&self) -> usize {
-        1 + self.extension.map_or(0, |e| e.params().len())
+        1 + self.parts().iter().map(|(e, _)| e.params().len()).sum::<usize>()
     }
 
-    /// The same model with another extension.
+    /// The same model with another (single) extension.
     pub fn with(&self, extension: Option<Extension>) -> ModelSpec {
-        ModelSpec { extension, ..self.clone() }
+        ModelSpec { extension, second: None, ..self.clone() }
+    }
+
+    /// The compound model of `first` and `second` (in [`Extension::ALL`] order).
+    pub fn with_pair(&self, first: Extension, second: Extension) -> ModelSpec {
+        let (a, b) = if first <= second { (first, second) } else { (second, first) };
+        ModelSpec { extension: Some(a), second: Some(b), ..self.clone() }
     }
 
     /// Upper bound of Gent's `kappa` that keeps every row inside the law's domain.
@@ -96,6 +152,20 @@ impl ModelSpec {
 
     /// Physical parameters with their `CLI.md` keys (and the extension's own, e.g. `Jm`).
     pub fn physical(&self, z: &[f64]) -> Vec<(String, f64)> {
+        if self.second.is_some() {
+            // Each part's own physical parameters (E and ν once); with a second-invariant part
+            // on a material law, its fraction of the small-strain modulus.
+            let mut out: Vec<(String, f64)> = Vec::new();
+            for (e, at) in self.parts() {
+                let (view, zv) = self.view(e, at, z);
+                for (k, v) in view.physical(&zv) {
+                    if !out.iter().any(|(q, _)| *q == k) {
+                        out.push((k, v));
+                    }
+                }
+            }
+            return out;
+        }
         let e = z[0].exp();
         let mu = e / (2.0 * (1.0 + self.nu));
         let mut out = vec![("E".to_string(), e), ("nu".to_string(), self.nu)];
@@ -148,6 +218,31 @@ impl ModelSpec {
     /// The material law and its parameters at `z`, with `∂p/∂z` (row `j` of parameter `j`,
     /// one column per fit variable), for the laws this model evaluates through.
     fn material(&self, z: &[f64], kappa_floor: f64) -> MaterialAt {
+        if self.second.is_some() {
+            // The one part that changes the law (the combinations allow at most one in a
+            // structural model; a coupon's law pair is summed by `CouponResponse`).
+            let nz = self.n_params();
+            let Some((e, at)) = self.part(Extension::changes_law) else {
+                let mut dp = vec![vec![0.0; nz]; 2];
+                dp[0][0] = z[0].exp();
+                return MaterialAt { material: Material::NEO_HOOKEAN, p: vec![z[0].exp(), self.nu], dp };
+            };
+            let (view, zv) = self.view(e, at, z);
+            let inner = view.material(&zv, kappa_floor);
+            let dp = inner
+                .dp
+                .iter()
+                .map(|row| {
+                    let mut full = vec![0.0; nz];
+                    full[0] = row[0];
+                    for (c, v) in row.iter().enumerate().skip(1) {
+                        full[at + c - 1] = *v;
+                    }
+                    full
+                })
+                .collect();
+            return MaterialAt { material: inner.material, p: inner.p, dp };
+        }
         let nz = self.n_params();
         let e = z[0].exp();
         let nu = self.nu;
@@ -228,8 +323,8 @@ impl ModelSpec {
     /// The soft material at `z` for structural models (Gent's `κ` floored at a tiny value so
     /// its derivative exists at the null), with `∂p/∂z`.
     pub(crate) fn material_at(&self, z: &[f64]) -> (Material, Vec<f64>, Vec<Vec<f64>>) {
-        let at =
-            self.material(z, if self.extension == Some(Extension::Gent) { 1e-5 / self.scales.i1_span } else { 0.0 });
+        let gent = self.part(|e| e == Extension::Gent).is_some();
+        let at = self.material(z, if gent { 1e-5 / self.scales.i1_span } else { 0.0 });
         (at.material, at.p, at.dp)
     }
 }
@@ -387,7 +482,7 @@ impl CouponResponse {
     /// # Errors
     /// A viscoelastic model on rows without `time_s` (the row is named).
     pub fn new(spec: ModelSpec, experiment: &Experiment) -> Result<Self, RowFailure> {
-        if spec.extension == Some(Extension::Viscoelastic)
+        if spec.part(|e| e == Extension::Viscoelastic).is_some()
             && let Some(i) = experiment.rows.iter().position(|r| r.time_s.is_none())
         {
             return Err(RowFailure { row: i, message: "the viscoelastic model needs time_s on every row".into() });
@@ -408,19 +503,86 @@ impl CouponResponse {
         }
     }
 
-    fn incompressible(&self) -> bool {
-        match &self.source {
-            Source::Spec(s) => s.incompressible,
-            Source::Direct(_, inc) => *inc,
+    /// Elastic nominal stresses of a compound model and their z-derivatives: a law with a
+    /// second-invariant part, `P = (1 − f)·P_law(E, ψ) + f·P_MR(C10 = 0, C01 = μ/2)` (exact for
+    /// incompressible kinematics, where the nominal stress is linear in the strain energy), or
+    /// the one law part (the baseline when there is none).
+    fn compound_elastic(
+        &self,
+        s: &ModelSpec,
+        z: &[f64],
+        y: &mut [f64],
+        jac: Option<&mut [f64]>,
+    ) -> Result<(), RowFailure> {
+        let (n, nz) = (self.rows.len(), z.len());
+        let laws: Vec<(Extension, usize)> = s.parts().into_iter().filter(|&(e, _)| e.changes_law()).collect();
+        let run = |view: ModelSpec, zv: &[f64], want: bool| -> Result<(Vec<f64>, Vec<f64>), RowFailure> {
+            let (mut yv, mut jv) = (vec![0.0; n], vec![0.0; if want { n * zv.len() } else { 0 }]);
+            self.elastic(&Source::Spec(view), zv, &mut yv, want.then_some(&mut jv[..]))?;
+            Ok((yv, jv))
+        };
+        let want = jac.is_some();
+        match laws.as_slice() {
+            [(law, at), (Extension::MooneyRivlin, am)] => {
+                let f = z[*am];
+                let (view, zv) = s.view(*law, *at, z);
+                let nv = zv.len();
+                let (h, hj) = run(view, &zv, want)?;
+                let (g, gj) = run(s.with(Some(Extension::MooneyRivlin)), &[z[0], 1.0], want)?;
+                for i in 0..n {
+                    y[i] = (1.0 - f) * h[i] + f * g[i];
+                }
+                if let Some(jac) = jac {
+                    for i in 0..n {
+                        let row = &mut jac[i * nz..(i + 1) * nz];
+                        row.iter_mut().for_each(|v| *v = 0.0);
+                        row[0] = (1.0 - f) * hj[i * nv] + f * gj[i * 2];
+                        for c in 1..nv {
+                            row[at + c - 1] = (1.0 - f) * hj[i * nv + c];
+                        }
+                        row[*am] = g[i] - h[i];
+                    }
+                }
+            }
+            _ => {
+                let (view, zv) = match laws.first() {
+                    Some(&(law, at)) => s.view(law, at, z),
+                    None => (s.with(None), vec![z[0]]),
+                };
+                let nv = zv.len();
+                let at = laws.first().map_or(1, |l| l.1);
+                let (h, hj) = run(view, &zv, want)?;
+                y.copy_from_slice(&h);
+                if let Some(jac) = jac {
+                    for i in 0..n {
+                        let row = &mut jac[i * nz..(i + 1) * nz];
+                        row.iter_mut().for_each(|v| *v = 0.0);
+                        row[0] = hj[i * nv];
+                        for c in 1..nv {
+                            row[at + c - 1] = hj[i * nv + c];
+                        }
+                    }
+                }
+            }
         }
+        Ok(())
     }
 
-    /// Elastic nominal stresses and their z-derivatives.
-    fn elastic(&self, z: &[f64], y: &mut [f64], mut jac: Option<&mut [f64]>) -> Result<(), RowFailure> {
+    /// Elastic nominal stresses of `source` and their z-derivatives.
+    fn elastic(
+        &self,
+        source: &Source,
+        z: &[f64],
+        y: &mut [f64],
+        mut jac: Option<&mut [f64]>,
+    ) -> Result<(), RowFailure> {
         let nz = z.len();
         let want = jac.is_some();
-        let incompressible = self.incompressible();
-        let (at, spec) = match &self.source {
+        let incompressible = match source {
+            Source::Spec(s) => s.incompressible,
+            Source::Direct(_, inc) => *inc,
+        };
+        let (at, spec) = match source {
             Source::Spec(s) => (s.material(z, 0.0), Some(s)),
             Source::Direct(d, _) => (d.at(z), None),
         };
@@ -569,11 +731,14 @@ impl Response for CouponResponse {
         }
     }
     fn evaluate(&self, z: &[f64], y: &mut [f64], mut jac: Option<&mut [f64]>) -> Result<(), RowFailure> {
-        self.elastic(z, y, jac.as_deref_mut())?;
+        match &self.source {
+            Source::Spec(s) if s.second.is_some() => self.compound_elastic(s, z, y, jac.as_deref_mut())?,
+            source => self.elastic(source, z, y, jac.as_deref_mut())?,
+        }
         if let Source::Spec(s) = &self.source
-            && s.extension == Some(Extension::Viscoelastic)
+            && let Some((_, at)) = s.part(|e| e == Extension::Viscoelastic)
         {
-            prony(&self.rows, &self.starts, s.scales.time_s, z, y, jac);
+            prony(&self.rows, &self.starts, s.scales.time_s, z, at, y, jac);
         }
         Ok(())
     }
@@ -601,9 +766,18 @@ pub fn spec_bounds(spec: &ModelSpec) -> (Vec<f64>, Vec<f64>) {
 /// One Prony term on the elastic nominal stress `Pₑ` (in `y` on entry):
 /// `h_k = a_k h_{k−1} + b_k (Pₑ,k − Pₑ,k−1)`, `a = e^{−Δt/τ}`, `b = τ(1 − a)/Δt` (exact for
 /// `Pₑ` linear in time between rows), `y = Pₑ + g h`; the memory is empty at each segment start.
-fn prony(rows: &[Row], starts: &[bool], time_scale_s: f64, z: &[f64], y: &mut [f64], jac: Option<&mut [f64]>) {
+/// `g` and `ln_tau` are the fit variables `at` and `at + 1`.
+fn prony(
+    rows: &[Row],
+    starts: &[bool],
+    time_scale_s: f64,
+    z: &[f64],
+    at: usize,
+    y: &mut [f64],
+    jac: Option<&mut [f64]>,
+) {
     let nz = z.len();
-    let (g, tau) = (z[1], time_scale_s * z[2].exp());
+    let (g, tau) = (z[at], time_scale_s * z[at + 1].exp());
     let pe = y.to_vec();
     let mut h = 0.0;
     let mut h_tau = 0.0; // ∂h/∂τ
@@ -640,8 +814,8 @@ fn prony(rows: &[Row], starts: &[bool], time_scale_s: f64, z: &[f64], y: &mut [f
             for k in 0..nz {
                 row[k] += g * dh[k];
             }
-            row[1] = h;
-            row[2] = g * tau * h_tau;
+            row[at] = h;
+            row[at + 1] = g * tau * h_tau;
         }
     }
 }

@@ -42,9 +42,18 @@ fn ci_json(fit: &Fit) -> Value {
             m.insert(p.name.into(), json!([a.max(p.lower), b.min(p.upper)]));
         }
     }
-    if spec.extension == Some(super::extension::Extension::Gent) {
-        let (a, b) = (fit.z[1] - 1.96 * se[1], fit.z[1] + 1.96 * se[1]);
+    if let Some((_, at)) = spec.part(|e| e == super::extension::Extension::Gent) {
+        let (a, b) = (fit.z[at] - 1.96 * se[at], fit.z[at] + 1.96 * se[at]);
         m.insert("Jm".into(), json!([1.0 / b, if a > 0.0 { json!(1.0 / a) } else { Value::Null }]));
+    }
+    Value::Object(m)
+}
+
+/// The training-RMSE reduction each cause of a candidate accounts for, in the response's unit.
+fn contributions_json(c: &Candidate, unit_si: f64) -> Value {
+    let mut m = Map::new();
+    for (e, r) in &c.contributions {
+        m.insert(e.name().into(), json!(r / unit_si));
     }
     Value::Object(m)
 }
@@ -57,7 +66,10 @@ pub fn report_json(d: &Discovery, e: &Experiment, provenance: Value) -> Value {
     let cand = |c: &Candidate| {
         let spec = c.fit.spec.as_ref().expect("candidate spec");
         json!({
-            "name": c.extension.name(),
+            "name": c.name(),
+            "causes": c.causes().iter().map(|e| e.name()).collect::<Vec<_>>(),
+            "contributions": contributions_json(c, u),
+            "nested_in": c.nested_in.map(|(e, d)| json!({"name": e.name(), "delta_aicc": d})),
             "delta_aicc": c.delta_aicc,
             "cv_rmse": c.cv_rmse / u,
             "params": params_json(spec, &c.fit.z),
@@ -73,7 +85,8 @@ pub fn report_json(d: &Discovery, e: &Experiment, provenance: Value) -> Value {
     let extended = d.extended.map(|i| {
         let c = &d.candidates[i];
         json!({
-            "model": c.extension.name(),
+            "model": c.name(),
+            "contributions": contributions_json(c, u),
             "params": params_json(c.fit.spec.as_ref().expect("spec"), &c.fit.z),
             "ci95": ci_json(&c.fit),
             "rmse_train": c.fit.rmse(&d.y, &d.train) / u,
@@ -156,9 +169,9 @@ pub fn predict_rows(
         return Err(bad("model_state: parameter count does not match the model".into()));
     }
     let name = spec.name();
-    let resp = response_for(spec, experiment, bending).map_err(|f| row_err(experiment, name, f))?;
+    let resp = response_for(spec, experiment, bending).map_err(|f| row_err(experiment, &name, f))?;
     let mut y = vec![0.0; resp.n_rows()];
-    resp.evaluate(&z, &mut y, None).map_err(|f| row_err(experiment, name, f))?;
+    resp.evaluate(&z, &mut y, None).map_err(|f| row_err(experiment, &name, f))?;
     let u = experiment.response_unit.to_si;
     Ok(y.into_iter().map(|v| v / u).collect())
 }
@@ -258,7 +271,7 @@ pub fn report_markdown(d: &Discovery, e: &Experiment) -> String {
     for c in &d.candidates {
         s.push_str(&format!(
             "| {} | {} | {}{unit} | {:.1e} | {} |\n",
-            c.extension,
+            c.name(),
             fmt(c.delta_aicc),
             fmt(c.cv_rmse / u),
             c.p_adjusted,
@@ -277,14 +290,29 @@ pub fn report_markdown(d: &Discovery, e: &Experiment) -> String {
         let params: Vec<String> = spec.physical(&c.fit.z).iter().map(|(k, v)| format!("{k} = {}", fmt(*v))).collect();
         let ho_b = b.rmse(&d.y, &d.heldout);
         let ho_e = c.fit.rmse(&d.y, &d.heldout);
+        let what = match c.second {
+            None => describe(c.extension).to_string(),
+            Some(b) => {
+                let d = describe(b);
+                format!("{} together with {}{}", describe(c.extension), d[..1].to_lowercase(), &d[1..])
+            }
+        };
+        let verb = if c.second.is_some() { "explain" } else { "explains" };
         s.push_str(&format!(
-            "{} explains it ({}); held-out RMSE falls from {}{unit} to {}{unit} (gain {:.1}%).",
-            describe(c.extension),
+            "{what} {verb} it ({}); held-out RMSE falls from {}{unit} to {}{unit} (gain {:.1}%).",
             params.join(", "),
             fmt(ho_b / u),
             fmt(ho_e / u),
             100.0 * (1.0 - ho_e / ho_b)
         ));
+        if c.second.is_some() {
+            let shares: Vec<String> =
+                c.contributions.iter().map(|(e, r)| format!("{e} {}{unit}", fmt(r / u))).collect();
+            s.push_str(&format!(
+                " Of the training RMSE the baseline leaves, each cause removes (split symmetrically over the order of adding them): {}.",
+                shares.join(", ")
+            ));
+        }
     }
     for n in &d.notes {
         s.push_str(&format!(" {}{}.", n[..1].to_uppercase(), &n[1..]));
@@ -357,7 +385,7 @@ pub fn write_plots(
         });
         if let Some(c) = ext {
             series.push(Series {
-                name: format!("{} {}", if st.is_empty() { "" } else { st }, c.extension),
+                name: format!("{} {}", if st.is_empty() { "" } else { st }, c.name()),
                 points: sorted.iter().map(|&i| (e.rows[i].x * xs, c.fit.predictions[i] / u)).collect(),
                 style: Style::Line,
                 color: PALETTE[2],
@@ -389,7 +417,7 @@ pub fn write_plots(
         }];
         if let Some(c) = ext {
             s.push(Series {
-                name: format!("{} residual", c.extension),
+                name: format!("{} residual", c.name()),
                 points: d.train.iter().map(|&i| (xv[i], (d.y[i] - c.fit.predictions[i]) / u)).collect(),
                 style: Style::Points,
                 color: PALETTE[2],

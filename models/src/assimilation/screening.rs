@@ -27,6 +27,11 @@ pub struct Score {
     pub p_value: f64,
     /// The nuisance value with the largest score, if any (`ln_m`, `ln_tau`).
     pub nuisance: Option<(String, f64)>,
+    /// The screening's local fit: the fit variables after one Gauss–Newton step from the null
+    /// (at the best nuisance value) over `ln_E` and the tested parameters — the linearized
+    /// optimum, a start for the nonlinear refit.
+    #[serde(skip)]
+    pub local_fit: Option<Vec<f64>>,
 }
 
 /// Grid of a nuisance fit variable.
@@ -111,6 +116,27 @@ pub fn score_test(
             }
         }
         stat /= sigma2;
+        // The linearized least-squares step over [ln_E, tested…] from the null.
+        let cols_lin: Vec<usize> = std::iter::once(0).chain(tested.iter().copied()).collect();
+        let a = Mat::<f64>::from_fn(n, cols_lin.len(), |i, c| jac[rows[i] * nz + cols_lin[c]]);
+        let local_fit = a.thin_svd().ok().map(|svd| {
+            let (u, v, sv) = (svd.U(), svd.V(), svd.S().column_vector());
+            let smax = (0..sv.nrows()).map(|c| sv[c]).fold(0.0, f64::max);
+            let mut step = vec![0.0; cols_lin.len()];
+            for c in 0..sv.nrows() {
+                if sv[c] > 1e-10 * smax {
+                    let d: f64 = (0..n).map(|i| u[(i, c)] * r[i]).sum::<f64>() / sv[c];
+                    for (k, st) in step.iter_mut().enumerate() {
+                        *st += v[(k, c)] * d;
+                    }
+                }
+            }
+            let mut zl = z.clone();
+            for (k, &c) in cols_lin.iter().enumerate() {
+                zl[c] += step[k];
+            }
+            zl
+        });
         let p = if extension.boundary_null() && k == 1 {
             let direction: f64 = (0..n).map(|i| cols[0][i] * r[i]).sum();
             if direction > 0.0 { 0.5 * chi2_sf(stat, 1.0) } else { 1.0 }
@@ -124,6 +150,7 @@ pub fn score_test(
                 statistic: stat,
                 p_value: p,
                 nuisance: nuisance.zip(g).map(|(c, v)| (params[c].name.to_string(), v)),
+                local_fit,
             });
         }
     }

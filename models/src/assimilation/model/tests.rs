@@ -19,7 +19,7 @@ fn coupon(cyclic: bool) -> Experiment {
 }
 
 fn spec(ext: Option<Extension>, e: &Experiment, incompressible: bool) -> ModelSpec {
-    ModelSpec { extension: ext, nu: 0.45, incompressible, scales: scales_for(e, 1e6, 0.45) }
+    ModelSpec { extension: ext, second: None, nu: 0.45, incompressible, scales: scales_for(e, 1e6, 0.45) }
 }
 
 /// Central differences of the predictions against the analytic Jacobian.
@@ -163,4 +163,86 @@ fn derivatives_at_boundary_nulls_are_one_sided_limits() {
         }
         assert!(moved > 1e-3 * scale, "{ext}: the tested parameter moves the predictions");
     }
+}
+
+/// A compound coupon model is the sum of its parts' strain energies: Gent with a
+/// second-invariant share `f` against the material library's own Mooney–Rivlin and Gent laws
+/// (`W = Gent((1 − f)μ, J_m) + C01 (I₂ − 3)` is their stresses' sum under incompressible
+/// kinematics), and each part at its null reduces the compound to the other part alone.
+#[test]
+fn compound_coupon_models_add_their_parts() {
+    let e = coupon(false);
+    let s = spec(None, &e, true);
+    let pair = s.with_pair(Extension::MooneyRivlin, Extension::Gent);
+    assert_eq!((pair.extension, pair.second), (Some(Extension::Gent), Some(Extension::MooneyRivlin)));
+    assert_eq!(pair.name(), "gent+mooney_rivlin");
+    assert_eq!(pair.n_params(), 3);
+    let r = CouponResponse::new(pair.clone(), &e).unwrap();
+    let (ln_e, kappa, f) = (1e6f64.ln(), 0.05, 0.3);
+    let mut y = vec![0.0; r.n_rows()];
+    r.evaluate(&[ln_e, kappa, f], &mut y, None).unwrap();
+    let mu = 1e6 / (2.0 * 1.45);
+    let (gent, pg) =
+        Material::from_params("gent", &[("E", (1.0 - f) * 1e6), ("nu", 0.45), ("Jm", 1.0 / kappa)]).unwrap();
+    let (mr, pm) =
+        Material::from_params("mooney_rivlin", &[("C10", 0.0), ("C01", f * mu / 2.0), ("nu", 0.45)]).unwrap();
+    for (s_idx, mode) in [CouponMode::Uniaxial, CouponMode::Equibiaxial, CouponMode::PureShear].into_iter().enumerate()
+    {
+        let stretches: Vec<f64> = e.rows[8 * s_idx..8 * s_idx + 8].iter().map(|r| r.x).collect();
+        let a = coupon_curve(&gent, &pg, mode, &stretches, true).unwrap();
+        let b = coupon_curve(&mr, &pm, mode, &stretches, true).unwrap();
+        for k in 0..8 {
+            let want = a[k].nominal_stress_pa + b[k].nominal_stress_pa;
+            let got = y[8 * s_idx + k];
+            assert!((want - got).abs() <= 1e-9 * want.abs().max(1.0), "{mode} {k}: {got} vs {want}");
+        }
+    }
+    // f = 0: Gent alone; κ = 0: Mooney–Rivlin alone.
+    for (z, part, zp) in [
+        (vec![ln_e, kappa, 0.0], Extension::Gent, vec![ln_e, kappa]),
+        (vec![ln_e, 0.0, f], Extension::MooneyRivlin, vec![ln_e, f]),
+    ] {
+        let single = CouponResponse::new(s.with(Some(part)), &e).unwrap();
+        let (mut yc, mut ys) = (vec![0.0; r.n_rows()], vec![0.0; r.n_rows()]);
+        r.evaluate(&z, &mut yc, None).unwrap();
+        single.evaluate(&zp, &mut ys, None).unwrap();
+        for i in 0..yc.len() {
+            assert!((yc[i] - ys[i]).abs() <= 1e-9 * ys[i].abs().max(1.0), "{part} row {i}: {} vs {}", yc[i], ys[i]);
+        }
+    }
+}
+
+#[test]
+fn compound_coupon_jacobians_match_finite_differences() {
+    let e = coupon(true);
+    let s = spec(None, &e, true);
+    let ln_e = 1e6f64.ln();
+    for (a, b, z) in [
+        (Extension::Gent, Extension::MooneyRivlin, vec![ln_e, 0.04, 0.2]),
+        (Extension::Gent, Extension::MooneyRivlin, vec![ln_e, 0.0, 0.0]),
+        (Extension::Yeoh, Extension::MooneyRivlin, vec![ln_e, -0.2, 0.3, 0.25]),
+        (Extension::Ogden, Extension::MooneyRivlin, vec![ln_e, 1.5, 0.3]),
+        (Extension::Gent, Extension::Viscoelastic, vec![ln_e, 0.04, 0.5, -1.0]),
+        (Extension::MooneyRivlin, Extension::Viscoelastic, vec![ln_e, 0.2, 0.5, -1.0]),
+    ] {
+        let r = CouponResponse::new(s.with_pair(a, b), &e).unwrap();
+        check_jacobian(&r, &z, 1e-5);
+    }
+}
+
+#[test]
+fn combinations_follow_the_experiment_kind() {
+    let coupon = coupon(true);
+    let bend = read_experiment("b.csv", "pressure_kpa,angle_deg\n0,0\n5,1\n").unwrap();
+    use Extension::*;
+    assert!(Gent.combination(MooneyRivlin, &coupon).is_ok());
+    assert!(MooneyRivlin.combination(Ogden, &coupon).is_ok());
+    assert!(Gent.combination(Viscoelastic, &coupon).is_ok());
+    assert!(Gent.combination(Yeoh, &coupon).is_err());
+    assert!(Gent.combination(Mullins, &coupon).is_err());
+    assert!(Gent.combination(Deadband, &bend).is_ok());
+    assert!(AngleBias.combination(Deadband, &bend).is_ok());
+    assert!(Deadband.combination(PressureBias, &bend).is_err());
+    assert!(Gent.combination(MooneyRivlin, &bend).is_err());
+    assert!(Gent.combination(Gent, &bend).is_err());
 }
