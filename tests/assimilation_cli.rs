@@ -283,6 +283,24 @@ fn shipped_data_sets_give_the_documented_verdicts() {
         assert!((got - want).abs() <= rel * want, "{file}: {key} = {got}, README says {want}");
         assert!(r["gain"].as_f64().unwrap() > 0.8, "{file}: gain {}", r["gain"]);
     }
+    // Treloar's three modes of one rubber: no single extension leaves noise-like residuals, a
+    // stiffening law with a second-invariant term does.
+    let file = "treloar_1944_multimode.csv";
+    let out = d.join(file);
+    let o = run(bin().arg("discover").arg(root.join(file)).arg("--out").arg(&out));
+    assert!(o.status.success(), "{file}: {}", String::from_utf8_lossy(&o.stderr));
+    let r = json(&out.join("report.json"));
+    assert_eq!(r["verdict"], "explained", "{file}: {}", r["notes"]);
+    let cause: Vec<&str> = r["cause"].as_array().unwrap().iter().map(|c| c.as_str().unwrap()).collect();
+    assert_eq!(cause.len(), 2, "{file}: {cause:?}");
+    assert!(cause.contains(&"mooney_rivlin"), "{file}: {cause:?}");
+    assert!(r["gain"].as_f64().unwrap() >= 0.8, "{file}: gain {}", r["gain"]);
+    // Each cause's share of the removed misfit is reported, and the shares add up to it.
+    let shares = r["extended"]["contributions"].as_object().unwrap();
+    let removed = r["baseline"]["rmse_train"].as_f64().unwrap() - r["extended"]["rmse_train"].as_f64().unwrap();
+    let total: f64 = shares.values().map(|v| v.as_f64().unwrap()).sum();
+    assert!((total - removed).abs() <= 1e-9 * removed.abs(), "{file}: shares {total} against {removed}");
+    assert!(shares.values().all(|v| v.as_f64().unwrap() > 0.0), "{file}: {shares:?}");
 }
 
 #[test]

@@ -437,31 +437,56 @@ fn linearized_cv_rmse(
     (sse / count.max(1) as f64).sqrt()
 }
 
-/// `f` over `items` on `threads` threads (in order when 1), results in item order: the work
-/// is divided by an atomic counter, so what each item computes does not depend on the threads.
-fn parallel_map<T: Sync, R: Send>(items: &[T], threads: usize, f: impl Fn(&T) -> R + Sync) -> Vec<R> {
+/// `f` over `items` on `threads` threads (in order when 1), results in item order. Items of
+/// one lane (`lane(item)`, e.g. those sharing a model and its solver state) run in order on
+/// one thread; lanes are divided by an atomic counter, so what each item computes does not
+/// depend on the threads.
+fn lane_map<T: Sync, R: Send>(
+    items: &[T],
+    threads: usize,
+    lane: impl Fn(usize, &T) -> usize,
+    f: impl Fn(&T) -> R + Sync,
+) -> Vec<R> {
     if threads <= 1 || items.len() <= 1 {
         return items.iter().map(f).collect();
     }
+    let mut lanes: Vec<(usize, Vec<usize>)> = Vec::new();
+    for (k, item) in items.iter().enumerate() {
+        let l = lane(k, item);
+        match lanes.iter_mut().find(|(id, _)| *id == l) {
+            Some((_, v)) => v.push(k),
+            None => lanes.push((l, vec![k])),
+        }
+    }
+    // The longest lanes first, so the last to finish is short.
+    lanes.sort_by_key(|(id, v)| (std::cmp::Reverse(v.len()), *id));
     let next = std::sync::atomic::AtomicUsize::new(0);
     let results: std::sync::Mutex<Vec<Option<R>>> = std::sync::Mutex::new((0..items.len()).map(|_| None).collect());
     std::thread::scope(|scope| {
-        for _ in 0..threads.min(items.len()) {
+        for _ in 0..threads.min(lanes.len()) {
             scope.spawn(|| {
                 loop {
-                    let k = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
-                    if k >= items.len() {
+                    let q = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                    if q >= lanes.len() {
                         break;
                     }
-                    let r = f(&items[k]);
-                    if let Ok(mut v) = results.lock() {
-                        v[k] = Some(r);
+                    for &k in &lanes[q].1 {
+                        let r = f(&items[k]);
+                        if let Ok(mut v) = results.lock() {
+                            v[k] = Some(r);
+                        }
                     }
                 }
             });
         }
     });
     results.into_inner().unwrap_or_default().into_iter().map(|r| r.expect("every item ran")).collect()
+}
+
+/// The lane of a candidate of a costly model: extensions that keep the baseline's law share
+/// its model (lane 0: warm from the baseline fit, in order), each law has a model of its own.
+fn law_lane(k: usize, ext: Extension) -> usize {
+    if ext.changes_law() { k + 1 } else { 0 }
 }
 
 /// Standard normal draws (Box–Muller) from a seeded generator.
@@ -521,8 +546,9 @@ pub fn discover(
     let mut candidates = Vec::new();
     let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
     // Screening: a score test of every applicable extension at its null. A costly (structural)
-    // model screens and refits the candidates on two threads, each candidate with a model of
-    // its own (so its solves, and its results, do not depend on the other candidates').
+    // model screens and refits the candidates on two threads: each law's candidate with a
+    // model of its own, the others in order on the baseline's (so no candidate's solves, or
+    // results, depend on the threads).
     let mut applicable = Vec::new();
     for &ext in &options.library {
         match ext.applicability(experiment) {
@@ -535,11 +561,15 @@ pub fn discover(
     let mut responses = Vec::new();
     for &ext in &applicable {
         let cspec = spec.with(Some(ext));
-        let own = if costly { bending.and_then(|m| m.fresh()) } else { None };
+        let own = if costly && ext.changes_law() { bending.and_then(|m| m.fresh()) } else { None };
         responses.push((ext, cspec.clone(), ctx.response_with(cspec, own.as_ref().or(bending))?));
     }
-    let tests =
-        parallel_map(&responses, threads, |(ext, _, resp)| score_test(*ext, &baseline, resp, &y, &train, sigma2));
+    let tests = lane_map(
+        &responses,
+        threads,
+        |k, r| law_lane(k, r.0),
+        |(ext, _, resp)| score_test(*ext, &baseline, resp, &y, &train, sigma2),
+    );
     let mut screened = Vec::new();
     for ((ext, cspec, resp), test) in responses.into_iter().zip(tests) {
         let (p, stat, local) = match test {
@@ -560,10 +590,15 @@ pub fn discover(
         skipped.push((*ext, format!("not refitted: its score test (p = {p:.2e}) ranks below the {keep} refitted")));
     }
     screened.truncate(keep);
-    let fits = parallel_map(&screened, threads, |(_, cspec, resp, _, _, local)| {
-        let starts = ctx.refit_starts(cspec, resp, &baseline, local.as_deref(), &train);
-        ctx.fit_rows(resp, &train, &starts, &y)
-    });
+    let fits = lane_map(
+        &screened,
+        threads,
+        |_, c| law_lane(c.0 as usize, c.0),
+        |(_, cspec, resp, _, _, local)| {
+            let starts = ctx.refit_starts(cspec, resp, &baseline, local.as_deref(), &train);
+            ctx.fit_rows(resp, &train, &starts, &y)
+        },
+    );
     for ((ext, cspec, resp, _, _, _), fit) in screened.into_iter().zip(fits) {
         let fit = match fit {
             Ok(f) => f,
@@ -906,7 +941,7 @@ fn compound_candidates(
         }
     }
     let threads = if jobs.first().is_some_and(|j| j.1.costly()) { 2 } else { 1 };
-    let fits = parallel_map(&jobs, threads, |(_, resp, starts, _, _)| ctx.fit_rows(resp, cc.train, starts, y));
+    let fits = lane_map(&jobs, threads, |k, _| k, |(_, resp, starts, _, _)| ctx.fit_rows(resp, cc.train, starts, y));
     for ((pair, resp, _, i, j), fit) in jobs.into_iter().zip(fits) {
         {
             let (ci, cj) = (&candidates[i], &candidates[j]);

@@ -156,8 +156,20 @@ impl ModelSpec {
             // Each part's own physical parameters (E and ν once); with a second-invariant part
             // on a material law, its fraction of the small-strain modulus.
             let mut out: Vec<(String, f64)> = Vec::new();
-            for (e, at) in self.parts() {
-                let (view, zv) = self.view(e, at, z);
+            let parts = self.parts();
+            let law_pair = parts.iter().filter(|(e, _)| e.changes_law()).count() == 2;
+            for (e, at) in parts {
+                let (view, mut zv) = self.view(e, at, z);
+                if law_pair && e == Extension::MooneyRivlin {
+                    // W = W_law((1 − f)μ) + C01 (I₂ − 3) with C01 = fμ/2.
+                    let mu = z[0].exp() / (2.0 * (1.0 + self.nu));
+                    out.push(("C01".into(), z[at] * mu / 2.0));
+                    continue;
+                }
+                if law_pair {
+                    let f = self.part(|q| q == Extension::MooneyRivlin).map_or(0.0, |(_, am)| z[am]);
+                    zv[0] += (1.0 - f).ln();
+                }
                 for (k, v) in view.physical(&zv) {
                     if !out.iter().any(|(q, _)| *q == k) {
                         out.push((k, v));
