@@ -128,7 +128,7 @@ fn bending_trials_alone() {
 #[test]
 #[ignore = "several minutes of finite elements per law: run with --ignored"]
 fn bending_refits_reach_their_optimum() {
-    use anguilla::models::Material;
+    use anguilla::models::structure::Material;
     use discovery_harness::bending::fem_angles;
     use rand_chacha::ChaCha8Rng;
     use rand_chacha::rand_core::{RngCore, SeedableRng};
