@@ -54,35 +54,16 @@ fn invariant_stress(mode: Mode, l: f64, w: impl Fn(f64, f64) -> (f64, f64)) -> f
     2.0 * (a * a - c * c) * (w1 + b * b * w2) / a
 }
 
-/// The material truths.
+/// The material truths (`GentMooneyRivlin`: Gent stiffening with a second-invariant term,
+/// `W = Gent(μ_g, J_m) + C01 (I₂ − 3)`).
 #[derive(Copy, Clone, Debug, PartialEq)]
 pub enum Law {
-    NeoHookean {
-        mu: f64,
-    },
-    Gent {
-        mu: f64,
-        jm: f64,
-    },
-    Yeoh {
-        c10: f64,
-        c20: f64,
-        c30: f64,
-    },
-    MooneyRivlin {
-        c10: f64,
-        c01: f64,
-    },
-    Ogden {
-        mu1: f64,
-        alpha: f64,
-    },
-    /// Gent stiffening with a second-invariant term: `W = Gent(μ_g, J_m) + C01 (I₂ − 3)`.
-    GentMooneyRivlin {
-        mu_g: f64,
-        jm: f64,
-        c01: f64,
-    },
+    NeoHookean { mu: f64 },
+    Gent { mu: f64, jm: f64 },
+    Yeoh { c10: f64, c20: f64, c30: f64 },
+    MooneyRivlin { c10: f64, c01: f64 },
+    Ogden { mu1: f64, alpha: f64 },
+    GentMooneyRivlin { mu_g: f64, jm: f64, c01: f64 },
 }
 
 pub fn stress(law: Law, mode: Mode, l: f64) -> f64 {
