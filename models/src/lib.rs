@@ -7,6 +7,7 @@
 //! - [`eel`]: the eel robot's models: the actuator module (mesh, regions, loads, design →
 //!   structure, checkpoints, the bending study), later the dynamic geometry, energy cost and
 //!   co-design.
+//! - [`fluid`]: the unsteady panel method and the boundary layer of the swimming body.
 //! - [`geometry`]: B-spline volumes, FFD, sectional parametrization, the nested solve, the eel
 //!   body and actuator-module meshes.
 //! - [`io`]: VTK .vtu write/read, Gmsh .msh 4.1 import, SVG plots, atomic writes.
@@ -19,6 +20,7 @@ pub mod assimilation;
 pub mod bench;
 pub mod eel;
 mod error;
+pub mod fluid;
 pub mod geometry;
 pub mod io;
 pub mod structure;
