@@ -99,7 +99,8 @@ pub struct Inertia {
 /// Which factorization a linear solver uses.
 #[derive(Copy, Clone, Debug, PartialEq, Eq, Default)]
 pub enum LinearKind {
-    /// Dense LU below a size threshold, sparse LU above.
+    /// Dense LU for small patterns and for patterns with at least half of their entries stored
+    /// (at any size: a dense matrix stays dense), sparse LU otherwise.
     #[default]
     Auto,
     /// Dense LU with partial pivoting.

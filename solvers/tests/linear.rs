@@ -268,8 +268,10 @@ fn auto_picks_dense_for_small_or_filled_patterns() {
     assert_eq!(solver.resolve(&SparsityPattern::dense(100, 100)), LinearKind::DenseLu);
     assert_eq!(
         solver.resolve(&SparsityPattern::dense(DENSE_FILL_MAX_N + 1, DENSE_FILL_MAX_N + 1)),
-        LinearKind::SparseLu
+        LinearKind::DenseLu,
+        "a dense pattern stays dense above the measured crossover range"
     );
+    assert_eq!(solver.resolve(&SparsityPattern::dense(1500, 1500)), LinearKind::DenseLu);
     assert_eq!(solver.clone().with_dense_threshold(10).resolve(&chain(20)), LinearKind::SparseLu);
     assert_eq!(FaerLinearSolver::new(LinearKind::SparseLlt).resolve(&chain(3)), LinearKind::SparseLlt);
     assert_eq!(solver.name(), "auto");

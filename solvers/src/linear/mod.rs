@@ -20,8 +20,9 @@
 //!
 //! # Choosing a kind
 //! [`LinearKind::Auto`] uses dense LU for patterns below [`DENSE_THRESHOLD`] unknowns, and for
-//! patterns with at least half of their entries stored up to [`DENSE_FILL_MAX_N`] unknowns;
-//! sparse LU otherwise. The numbers come from `examples/linear_crossover.rs` (release mode,
+//! patterns with at least half of their entries stored at every size (a dense influence matrix
+//! of a few thousand unknowns stays dense: sparse LU on it stores the same fill with index
+//! overhead and runs slower); sparse LU otherwise. The numbers come from `examples/linear_crossover.rs` (release mode,
 //! this project's 2-core machine, time of one refactorization plus one solve): sparse LU
 //! overtakes dense LU at n ≈ 16 on a tridiagonal chain and at n ≈ 36 on a 2-D five-point grid
 //! (faer's sparse machinery costs a few microseconds per refactorization whatever the size),
@@ -45,8 +46,9 @@ use symmetric::SparseLblt;
 /// Below this many unknowns [`LinearKind::Auto`] uses dense LU whatever the pattern.
 pub const DENSE_THRESHOLD: usize = 32;
 
-/// Up to this many unknowns [`LinearKind::Auto`] uses dense LU for patterns with at least half
-/// of their `n²` entries stored.
+/// The largest size at which the crossover of dense and sparse LU on half-filled patterns was
+/// measured (dense LU was faster at every size up to it). [`LinearKind::Auto`] no longer
+/// limits dense LU to it: half-filled patterns get dense LU at every size.
 pub const DENSE_FILL_MAX_N: usize = 512;
 
 /// The faer-backed linear solver for every [`LinearKind`].
@@ -108,9 +110,7 @@ impl FaerLinearSolver {
         let n = pattern.ncols;
         let half_filled = 2 * pattern.nnz() >= n * n;
         match self.kind {
-            LinearKind::Auto if n < self.dense_threshold || (half_filled && n <= DENSE_FILL_MAX_N) => {
-                LinearKind::DenseLu
-            }
+            LinearKind::Auto if n < self.dense_threshold || half_filled => LinearKind::DenseLu,
             LinearKind::Auto => LinearKind::SparseLu,
             kind => kind,
         }
