@@ -31,6 +31,9 @@ use std::sync::Arc;
 /// - vjp: `A_bar = einsum("c,b->a", C_bar, B)` and `B_bar = einsum("c,a->b", C_bar, A)` with
 ///   `a`, `b`, `c` the label strings of `s`; a label of `A` in neither `C` nor `B` is broadcast
 ///   back, a repeated one writes the diagonal
+/// - local Jacobian: `∂C[c]/∂A[a]` is `B` summed over the labels only `B` has, at the label
+///   values `c` and `a` fix (1 for one operand), for the entries of its dependence — so sparse
+///   Jacobian assembly of residuals built from `mat_vec`/`matmul` needs no tangent runs
 #[derive(Clone)]
 pub struct Einsum {
     operands: Vec<Vec<u8>>,
@@ -284,6 +287,27 @@ impl Op for Einsum {
     }
     fn dependence(&self, _output: usize, input: usize, inputs: &[Shape]) -> Dependence {
         self.pattern(input, inputs).unwrap_or(Dependence::Dense)
+    }
+    fn local_jacobian(
+        &self,
+        _output: usize,
+        input: usize,
+        x: &[ArrayRef<'_>],
+        _y: &[ArrayRef<'_>],
+        values: &mut [f64],
+    ) -> Option<Result<(), EvalError>> {
+        let shapes: Vec<Shape> = x.iter().map(|a| Shape::from(a.shape)).collect();
+        let dependence = self.dependence(0, input, &shapes);
+        super::einsum_jacobian::local_values(
+            &self.operands,
+            &self.output,
+            |l| self.size(l),
+            input,
+            x,
+            &dependence,
+            values,
+        );
+        Some(Ok(()))
     }
     fn describe(&self) -> String {
         self.spec()
@@ -600,6 +624,68 @@ mod tests {
         assert_eq!(e.dependence(0, 0, &shapes), Dependence::Dense);
     }
 
+    /// The local Jacobian of every operand, against the exact derivative of a multilinear map
+    /// (`y(x + e_j) − y(x)`), and zero outside the declared entries.
+    fn assert_local_jacobian_exact(e: &Einsum, inputs: &[Array], what: &str) {
+        let shapes: Vec<Shape> = inputs.iter().map(|a| a.shape.clone()).collect();
+        let base = run(e, inputs);
+        for k in 0..inputs.len() {
+            let dep = e.dependence(0, k, &shapes);
+            let (n_out, n_in) = (base.len(), inputs[k].len());
+            let rows: Vec<Vec<usize>> = match &dep {
+                Dependence::Pattern { row_starts, cols } => {
+                    (0..n_out).map(|i| cols[row_starts[i]..row_starts[i + 1]].to_vec()).collect()
+                }
+                Dependence::Dense => (0..n_out).map(|_| (0..n_in).collect()).collect(),
+                other => panic!("{what}: unexpected dependence {other:?}"),
+            };
+            let mut values = vec![f64::NAN; rows.iter().map(Vec::len).sum()];
+            let views: Vec<ArrayRef<'_>> =
+                inputs.iter().map(|a| ArrayRef { data: &a.data, shape: a.shape.dims() }).collect();
+            let y = ArrayRef { data: &base, shape: &[] };
+            e.local_jacobian(0, k, &views, &[y], &mut values).expect("einsums provide local jacobians").unwrap();
+            let mut dense = vec![0.0; n_out * n_in];
+            let mut at = 0;
+            for (i, cols) in rows.iter().enumerate() {
+                for &j in cols {
+                    dense[i * n_in + j] += values[at];
+                    at += 1;
+                }
+            }
+            for j in 0..n_in {
+                let mut moved = inputs.to_vec();
+                moved[k].data[j] += 1.0;
+                let yj = run(e, &moved);
+                for i in 0..n_out {
+                    let want = yj[i] - base[i];
+                    let got = dense[i * n_in + j];
+                    assert!(
+                        (got - want).abs() <= 1e-12 * (1.0 + want.abs()),
+                        "{what}: d y[{i}] / d x{k}[{j}] = {got}, expected {want}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn local_jacobians_are_exact() {
+        for (n, (spec, shapes)) in CASES.iter().enumerate() {
+            if shapes.iter().map(|s| s.iter().product::<usize>()).sum::<usize>() > 200 {
+                continue;
+            }
+            let (e, inputs) = case(spec, shapes, 300 + n as u64);
+            assert_local_jacobian_exact(&e, &inputs, spec);
+        }
+        let s = |d: &[usize]| Shape::from(d);
+        let broadcast = Einsum::with_parts(vec![b"i".to_vec()], b"ij".to_vec(), &[s(&[3])], &[(b'j', 2)]).unwrap();
+        assert_local_jacobian_exact(&broadcast, &[arr(&[3], 1)], "i->ij");
+        let diagonal = Einsum::with_parts(vec![b"i".to_vec()], b"ii".to_vec(), &[s(&[3])], &[]).unwrap();
+        assert_local_jacobian_exact(&diagonal, &[arr(&[3], 2)], "i->ii");
+        let (e, inputs) = case("iij,jkk->ik", &[&[3, 3, 2], &[2, 4, 4]], 9);
+        assert_local_jacobian_exact(&e, &inputs, "iij,jkk->ik");
+    }
+
     #[test]
     fn identity_spec_adds_no_node() {
         let mut g = Graph::new();
@@ -659,6 +745,13 @@ mod tests {
             for (a, b) in got.iter().zip(&want) {
                 prop_assert!((a - b).abs() <= 1e-12 * (1.0 + b.abs()), "{}: {} vs {}", spec, a, b);
             }
+        }
+
+        #[test]
+        fn random_einsum_local_jacobians_are_exact((spec, shapes, seed) in random_case()) {
+            let refs: Vec<&[usize]> = shapes.iter().map(|s| &s[..]).collect();
+            let (e, inputs) = case(&spec, &refs, seed % 1000);
+            assert_local_jacobian_exact(&e, &inputs, &spec);
         }
 
         #[test]
