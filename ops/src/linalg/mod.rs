@@ -14,6 +14,7 @@
 mod einsum;
 mod einsum_avx2;
 mod einsum_blocked;
+mod einsum_jacobian;
 mod einsum_kernel;
 mod products;
 mod small;
