@@ -117,6 +117,19 @@ pub trait OpState: Any + Send {
     fn set_warm_start(&mut self, _y: &[f64]) -> Result<(), String> {
         Err("this operation keeps no warm start".into())
     }
+    /// A copy of this state that another program's operations with the same key can use
+    /// (a loop's reverse sweep restores each step's factorizations from its forward sweep);
+    /// `None` when the state cannot be copied. The copy's counters start at zero.
+    fn snapshot(&self) -> Option<Box<dyn OpState>> {
+        None
+    }
+    /// Moves the counters of `other` (a snapshot of this state that ran in its place) into this
+    /// state's own, leaving `other`'s at zero.
+    fn absorb_counters(&mut self, _other: &mut dyn OpState) {}
+    /// How many floats (or float-sized values) the state holds, for memory reports.
+    fn stored_len(&self) -> usize {
+        0
+    }
 }
 
 /// How one output of an operation depends on one input, element by element.

@@ -57,6 +57,7 @@ pub struct Program {
     outputs: Vec<VarId>,
     scratch: Vec<f64>,
     states: Vec<Box<dyn OpState>>,
+    state_keys: Vec<StateKey>,
     settings: RunSettings,
     in_views: Vec<ArrayRef<'static>>,
     out_views: Vec<ArrayMut<'static>>,
@@ -162,6 +163,7 @@ impl Program {
         let mut steps = Vec::with_capacity(order.len());
         let mut state_index: BTreeMap<StateKey, usize> = BTreeMap::new();
         let mut states: Vec<Box<dyn OpState>> = Vec::new();
+        let mut state_keys: Vec<StateKey> = Vec::new();
         let mut max_scratch = 0;
         for (k, &op) in order.iter().enumerate() {
             let rule = g.op_arc(op);
@@ -191,6 +193,7 @@ impl Program {
                     None => match rule.new_state() {
                         Some(s) => {
                             states.push(s);
+                            state_keys.push(key);
                             state_index.insert(key, states.len() - 1);
                             Some(states.len() - 1)
                         }
@@ -223,6 +226,7 @@ impl Program {
             outputs: outputs.to_vec(),
             scratch: vec![0.0; max_scratch],
             states,
+            state_keys,
             settings: options.settings,
             in_views: Vec::with_capacity(16),
             out_views: Vec::with_capacity(16),
@@ -336,6 +340,33 @@ impl Program {
             "warm start of {label:?}: no implicit operation has this label (the program has [{}])",
             labels.join(", ")
         )))
+    }
+
+    /// Copies of the run states of this program that can be copied ([`OpState::snapshot`]:
+    /// dense factorizations), with their keys: what a later program with the same operations
+    /// needs to reuse this run's work (see [`swap_state`](Self::swap_state)).
+    pub fn snapshot_states(&self) -> Vec<(StateKey, Box<dyn OpState>)> {
+        self.state_keys.iter().zip(&self.states).filter_map(|(&k, s)| s.snapshot().map(|c| (k, c))).collect()
+    }
+
+    /// Puts `state` in place of this program's state with `key` and returns the one it
+    /// replaces; hands `state` back as `Err` when no operation of this program has that key.
+    /// The state must be of the type the operations with that key create (they find no state
+    /// otherwise and report an error).
+    ///
+    /// # Errors
+    /// `Err(state)` when the key is not this program's.
+    pub fn swap_state(&mut self, key: StateKey, state: Box<dyn OpState>) -> Result<Box<dyn OpState>, Box<dyn OpState>> {
+        match self.state_keys.iter().position(|&k| k == key) {
+            Some(i) => Ok(std::mem::replace(&mut self.states[i], state)),
+            None => Err(state),
+        }
+    }
+
+    /// This program's state with `key`, if it has one.
+    pub fn state_mut(&mut self, key: StateKey) -> Option<&mut dyn OpState> {
+        let i = self.state_keys.iter().position(|&k| k == key)?;
+        Some(&mut *self.states[i])
     }
 
     /// Forgets warm starts and other state carried between runs, so the next run depends on

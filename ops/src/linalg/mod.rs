@@ -8,7 +8,8 @@
 //! - `einsum_avx2`: hand-vectorised AVX2 kernels for the hexahedral element contractions.
 //! - `products`: `matmul`, `mat_vec`, `dot`, `outer` as einsum builders.
 //! - `sparse`: [`SparseMatrix`] (constant, from triplets) and `sparse_mat_vec`.
-//! - `solve`: [`LinearSolve`], dense `solve` and `solve_transposed` by LU.
+//! - `solve`: [`LinearSolve`], dense `solve`, `solve_transposed` and `solve_sharing` by LU, the
+//!   factorization kept in run state ([`DenseLuState`]) and shared with the derivative solves.
 //! - `small`: batched 3×3 `det3`, `cofactor3`, `inv3` and `cross`.
 
 mod einsum;
@@ -27,5 +28,5 @@ pub use small::{
     Cofactor3, CofactorPair, Cross, Det3, Inv3, ScaledCofactor3, cofactor_pair, cofactor3, cross, det3, inv3,
     scaled_cofactor3,
 };
-pub use solve::{LinearSolve, solve, solve_transposed};
+pub use solve::{DenseLuState, LinearSolve, solve, solve_sharing, solve_transposed};
 pub use sparse::{SparseMatVec, SparseMatrix, sparse_mat_vec};
