@@ -8,6 +8,23 @@
 //! stored memory grows like `min(checkpoints, log₂ n)` carries instead of `n`, at the price of
 //! about `log₂ n` extra forward sweeps. It declines second derivatives (use forward mode over
 //! it, or store every step).
+//!
+//! When every step is stored (`checkpoints ≥ n_steps`) and the program also runs the reverse
+//! sweep, the forward sweep keeps each step's carry and a copy of each step's run states that
+//! can be copied ([`OpState::snapshot`]: the factorizations of dense solves), and the reverse
+//! sweep restores them step by step instead of recomputing: a body with one dense solve then
+//! costs one factorization per step for the whole gradient (the forward sweep's), where a
+//! recomputing sweep pays one more per step for the recomputation and the adjoint solve
+//! together. The memory is the user's choice: `checkpoints` bounds the stored carries, and
+//! [`ScanOptions::keep_step_states`] turns off the stored states (for a dense solve, `2·n²`
+//! floats per step). With fewer checkpoints the sweep recomputes from them, reusing its two
+//! compiled programs (forward step and reverse step) across steps and runs; each reverse
+//! step's adjoint solve then shares the factorization its recomputed primal solve made.
+//!
+//! Counters (summed over runs): `scan_peak_stored_floats` (carries and stored states),
+//! `scan_reverse_steps`, `scan_recomputed_steps` (forward steps run by the reverse sweep), and
+//! the counters of the body's operations (for example `linear_solve_factorizations`) summed
+//! over the forward and reverse step programs.
 
 use crate::array::{Array, ArrayMut, ArrayRef};
 use crate::autodiff::{jvp, vjp};
@@ -28,12 +45,16 @@ pub struct ScanOptions {
     pub name: String,
     /// Most carried states the reverse sweep stores at once; `usize::MAX` stores every step.
     pub checkpoints: usize,
+    /// When every step is stored, also keep each step's copyable run states (dense
+    /// factorizations) from the forward sweep for the reverse sweep, so it factorizes nothing
+    /// again. On by default; off trades one factorization per reverse step for the memory.
+    pub keep_step_states: bool,
 }
 
 impl ScanOptions {
-    /// Options with `checkpoints` stored carries.
+    /// Options with `checkpoints` stored carries (and step states kept when all are stored).
     pub fn new(name: &str, checkpoints: usize) -> Self {
-        ScanOptions { name: name.to_string(), checkpoints }
+        ScanOptions { name: name.to_string(), checkpoints, keep_step_states: true }
     }
 }
 
@@ -56,6 +77,7 @@ struct ScanDef {
     y_out: Vec<VarId>,
     n_steps: usize,
     checkpoints: usize,
+    keep_step_states: bool,
     carry_shapes: Vec<Shape>,
     x_shapes: Vec<Shape>,
     param_shapes: Vec<Shape>,
@@ -66,6 +88,10 @@ struct ScanDef {
 impl ScanDef {
     fn n_carry(&self) -> usize {
         self.carry_shapes.iter().map(|s| s.size()).sum()
+    }
+    /// Whether the reverse sweep stores every step (no recomputation from checkpoints).
+    fn stores_every_step(&self) -> bool {
+        self.checkpoints >= self.n_steps
     }
     fn stacked(&self, s: &Shape) -> Shape {
         let mut d = vec![self.n_steps];
@@ -190,6 +216,7 @@ pub fn scan(
         y_out: out.outputs,
         n_steps,
         checkpoints: options.checkpoints,
+        keep_step_states: options.keep_step_states,
         carry_shapes,
         x_shapes,
         param_shapes,
@@ -216,10 +243,59 @@ struct ReverseStep {
     bars: Vec<Tangent>,
 }
 
+/// A forward sweep kept for the reverse sweep when every step is stored: the inputs it ran
+/// from, the carry before each step, and each step's copied run states.
+#[derive(Default)]
+struct Recorded {
+    valid: bool,
+    inputs: Vec<f64>,
+    carries: Vec<f64>,
+    states: Vec<Vec<(StateKey, Box<dyn OpState>)>>,
+}
+
+impl Recorded {
+    /// Starts a new recording from these inputs.
+    fn start(&mut self, inputs: &[ArrayRef<'_>]) {
+        self.valid = false;
+        self.inputs.clear();
+        for x in inputs {
+            self.inputs.extend_from_slice(x.data);
+        }
+        self.carries.clear();
+        self.states.clear();
+    }
+    /// Whether the recording is complete and was made from bitwise these inputs.
+    fn matches(&self, inputs: &[ArrayRef<'_>]) -> bool {
+        if !self.valid {
+            return false;
+        }
+        let mut at = 0;
+        for x in inputs {
+            let n = x.data.len();
+            if at + n > self.inputs.len()
+                || !self.inputs[at..at + n].iter().zip(x.data).all(|(a, b)| a.to_bits() == b.to_bits())
+            {
+                return false;
+            }
+            at += n;
+        }
+        at == self.inputs.len()
+    }
+    /// Floats held: carries and states.
+    fn stored_floats(&self) -> u64 {
+        let states: usize = self.states.iter().flatten().map(|(_, s)| s.stored_len()).sum();
+        (self.carries.len() + states) as u64
+    }
+}
+
 struct ScanState {
     step: Program,
     reverse: Option<ReverseStep>,
     carry: Vec<f64>,
+    /// Whether a reverse sweep of this loop runs in the same program (then a forward sweep
+    /// that stores every step records itself for it).
+    reverse_attached: bool,
+    recorded: Recorded,
     peak_stored_floats: u64,
     reverse_steps: u64,
     recomputed_steps: u64,
@@ -231,16 +307,33 @@ impl OpState for ScanState {
         if let Some(r) = &mut self.reverse {
             r.program.reset_state();
         }
+        self.recorded.valid = false;
     }
     fn as_any_mut(&mut self) -> &mut dyn Any {
         self
     }
+    fn attach(&mut self, op: &'static str) {
+        if op == "scan_reverse" {
+            self.reverse_attached = true;
+        }
+    }
     fn counters(&self) -> Vec<(&'static str, u64)> {
-        vec![
+        let mut all = vec![
             ("scan_peak_stored_floats", self.peak_stored_floats),
             ("scan_reverse_steps", self.reverse_steps),
             ("scan_recomputed_steps", self.recomputed_steps),
-        ]
+        ];
+        let mut inner = self.step.counters();
+        if let Some(r) = &self.reverse {
+            inner.extend(r.program.counters());
+        }
+        for (name, v) in inner {
+            match all.iter_mut().find(|(n, _)| *n == name) {
+                Some(entry) => entry.1 += v,
+                None => all.push((name, v)),
+            }
+        }
+        all
     }
 }
 
@@ -252,6 +345,8 @@ fn new_state(def: &ScanDef) -> Box<dyn OpState> {
         step,
         reverse: None,
         carry: vec![0.0; def.n_carry()],
+        reverse_attached: false,
+        recorded: Recorded::default(),
         peak_stored_floats: 0,
         reverse_steps: 0,
         recomputed_steps: 0,
@@ -328,16 +423,31 @@ impl Op for Scan {
             st.carry[at..at + c.data.len()].copy_from_slice(c.data);
             at += c.data.len();
         }
+        // The reverse sweep of this program will want every step: keep them as they pass.
+        let record = st.reverse_attached && def.stores_every_step();
+        if record {
+            st.recorded.start(x);
+        }
         let n_c = def.carry_shapes.len();
         for t in 0..def.n_steps {
+            if record {
+                st.recorded.carries.extend_from_slice(&st.carry);
+            }
             let mut carry = std::mem::take(&mut st.carry);
             let r = advance(def, &mut st.step, &mut carry, xs, t);
             st.carry = carry;
             r.map_err(|e| EvalError { message: format!("{} step {t}: {}", def.label, e), ..e })?;
+            if record && def.keep_step_states {
+                st.recorded.states.push(st.step.snapshot_states());
+            }
             for (k, &yv) in def.y_out.iter().enumerate() {
                 let v = st.step.get(yv)?;
                 y[n_c + k].data[t * v.len()..(t + 1) * v.len()].copy_from_slice(v);
             }
+        }
+        if record {
+            st.recorded.valid = true;
+            st.peak_stored_floats = st.peak_stored_floats.max(st.recorded.stored_floats());
         }
         let mut at = 0;
         for out in y[..n_c].iter_mut() {
@@ -396,7 +506,11 @@ impl Op for Scan {
                 outputs.extend(&tangents[n_out..]);
                 Ok(StepOutputs { carry: carry_next, outputs })
             },
-            ScanOptions { name: format!("{}_tangent", def.label), checkpoints: def.checkpoints },
+            ScanOptions {
+                name: format!("{}_tangent", def.label),
+                checkpoints: def.checkpoints,
+                keep_step_states: def.keep_step_states,
+            },
         )?;
         let n_y = def.y_shapes.len();
         let mut result: Vec<Tangent> = outs[c..2 * c].iter().map(|&v| Some(v)).collect();
@@ -466,6 +580,34 @@ fn reverse_program(def: &ScanDef) -> Result<ReverseStep, GraphError> {
     Ok(ReverseStep { program, carry_seeds, y_seeds, bars })
 }
 
+/// Runs the forward sweep from `carry0`, recording every step's carry and copyable run states
+/// for a reverse sweep that stores every step.
+fn record_forward(
+    def: &ScanDef,
+    st: &mut ScanState,
+    inputs: &[ArrayRef<'_>],
+    carry0: &[f64],
+    xs: &[ArrayRef<'_>],
+) -> Result<(), EvalError> {
+    st.recorded.start(inputs);
+    let mut c = carry0.to_vec();
+    for t in 0..def.n_steps {
+        st.recorded.carries.extend_from_slice(&c);
+        if t + 1 == def.n_steps && !def.keep_step_states {
+            break; // the last step's carry-out is not needed
+        }
+        advance(def, &mut st.step, &mut c, xs, t)
+            .map_err(|e| EvalError { message: format!("{} step {t}: {}", def.label, e), ..e })?;
+        st.recomputed_steps += 1;
+        if def.keep_step_states {
+            st.recorded.states.push(st.step.snapshot_states());
+        }
+    }
+    st.recorded.valid = true;
+    st.peak_stored_floats = st.peak_stored_floats.max(st.recorded.stored_floats());
+    Ok(())
+}
+
 impl Op for ScanReverse {
     fn name(&self) -> &'static str {
         "scan_reverse"
@@ -507,9 +649,14 @@ impl Op for ScanReverse {
         for c in carry_bar_final {
             carry_bar.extend_from_slice(c.data);
         }
+        if def.stores_every_step() && !st.recorded.matches(&x[..n_in]) {
+            // No forward sweep of these inputs ran in this program (or it was not recorded):
+            // run one now.
+            record_forward(def, st, &x[..n_in], &carry0, xs)?;
+        }
         let mut sweep = Sweep { def, st, xs, ys_bar, y, carry_bar, stored: 0 };
-        if def.checkpoints >= def.n_steps {
-            sweep.reverse_stored(&carry0)?;
+        if def.stores_every_step() {
+            sweep.reverse_stored()?;
         } else {
             sweep.reverse(0, def.n_steps, def.checkpoints - 1, &carry0)?;
         }
@@ -565,21 +712,14 @@ struct Sweep<'s, 'a, 'b> {
 }
 
 impl Sweep<'_, '_, '_> {
-    /// Stores every carry in one forward pass, then reverses without recomputing.
-    fn reverse_stored(&mut self, carry0: &[f64]) -> Result<(), EvalError> {
-        let n = self.def.n_steps;
-        let mut carries = Vec::with_capacity(n * carry0.len());
-        let mut c = carry0.to_vec();
-        for t in 0..n {
-            carries.extend_from_slice(&c);
-            if t + 1 < n {
-                advance(self.def, &mut self.st.step, &mut c, self.xs, t)?;
-            }
-        }
-        self.st.peak_stored_floats = self.st.peak_stored_floats.max(carries.len() as u64);
-        let m = carry0.len();
-        for t in (0..n).rev() {
-            self.reverse_step(t, &carries[t * m..(t + 1) * m])?;
+    /// Reverses every step from the recorded forward sweep.
+    fn reverse_stored(&mut self) -> Result<(), EvalError> {
+        let m = self.def.n_carry();
+        for t in (0..self.def.n_steps).rev() {
+            let carry = std::mem::take(&mut self.st.recorded.carries);
+            let r = self.reverse_step(t, &carry[t * m..(t + 1) * m]);
+            self.st.recorded.carries = carry;
+            r?;
         }
         Ok(())
     }
@@ -659,7 +799,35 @@ impl Sweep<'_, '_, '_> {
                 rev.set(s, &self.ys_bar[k].data[t * n..(t + 1) * n])?;
             }
         }
-        rev.run().map_err(|e| EvalError { message: format!("{} reverse step {t}: {}", def.label, e), ..e })?;
+        // The forward sweep's run states of this step (its factorizations) stand in for the
+        // reverse program's own while it runs, then go back to the recording.
+        let recorded = if def.stores_every_step() { self.st.recorded.states.get_mut(t) } else { None };
+        let mut swapped: Vec<(StateKey, Box<dyn OpState>)> = Vec::new();
+        if let Some(states) = recorded {
+            for (key, state) in states.drain(..) {
+                match rev.swap_state(key, state) {
+                    Ok(own) => swapped.push((key, own)),
+                    Err(state) => swapped.push((key, state)),
+                }
+            }
+        }
+        let ran = rev.run();
+        let mut back = Vec::with_capacity(swapped.len());
+        for (key, mut own) in swapped {
+            match rev.state_mut(key) {
+                Some(used) => {
+                    own.absorb_counters(used);
+                    let used = rev.swap_state(key, own).unwrap_or_else(|own| own);
+                    back.push((key, used));
+                }
+                // A state the reverse program has no operation for: kept as it was.
+                None => back.push((key, own)),
+            }
+        }
+        if let Some(states) = self.st.recorded.states.get_mut(t).filter(|_| def.stores_every_step()) {
+            *states = back;
+        }
+        ran.map_err(|e| EvalError { message: format!("{} reverse step {t}: {}", def.label, e), ..e })?;
         self.st.reverse_steps += 1;
         let (nc, nx) = (def.carry_shapes.len(), def.x_shapes.len());
         let mut at = 0;
