@@ -17,6 +17,7 @@ pub mod bench;
 mod error;
 pub mod geometry;
 pub mod io;
+pub mod fluid;
 mod structure;
 
 pub use bench::{

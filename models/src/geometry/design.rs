@@ -213,7 +213,7 @@ impl EelGeometry {
     /// # Errors
     /// As [`PanelMesh::new`].
     pub fn panel_mesh(&self, options: PanelMeshOptions) -> Result<PanelMesh, GeometryError> {
-        PanelMesh::new(options)
+        PanelMesh::new(options, self.body.band)
     }
 
     /// Parametric coordinates of points given in the body frame (m), for meshes brought from

@@ -1,0 +1,269 @@
+//! Tests of the panel method: influence coefficients, their derivatives, surfaces, bodies
+//! and the steady closed-body solve.
+
+use super::*;
+use anguilla_graph::testing::{Tol, check_op, random_values};
+use anguilla_graph::{Array, CheckOptions, Graph, Program, check_derivatives};
+use std::sync::Arc;
+
+/// Two non-planar quads sharing an edge, over 6 nodes.
+fn two_panels() -> (Arc<PanelTopology>, Vec<f64>) {
+    let base = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.1], [2.0, 0.0, 0.0], [0.0, 1.0, -0.1], [1.0, 1.1, 0.0], [2.1, 1.0, 0.2]];
+    let jitter = random_values(18, 3);
+    let x: Vec<f64> = base.iter().flatten().zip(&jitter).map(|(b, j)| b + 0.05 * j).collect();
+    (Arc::new(PanelTopology::new(6, vec![[0, 1, 4, 3], [1, 2, 5, 4]]).unwrap()), x)
+}
+
+#[test]
+fn influence_passes_check_op_near_and_far() {
+    let (topo, x) = two_panels();
+    // Near field (0.2–0.5 panel sizes off the planes, above and below, over edges) and far.
+    let points = vec![0.5, 0.5, 0.3, 1.4, 0.6, -0.25, 1.0, 0.2, 0.4, 2.4, 1.3, 0.5, 5.0, -3.0, 2.0];
+    let inputs = [Array::new([6, 3], x), Array::new([5, 3], points)];
+    check_op(Influence::new(topo), &inputs, Tol { rtol: 1e-6, second_order: false, seed: 11 }).unwrap();
+}
+
+#[test]
+fn influence_second_derivatives_are_declined_with_a_named_error() {
+    let (topo, x) = two_panels();
+    let mut g = Graph::new();
+    let nodes = g.input_with("nodes", Array::new([6, 3], x));
+    let pts = g.input_with("points", Array::new([1, 3], vec![0.5, 0.5, 0.3]));
+    let (d, _) = influence(&mut g, &topo, nodes, pts).unwrap();
+    let total = anguilla_ops::sum_all(&mut g, d).unwrap();
+    let first = anguilla_graph::derivative(&mut g, total, &[nodes]).unwrap();
+    let second_total = anguilla_ops::sum_all(&mut g, first[0]).unwrap();
+    let err = anguilla_graph::derivative(&mut g, second_total, &[nodes]).unwrap_err();
+    assert!(err.to_string().contains("influence_vjp"), "{err}");
+}
+
+#[test]
+fn closed_body_doublet_sums_to_one_inside_zero_outside_and_self_is_half() {
+    for (surface, x) in [sphere(1.0, 200).unwrap(), prolate_spheroid(6.0, 1.0, 300).unwrap()] {
+        let topo = surface.topology();
+        let n = topo.n_panels();
+        let mut g = Graph::new();
+        let nodes = node_input(&mut g, "nodes", &x);
+        let geo = panel_geometry(&mut g, topo, nodes).unwrap();
+        let mut p = Program::compile(&g, &[geo.centres]).unwrap();
+        p.run().unwrap();
+        let centres = p.get(geo.centres).unwrap().to_vec();
+        let (c, _) = influence_values(topo, &x, &centres);
+        for i in 0..n {
+            assert_eq!(c[i * n + i], 0.5, "{}: self-influence of panel {i}", surface.name());
+        }
+        let probes = [0.0, 0.0, 0.0, 0.2, 0.1, -0.05, -0.3, 0.0, 0.1, 3.0, 0.0, 0.0, 0.0, 2.0, 1.0];
+        let (c, _) = influence_values(topo, &x, &probes);
+        for (k, want) in [1.0, 1.0, 1.0, 0.0, 0.0].iter().enumerate() {
+            let total: f64 = c[k * n..(k + 1) * n].iter().sum();
+            assert!((total - want).abs() < 1e-10, "{}: probe {k} sum {total} (want {want})", surface.name());
+        }
+        // The collocation points are inside in the Dirichlet sense: each row sums to 1.
+        let (c, _) = influence_values(topo, &x, &centres);
+        for i in 0..n {
+            let total: f64 = c[i * n..(i + 1) * n].iter().sum();
+            assert!((total - 1.0).abs() < 1e-10, "row {i}: {total}");
+        }
+    }
+}
+
+#[test]
+fn influence_derivatives_match_central_differences_per_pair_on_a_closed_body() {
+    // Every (collocation point, panel) pair of a coarse sphere through the graph: forward and
+    // reverse against Richardson-extrapolated central differences, w.r.t. all node
+    // coordinates except the poles' (a single pole node moved alone opens a collapsed edge).
+    let (surface, x) = sphere(1.0, 32).unwrap();
+    let mut g = Graph::new();
+    let nodes = node_input(&mut g, "nodes", &x);
+    let pts = g.input_with("points", Array::new([3, 3], vec![0.1, 0.2, -0.1, 0.45, 0.2, 0.1, 0.9, -0.4, 0.3]));
+    let (d, s) = influence(&mut g, surface.topology(), nodes, pts).unwrap();
+    let report = check_derivatives(&g, &[d, s], &[pts], &[], &CheckOptions::rtol(1e-6)).unwrap();
+    assert!(report.passed, "{report}");
+}
+
+/// Nodes of a body of revolution as a function of its independent coordinates: one row per
+/// distinct node (the seam column and each pole row collapse onto one), so finite differences
+/// keep coincident nodes together.
+fn independent_nodes(surface: &Surface, x: &[f64]) -> (Vec<f64>, anguilla_ops::Indices) {
+    let n = surface.n_nodes();
+    let mut rows: Vec<[f64; 3]> = Vec::new();
+    let mut map = Vec::with_capacity(n);
+    for k in 0..n {
+        let p = [x[3 * k], x[3 * k + 1], x[3 * k + 2]];
+        match rows.iter().position(|r| r.iter().zip(&p).all(|(a, b)| (a - b).abs() < 1e-12)) {
+            Some(r) => map.push(r),
+            None => {
+                map.push(rows.len());
+                rows.push(p);
+            }
+        }
+    }
+    (rows.into_iter().flatten().collect(), anguilla_ops::Indices::vector(map))
+}
+
+fn sphere_rms_cp(n_panels: usize) -> (usize, f64, f64) {
+    let (surface, x) = sphere(1.0, n_panels).unwrap();
+    let mut g = Graph::new();
+    let nodes = node_input(&mut g, "nodes", &x);
+    let v = g.input_with("free_stream_m_s", Array::vector(vec![-1.0, 0.0, 0.0]));
+    let flow = steady_flow(&mut g, &surface, nodes, v, 1000.0).unwrap();
+    let mut p = Program::compile(&g, &[flow.cp, flow.geometry.centres, flow.force_n]).unwrap();
+    p.run().unwrap();
+    let cp = p.get(flow.cp).unwrap();
+    let c = p.get(flow.geometry.centres).unwrap();
+    let f = p.get(flow.force_n).unwrap();
+    let mut sq = 0.0;
+    for (k, cpk) in cp.iter().enumerate() {
+        let r = (c[3 * k].powi(2) + c[3 * k + 1].powi(2) + c[3 * k + 2].powi(2)).sqrt();
+        let sin2 = 1.0 - (c[3 * k] / r).powi(2);
+        sq += (cpk - (1.0 - 2.25 * sin2)).powi(2);
+    }
+    let q_area = 0.5 * 1000.0 * std::f64::consts::PI * 0.25;
+    (surface.n_panels(), (sq / cp.len() as f64).sqrt(), f[0].abs() / q_area)
+}
+
+#[test]
+fn sphere_cp_follows_the_exact_solution_and_has_no_drag() {
+    let (n, rms, drag) = sphere_rms_cp(200);
+    eprintln!("sphere {n} panels: Cp RMS error {rms:.4}, |drag|/(q A) {drag:.2e}");
+    assert!(rms < 0.05, "{rms}");
+    assert!(drag < 1e-3, "{drag}");
+}
+
+#[test]
+fn steady_drag_derivatives_pass_check_derivatives_through_the_solve() {
+    let (surface, x) = sphere(1.0, 32).unwrap();
+    let (free, map) = independent_nodes(&surface, &x);
+    let mut g = Graph::new();
+    let free_var = g.input_with("independent_nodes", Array::new([free.len() / 3, 3], free));
+    let nodes = anguilla_ops::gather(&mut g, free_var, 0, &map).unwrap();
+    let v = g.input_with("free_stream_m_s", Array::vector(vec![-1.2, 0.1, 0.05]));
+    let flow = steady_flow(&mut g, &surface, nodes, v, 1000.0).unwrap();
+    let cp_sum = anguilla_ops::sum_all(&mut g, flow.cp).unwrap();
+    let report = check_derivatives(&g, &[flow.force_n, cp_sum], &[v, free_var], &[], &CheckOptions::rtol(1e-5)).unwrap();
+    assert!(report.passed, "{report}");
+}
+
+#[test]
+fn bad_surfaces_are_one_line_errors_naming_the_panel() {
+    let (_, x) = sphere(1.0, 50).unwrap();
+    let opts = |closure| SurfaceOptions {
+        name: "s".into(),
+        n_chord: 11,
+        n_span: 6,
+        orientation: Orientation::GridOrderInward,
+        closure,
+        trailing_edge: false,
+    };
+    assert_eq!(sphere(1.0, 50).unwrap().0.n_chord(), 11, "test grid size");
+    let mut bad = x.clone();
+    bad[3 * (2 * 6 + 3) + 1] = f64::NAN;
+    let e = Surface::new(opts(Closure::Closed), &bad).unwrap_err().to_string();
+    assert!(e.contains("node (2, 3)") && !e.contains('\n'), "{e}");
+    // Collapse panel (4, 2) onto a line: move node (5, 3) onto the middle of (4, 2)–(5, 2)...
+    let mut flat = x.clone();
+    let k = |i: usize, j: usize| 3 * (i * 6 + j);
+    for d in 0..3 {
+        let (a, b, c) = (flat[k(4, 2) + d], flat[k(5, 2) + d], flat[k(4, 3) + d]);
+        flat[k(5, 3) + d] = 0.5 * (a + b);
+        let _ = c;
+        flat[k(4, 3) + d] = 0.25 * a + 0.75 * b;
+    }
+    let e = Surface::new(opts(Closure::Closed), &flat).unwrap_err().to_string();
+    assert!(e.contains("(4, 2)") && !e.contains('\n'), "{e}");
+    // Inverted: the declared orientation is wrong.
+    let inv = SurfaceOptions { orientation: Orientation::GridOrderOutward, ..opts(Closure::Closed) };
+    let e = Surface::new(inv, &x).unwrap_err().to_string();
+    assert!(e.contains("inside out") && !e.contains('\n'), "{e}");
+    // Open: a closed-body solve on a sheet, and a closed surface with a hole.
+    let sheet = Surface::new(opts(Closure::Open), &x).unwrap();
+    let mut g = Graph::new();
+    let nodes = node_input(&mut g, "nodes", &x);
+    let v = g.input_with("v", Array::vector(vec![1.0, 0.0, 0.0]));
+    let e = steady_flow(&mut g, &sheet, nodes, v, 1.0).unwrap_err().to_string();
+    assert!(e.contains("open") && !e.contains('\n'), "{e}");
+    let mut hole = x.clone();
+    for j in 0..6 {
+        hole[k(10, j) + 2] += 0.05;
+    }
+    let e = Surface::new(opts(Closure::Closed), &hole).unwrap_err().to_string();
+    assert!(e.contains("open") && e.contains("panel (") && !e.contains('\n'), "{e}");
+}
+
+#[test]
+fn wing_surface_is_closed_with_a_sharp_trailing_edge_on_every_strip() {
+    let opts = WingOptions { aspect_ratio: 4.0, chord_m: 1.0, thickness_ratio: 0.12, n_chordwise: 8, n_spanwise: 6 };
+    let (w, x) = rectangular_wing(&opts).unwrap();
+    let te = w.trailing_edge().unwrap();
+    assert_eq!(te.strips, (1..=6).collect::<Vec<_>>());
+    // Section area of NACA 00tt ≈ 0.6851·t·c²: the volume of the wing.
+    let v = w.reference_volume_m3().unwrap();
+    let want = 0.6851 * 0.12 * 4.0;
+    assert!((v / want - 1.0).abs() < 0.03, "{v} vs {want}");
+    // Upper and lower TE panels are neighbours of nothing across the TE.
+    for (&lo, &up) in te.lower.iter().zip(&te.upper) {
+        assert_eq!(w.neighbours()[lo][0], None);
+        assert_eq!(w.neighbours()[up][1], None);
+    }
+    assert_eq!(x.len(), 3 * w.n_nodes());
+}
+
+#[test]
+fn eel_body_has_no_degenerate_or_folded_panels_and_encloses_the_body_volume() {
+    let (eel, x, mesh) = eel_body(crate::geometry::PanelMeshOptions::default()).unwrap();
+    assert_eq!((eel.n_chord(), eel.n_span(), eel.n_panels()), (39, 13, 456));
+    // Every live panel's normal agrees with its neighbours'.
+    let topo = eel.topology();
+    let normal = |p: usize| {
+        let r = topo.corners()[p].map(|k| [x[3 * k], x[3 * k + 1], x[3 * k + 2]]);
+        let d1 = [r[2][0] - r[0][0], r[2][1] - r[0][1], r[2][2] - r[0][2]];
+        let d2 = [r[3][0] - r[1][0], r[3][1] - r[1][1], r[3][2] - r[1][2]];
+        let c = [d1[1] * d2[2] - d1[2] * d2[1], d1[2] * d2[0] - d1[0] * d2[2], d1[0] * d2[1] - d1[1] * d2[0]];
+        let l = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();
+        (c.map(|v| v / l), 0.5 * l)
+    };
+    let mut min_cos = f64::INFINITY;
+    let mut min_area = f64::INFINITY;
+    for p in 0..eel.n_panels() {
+        let (n_p, a) = normal(p);
+        min_area = min_area.min(a);
+        for q in eel.neighbours()[p].iter().flatten() {
+            let (n_q, _) = normal(*q);
+            min_cos = min_cos.min(n_p[0] * n_q[0] + n_p[1] * n_q[1] + n_p[2] * n_q[2]);
+        }
+    }
+    eprintln!("eel panels: smallest neighbour-normal cosine {min_cos:.3}, smallest area {min_area:.3e} m²");
+    assert!(min_cos > -0.1, "{min_cos}");
+    assert!(min_area > 1e-6, "{min_area}");
+    // Sharp trailing edge: every strip sheds, and its two TE panels close at a small angle.
+    let te = eel.trailing_edge().unwrap();
+    assert_eq!(te.strips.len(), 12);
+    for (&lo, &up) in te.lower.iter().zip(&te.upper) {
+        let (a, b) = (normal(lo).0, normal(up).0);
+        let cos = a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+        assert!(cos < -0.9, "TE panels {lo}/{up}: the edge is not sharp (cosine {cos})");
+    }
+    // Volume: the surface's and the geometry's panel volume agree, and are the body's within 2 %.
+    let xs: Vec<[f64; 3]> = x.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
+    let v = eel.reference_volume_m3().unwrap();
+    assert!((mesh.enclosed_volume_m3(&xs) - v).abs() < 1e-12 * v);
+    let body = crate::geometry::EelGeometry::baseline().unwrap().body.volume.volume_m3();
+    eprintln!("eel panel volume {v:.6e} m³ vs body {body:.6e} m³ ({:.2} % less)", 100.0 * (1.0 - v / body));
+    assert!(v < body && v > 0.98 * body, "{v} vs {body}");
+    // Dirichlet self-influence and row sums at the collocation points.
+    let n = eel.n_panels();
+    let centres: Vec<f64> = topo
+        .corners()
+        .iter()
+        .flat_map(|c| {
+            let r = c.map(|k| [x[3 * k], x[3 * k + 1], x[3 * k + 2]]);
+            (0..3).map(move |d| ((r[0][d] + r[1][d]) + (r[2][d] + r[3][d])) * 0.25).collect::<Vec<_>>()
+        })
+        .collect();
+    let (c, _) = influence_values(topo, &x, &centres);
+    for i in 0..n {
+        assert_eq!(c[i * n + i], 0.5, "self-influence of panel {:?}", eel.grid_index(i));
+        let total: f64 = c[i * n..(i + 1) * n].iter().sum();
+        assert!((total - 1.0).abs() < 1e-10, "row {i}: {total}");
+    }
+}
