@@ -57,10 +57,7 @@ fn convergence(name: &str, length_m: f64, diameter_m: f64, counts: [usize; 3]) {
         let (rms, drag, t) = solve(&surface, &x, length_m, diameter_m);
         let np = surface.n_panels();
         let order = prev.map(|(n0, e0)| (e0 / rms).ln() / (0.5 * (np as f64 / n0 as f64).ln()));
-        println!(
-            "  {np:5} {rms:.5} {drag:.2e} {t:7.2} {}",
-            order.map_or("-".to_string(), |o| format!("{o:.2}"))
-        );
+        println!("  {np:5} {rms:.5} {drag:.2e} {t:7.2} {}", order.map_or("-".to_string(), |o| format!("{o:.2}")));
         prev = Some((np, rms));
     }
 }
@@ -70,9 +67,7 @@ fn time_kernel(name: &str, surface: &Surface, x: &[f64]) {
     let centres: Vec<f64> = topo
         .corners()
         .iter()
-        .flat_map(|c| {
-            (0..3).map(move |d| 0.25 * c.iter().map(|&k| x[3 * k + d]).sum::<f64>()).collect::<Vec<_>>()
-        })
+        .flat_map(|c| (0..3).map(move |d| 0.25 * c.iter().map(|&k| x[3 * k + d]).sum::<f64>()).collect::<Vec<_>>())
         .collect();
     let n = topo.n_panels();
     let reps = if n < 1000 { 10 } else { 2 };

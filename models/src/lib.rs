@@ -15,9 +15,9 @@
 pub mod assimilation;
 pub mod bench;
 mod error;
+pub mod fluid;
 pub mod geometry;
 pub mod io;
-pub mod fluid;
 mod structure;
 
 pub use bench::{

@@ -114,14 +114,21 @@ pub fn rectangular_wing(options: &WingOptions) -> Result<(Surface, Vec<f64>), Fl
         let (k, side) = if i <= n_chordwise { (n_chordwise - i, -1.0) } else { (i - n_chordwise, 1.0) };
         let xi = 0.5 * (1.0 - (PI * k as f64 / n_chordwise as f64).cos());
         let xi = if k == n_chordwise { 1.0 } else { xi };
-        let z = if k == 0 || k == n_chordwise { 0.0 } else { side * chord_m * naca_half_thickness(thickness_ratio, xi) };
+        let z =
+            if k == 0 || k == n_chordwise { 0.0 } else { side * chord_m * naca_half_thickness(thickness_ratio, xi) };
         for j in 0..n_span {
             let (y, zj) = match j {
                 0 => (-half_span, 0.0),
                 _ if j == n_span - 1 => (half_span, 0.0),
                 _ => (-half_span * (PI * (j - 1) as f64 / n_spanwise as f64).cos(), z),
             };
-            let y = if j == 1 { -half_span } else if j == n_span - 2 { half_span } else { y };
+            let y = if j == 1 {
+                -half_span
+            } else if j == n_span - 2 {
+                half_span
+            } else {
+                y
+            };
             x.extend([xi * chord_m, y, zj]);
         }
     }

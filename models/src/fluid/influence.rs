@@ -8,8 +8,7 @@
 
 use super::kernel::{Frame, FrameBar, V3, pair, pair_jvp, pair_vjp};
 use anguilla_graph::{
-    ArrayMut, ArrayRef, EvalCtx, EvalError, Graph, GraphError, Op, Shape, ShapeError, Site, Tangent, VarId,
-    materialize,
+    ArrayMut, ArrayRef, EvalCtx, EvalError, Graph, GraphError, Op, Shape, ShapeError, Site, Tangent, VarId, materialize,
 };
 use std::sync::Arc;
 

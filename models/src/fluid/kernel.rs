@@ -207,14 +207,24 @@ impl Frame {
 }
 
 /// Per-pair intermediates shared by the primal and the derivative rules.
+///
+/// For a point on the panel's plane the edge terms reduce to a crossing count along the
+/// in-plane line through the point in the `l̂` direction, which is degenerate when that line
+/// passes through a corner (the apex of a symmetric triangle does, from its centroid). Such
+/// points use the frame turned by 90° about `n̂`, `(l̂', m̂') = (m̂, −l̂)`, when its line keeps
+/// farther from the corners: the sum over edges is the same for any in-plane frame.
 struct PairGeometry {
     a: [V3; 4],
     a_len: [f64; 4],
     al: [f64; 4],
     am: [f64; 4],
+    sl: [f64; 4],
+    sm: [f64; 4],
     pn: f64,
     /// `P − R_c`.
     pc: V3,
+    /// Whether the turned frame is used.
+    turned: bool,
 }
 
 #[inline]
@@ -222,10 +232,16 @@ fn pair_geometry(p: V3, f: &Frame) -> PairGeometry {
     let a = f.r.map(|rk| sub(p, rk));
     let pc = sub(p, f.rc);
     let mut pn = dot(pc, f.n);
+    let al = a.map(|ak| dot(ak, f.l));
+    let am = a.map(|ak| dot(ak, f.m));
+    let mut turned = false;
     if pn.abs() <= ON_PLANE * f.size {
         pn = -0.0;
+        let min_abs = |x: &[f64; 4]| x.iter().fold(f64::INFINITY, |acc, v| acc.min(v.abs()));
+        turned = min_abs(&al) > min_abs(&am);
     }
-    PairGeometry { a_len: a.map(norm), al: a.map(|ak| dot(ak, f.l)), am: a.map(|ak| dot(ak, f.m)), a, pn, pc }
+    let (al, am, sl, sm) = if turned { (am, al.map(|v| -v), f.sm, f.sl.map(|v| -v)) } else { (al, am, f.sl, f.sm) };
+    PairGeometry { a_len: a.map(norm), al, am, sl, sm, a, pn, pc, turned }
 }
 
 /// One edge's intermediates.
@@ -246,7 +262,7 @@ struct Edge {
 #[inline]
 fn edge(g: &PairGeometry, f: &Frame, k: usize) -> Edge {
     let k1 = (k + 1) % 4;
-    let (sl, sm, s) = (f.sl[k], f.sm[k], f.s[k]);
+    let (sl, sm, s) = (g.sl[k], g.sm[k], f.s[k]);
     let pn = g.pn;
     let pn2 = pn * pn;
     let a1 = g.am[k] * sl - g.al[k] * sm;
@@ -293,6 +309,11 @@ pub(crate) fn pair_jvp(p: V3, p_dot: V3, f: &Frame, fd: &FrameDot) -> (f64, f64)
         al_dot[k] = dot(a_dot, f.l) + dot(g.a[k], fd.l);
         am_dot[k] = dot(a_dot, f.m) + dot(g.a[k], fd.m);
     }
+    let (mut fsl_dot, mut fsm_dot) = (fd.sl, fd.sm);
+    if g.turned {
+        (al_dot, am_dot) = (am_dot, al_dot.map(|v| -v));
+        (fsl_dot, fsm_dot) = (fsm_dot, fsl_dot.map(|v| -v));
+    }
     let pn_dot = dot(sub(p_dot, fd.rc), f.n) + dot(g.pc, fd.n);
     let pn = g.pn;
     let pn2 = pn * pn;
@@ -304,8 +325,8 @@ pub(crate) fn pair_jvp(p: V3, p_dot: V3, f: &Frame, fd: &FrameDot) -> (f64, f64)
         }
         let k1 = (k + 1) % 4;
         let e = edge(&g, f, k);
-        let (sl, sm, s) = (f.sl[k], f.sm[k], f.s[k]);
-        let (sl_dot, sm_dot, s_dot) = (fd.sl[k], fd.sm[k], fd.s[k]);
+        let (sl, sm, s) = (g.sl[k], g.sm[k], f.s[k]);
+        let (sl_dot, sm_dot, s_dot) = (fsl_dot[k], fsm_dot[k], fd.s[k]);
         let a1_dot = am_dot[k] * sl + g.am[k] * sl_dot - al_dot[k] * sm - g.al[k] * sm_dot;
         let pa_dot = pn2_dot * sl + pn2 * sl_dot + a1_dot * g.am[k] + e.a1 * am_dot[k];
         let pb_dot = pn2_dot * sl + pn2 * sl_dot + a1_dot * g.am[k1] + e.a1 * am_dot[k1];
@@ -313,7 +334,10 @@ pub(crate) fn pair_jvp(p: V3, p_dot: V3, f: &Frame, fd: &FrameDot) -> (f64, f64)
         let rn_dot = sm_dot * pn * e.w + sm * pn_dot * e.w + sm * pn * w_dot;
         let aa = g.a_len[k] * g.a_len[k1];
         let aa_dot = a_len_dot[k] * g.a_len[k1] + g.a_len[k] * a_len_dot[k1];
-        let dn_dot = pa_dot * e.pb + e.pa * pb_dot + pn2_dot * aa * sm * sm + pn2 * aa_dot * sm * sm
+        let dn_dot = pa_dot * e.pb
+            + e.pa * pb_dot
+            + pn2_dot * aa * sm * sm
+            + pn2 * aa_dot * sm * sm
             + pn2 * aa * 2.0 * sm * sm_dot;
         let q = e.rn * e.rn + e.dn * e.dn;
         let t_dot = if q > 0.0 { (e.dn * rn_dot - e.rn * dn_dot) / q } else { 0.0 };
@@ -355,10 +379,12 @@ pub(crate) fn pair_vjp(p: V3, f: &Frame, d_bar: f64, s_bar: f64, p_bar: &mut V3,
     let mut a_len_bar = [0.0; 4];
     let mut al_bar = [0.0; 4];
     let mut am_bar = [0.0; 4];
+    let mut gsl_bar = [0.0; 4];
+    let mut gsm_bar = [0.0; 4];
     for (k, e) in edges.iter().enumerate() {
         let Some(e) = e else { continue };
         let k1 = (k + 1) % 4;
-        let (sl, sm, s) = (f.sl[k], f.sm[k], f.s[k]);
+        let (sl, sm, s) = (g.sl[k], g.sm[k], f.s[k]);
         let (mut sl_bar, mut sm_bar, mut s_bar_k) = (0.0, 0.0, 0.0);
         // G term: A1·gl/S.
         let mut a1_bar = g_bar * e.gl / s;
@@ -400,11 +426,20 @@ pub(crate) fn pair_vjp(p: V3, f: &Frame, d_bar: f64, s_bar: f64, p_bar: &mut V3,
         sl_bar += a1_bar * g.am[k];
         al_bar[k] -= a1_bar * sm;
         sm_bar -= a1_bar * g.al[k];
-        fb.sl[k] += sl_bar;
-        fb.sm[k] += sm_bar;
+        gsl_bar[k] += sl_bar;
+        gsm_bar[k] += sm_bar;
         fb.s[k] += s_bar_k;
     }
     pn_bar += pn2_bar * 2.0 * pn;
+    // Back from the turned frame: al' = am, am' = −al, sl' = sm, sm' = −sl.
+    if g.turned {
+        (al_bar, am_bar) = (am_bar.map(|v| -v), al_bar);
+        (gsl_bar, gsm_bar) = (gsm_bar.map(|v| -v), gsl_bar);
+    }
+    for k in 0..4 {
+        fb.sl[k] += gsl_bar[k];
+        fb.sm[k] += gsm_bar[k];
+    }
     for k in 0..4 {
         let mut a_bar = [0.0; 3];
         if g.a_len[k] > 0.0 {
@@ -473,5 +508,9 @@ mod tests {
         }
         let (d, _) = pair([0.2, 0.2, 0.0], &tri);
         assert_eq!(d, 0.5);
+        // An isosceles triangle seen from its centroid: the l̂ line passes through the apex.
+        let iso = Frame::new([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [1.0, -0.5, 0.0], [1.0, 0.5, 0.0]]);
+        let c = scale(add(add(iso.r[0], iso.r[1]), add(iso.r[2], iso.r[3])), 0.25);
+        assert_eq!(pair(c, &iso).0, 0.5);
     }
 }

@@ -54,7 +54,9 @@ mod tests;
 
 pub use bodies::{WingOptions, eel_body, naca_half_thickness, prolate_spheroid, rectangular_wing, sphere};
 pub use error::FluidError;
-pub use influence::{Influence, InfluenceJvp, InfluenceVjp, PanelTopology, influence, influence_values, influence_vjp_values};
+pub use influence::{
+    Influence, InfluenceJvp, InfluenceVjp, PanelTopology, influence, influence_values, influence_vjp_values,
+};
 pub use panels::{PanelGeometry, panel_geometry};
 pub use steady::{SteadyFlow, node_input, steady_flow, surface_gradient};
 pub use surface::{Closure, NEIGHBOUR_SLOTS, Orientation, Surface, SurfaceOptions, TrailingEdge};

@@ -46,7 +46,9 @@ pub struct SteadyFlow {
 /// Neighbour index vectors for the least-squares stencil: one per slot, a panel's own index
 /// where the neighbour is missing (zero offset and zero difference: no contribution).
 pub(crate) fn stencil_indices(surface: &Surface) -> [Indices; 4] {
-    std::array::from_fn(|s| Indices::vector(surface.neighbours().iter().enumerate().map(|(p, nb)| nb[s].unwrap_or(p)).collect()))
+    std::array::from_fn(|s| {
+        Indices::vector(surface.neighbours().iter().enumerate().map(|(p, nb)| nb[s].unwrap_or(p)).collect())
+    })
 }
 
 /// The least-squares surface gradient `(∂f/∂l, ∂f/∂m)` of a per-panel quantity `f` `[N]` over

@@ -228,8 +228,7 @@ impl Surface {
                 if canon[a] == canon[b] {
                     continue;
                 }
-                let others: Vec<usize> =
-                    edges[&key(a, b)].iter().filter(|(q, _)| *q != lp).map(|(q, _)| *q).collect();
+                let others: Vec<usize> = edges[&key(a, b)].iter().filter(|(q, _)| *q != lp).map(|(q, _)| *q).collect();
                 if closure == Closure::Closed && others.is_empty() {
                     return Err(FluidError::OpenSurface {
                         surface: name,
