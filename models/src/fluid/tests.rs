@@ -104,8 +104,25 @@ fn independent_nodes(surface: &Surface, x: &[f64]) -> (Vec<f64>, anguilla_ops::I
     (rows.into_iter().flatten().collect(), anguilla_ops::Indices::vector(map))
 }
 
-fn sphere_rms_cp(n_panels: usize) -> (usize, f64, f64) {
-    let (surface, x) = sphere(1.0, n_panels).unwrap();
+/// Lamb's axial added-mass coefficient of a prolate spheroid of length/diameter `ratio`
+/// (fluid-validation.md §2a); 0.5 for the sphere.
+fn lamb_k1(ratio: f64) -> f64 {
+    if ratio == 1.0 {
+        return 0.5;
+    }
+    let e = (1.0 - 1.0 / (ratio * ratio)).sqrt();
+    let alpha0 = 2.0 * (1.0 - e * e) / e.powi(3) * (0.5 * ((1.0 + e) / (1.0 - e)).ln() - e);
+    alpha0 / (2.0 - alpha0)
+}
+
+/// Panels, RMS error of Cp against Lamb's `1 − (1 + k1)²(1 − n_x²)` (the sphere's
+/// `1 − (9/4) sin²θ`), and |drag|/(½ρU²·frontal area) of a body of revolution in axial flow.
+fn body_rms_cp(length_m: f64, diameter_m: f64, n_panels: usize) -> (usize, f64, f64) {
+    let (surface, x) = if length_m == diameter_m {
+        sphere(diameter_m, n_panels).unwrap()
+    } else {
+        prolate_spheroid(length_m, diameter_m, n_panels).unwrap()
+    };
     let mut g = Graph::new();
     let nodes = node_input(&mut g, "nodes", &x);
     let v = g.input_with("free_stream_m_s", Array::vector(vec![-1.0, 0.0, 0.0]));
@@ -115,22 +132,49 @@ fn sphere_rms_cp(n_panels: usize) -> (usize, f64, f64) {
     let cp = p.get(flow.cp).unwrap();
     let c = p.get(flow.geometry.centres).unwrap();
     let f = p.get(flow.force_n).unwrap();
+    let (a, b) = (0.5 * length_m, 0.5 * diameter_m);
+    let k1 = lamb_k1(length_m / diameter_m);
     let mut sq = 0.0;
     for (k, cpk) in cp.iter().enumerate() {
-        let r = (c[3 * k].powi(2) + c[3 * k + 1].powi(2) + c[3 * k + 2].powi(2)).sqrt();
-        let sin2 = 1.0 - (c[3 * k] / r).powi(2);
-        sq += (cpk - (1.0 - 2.25 * sin2)).powi(2);
+        let nrm = [c[3 * k] / (a * a), c[3 * k + 1] / (b * b), c[3 * k + 2] / (b * b)];
+        let nx2 = nrm[0] * nrm[0] / (nrm[0] * nrm[0] + nrm[1] * nrm[1] + nrm[2] * nrm[2]);
+        sq += (cpk - (1.0 - (1.0 + k1).powi(2) * (1.0 - nx2))).powi(2);
     }
-    let q_area = 0.5 * 1000.0 * std::f64::consts::PI * 0.25;
+    let q_area = 0.5 * 1000.0 * std::f64::consts::PI * b * b;
     (surface.n_panels(), (sq / cp.len() as f64).sqrt(), f[0].abs() / q_area)
 }
 
 #[test]
+fn lamb_coefficient_matches_the_table() {
+    assert!((lamb_k1(6.0) - 0.04518).abs() < 5e-6);
+    assert!((lamb_k1(2.0) - 0.21002).abs() < 5e-6);
+}
+
+#[test]
 fn sphere_cp_follows_the_exact_solution_and_has_no_drag() {
-    let (n, rms, drag) = sphere_rms_cp(200);
+    let (n, rms, drag) = body_rms_cp(1.0, 1.0, 200);
     eprintln!("sphere {n} panels: Cp RMS error {rms:.4}, |drag|/(q A) {drag:.2e}");
-    assert!(rms < 0.05, "{rms}");
+    assert!(rms < 0.04, "{rms}");
     assert!(drag < 1e-3, "{drag}");
+}
+
+#[test]
+fn spheroid_cp_follows_lambs_solution_and_has_no_drag() {
+    let (n, rms, drag) = body_rms_cp(6.0, 1.0, 300);
+    eprintln!("6:1 spheroid {n} panels: Cp RMS error {rms:.4}, |drag|/(q A) {drag:.2e}");
+    assert!(rms < 0.04, "{rms}");
+    assert!(drag < 1e-3, "{drag}");
+}
+
+#[test]
+#[ignore = "about 2 000 panels: seconds in release, longer in debug; the example prints the convergence"]
+fn cp_error_is_below_one_hundredth_at_two_thousand_panels() {
+    for (l, d) in [(1.0, 1.0), (6.0, 1.0)] {
+        let (n, rms, drag) = body_rms_cp(l, d, 2000);
+        eprintln!("L/D = {l}: {n} panels, Cp RMS error {rms:.5}, |drag|/(q A) {drag:.2e}");
+        assert!(rms <= 0.01, "L/D = {l}: {rms}");
+        assert!(drag <= 1e-3, "L/D = {l}: {drag}");
+    }
 }
 
 #[test]
@@ -288,4 +332,41 @@ fn eel_body_has_no_degenerate_or_folded_panels_and_encloses_the_body_volume() {
     }
     eprintln!("eel: largest |Σ_j C_ij − 1| = {:.2e} at panel {:?}", worst.0, eel.grid_index(worst.1));
     assert!(worst.0.abs() < 0.025, "{worst:?}");
+}
+
+#[test]
+fn an_open_wake_sheet_acts_as_its_outline() {
+    // A flat sheet of 4 × 3 panels (an open surface, as a wake): constant doublets on it are
+    // the doublet of the one panel with its outline, at any point off the sheet.
+    let (nc, ns) = (5, 4);
+    let mut x = Vec::new();
+    for i in 0..nc {
+        for j in 0..ns {
+            x.extend([1.0 + 0.5 * i as f64, -0.6 + 0.4 * j as f64, 0.0]);
+        }
+    }
+    let sheet = Surface::new(
+        SurfaceOptions {
+            name: "wake".into(),
+            n_chord: nc,
+            n_span: ns,
+            orientation: Orientation::GridOrderOutward,
+            closure: Closure::Open,
+            trailing_edge: false,
+        },
+        &x,
+    )
+    .unwrap();
+    assert_eq!(sheet.n_panels(), 12);
+    assert_eq!(sheet.neighbours()[0], [None, Some(3), None, Some(1)]);
+    let k = |i: usize, j: usize| i * ns + j;
+    let outline =
+        PanelTopology::new(x.len() / 3, vec![[k(0, 0), k(nc - 1, 0), k(nc - 1, ns - 1), k(0, ns - 1)]]).unwrap();
+    let points = [0.3, 0.1, 0.5, 2.0, 0.0, -0.7, 5.0, 1.0, 1.0, 1.7, 0.2, 0.2];
+    let (c_sheet, _) = influence_values(sheet.topology(), &x, &points);
+    let (c_one, _) = influence_values(&outline, &x, &points);
+    for p in 0..4 {
+        let total: f64 = c_sheet[p * 12..(p + 1) * 12].iter().sum();
+        assert!((total - c_one[p]).abs() < 1e-12, "point {p}: {total} vs {}", c_one[p]);
+    }
 }
