@@ -513,4 +513,49 @@ mod tests {
         let c = scale(add(add(iso.r[0], iso.r[1]), add(iso.r[2], iso.r[3])), 0.25);
         assert_eq!(pair(c, &iso).0, 0.5);
     }
+
+    #[test]
+    fn on_plane_derivatives_match_differences_along_the_plane() {
+        // Points on the panel plane (the self-influence case; the isosceles triangle's uses the
+        // turned frame): in-plane motions keep them on it, where the potentials are smooth.
+        let iso = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [1.0, -0.5, 0.0], [1.0, 0.5, 0.0]];
+        let quad = [[0.0, 0.0, 0.0], [1.0, 0.1, 0.0], [1.2, 1.0, 0.0], [-0.1, 0.9, 0.0]];
+        for (r, p) in [(iso, [0.55, 0.05, 0.0]), (quad, [0.5, 0.45, 0.0]), (quad, [2.0, 0.3, 0.0])] {
+            let f = Frame::new(r);
+            for (db, sb) in [(1.0, 0.0), (0.0, 1.0)] {
+                let mut pb = [0.0; 3];
+                let mut fb = FrameBar::default();
+                pair_vjp(p, &f, db, sb, &mut pb, &mut fb);
+                let rb = f.vjp(&fb);
+                let value = |p: V3, r: [V3; 4]| {
+                    let (d, s) = pair(p, &Frame::new(r));
+                    db * d + sb * s
+                };
+                let h = 1e-6;
+                for d in 0..2 {
+                    let (mut pp, mut pm) = (p, p);
+                    pp[d] += h;
+                    pm[d] -= h;
+                    let fd = (value(pp, r) - value(pm, r)) / (2.0 * h);
+                    assert!((fd - pb[d]).abs() < 1e-7 * (1.0 + fd.abs()), "P[{d}]: {fd} vs {}", pb[d]);
+                    // Moving a corner (a whole collapsed pair together) in the plane.
+                    let group: &[usize] = if r[0] == r[1] { &[0, 1] } else { &[0] };
+                    let (mut rp, mut rm) = (r, r);
+                    for &c in group {
+                        rp[c][d] += h;
+                        rm[c][d] -= h;
+                    }
+                    let fd = (value(p, rp) - value(p, rm)) / (2.0 * h);
+                    let an: f64 = group.iter().map(|&c| rb[c][d]).sum();
+                    assert!((fd - an).abs() < 1e-7 * (1.0 + fd.abs()), "R[{group:?}][{d}]: {fd} vs {an}");
+                }
+                // Forward rule agrees with the reverse one (a dot-product test).
+                let p_dot = [0.3, -0.2, 0.1];
+                let r_dot = [[0.1, 0.2, -0.1], [0.1, 0.2, -0.1], [0.0, -0.3, 0.2], [0.2, 0.1, 0.3]];
+                let (dd, sd) = pair_jvp(p, p_dot, &f, &f.jvp(r_dot));
+                let rev = dot(pb, p_dot) + (0..4).map(|c| dot(rb[c], r_dot[c])).sum::<f64>();
+                assert!((db * dd + sb * sd - rev).abs() < 1e-12 * (1.0 + rev.abs()), "{} vs {rev}", db * dd + sb * sd);
+            }
+        }
+    }
 }
