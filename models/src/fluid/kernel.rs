@@ -138,6 +138,7 @@ impl Frame {
     }
 
     /// Twice the panel area, `‖(R3 − R1) × (R4 − R2)‖`.
+    #[cfg(test)]
     pub fn twice_area(&self) -> f64 {
         self.c_norm
     }

@@ -370,3 +370,41 @@ fn an_open_wake_sheet_acts_as_its_outline() {
         assert!((total - c_one[p]).abs() < 1e-12, "point {p}: {total} vs {}", c_one[p]);
     }
 }
+
+#[test]
+#[ignore = "prints the influence kernel's primal and reverse times (measured, not asserted)"]
+fn influence_kernel_times_are_printed() {
+    let cases = [
+        eel_body(crate::geometry::PanelMeshOptions::default()).map(|(s, x, _)| (s, x)).unwrap(),
+        sphere(1.0, 2000).unwrap(),
+    ];
+    for (surface, x) in cases {
+        let topo = surface.topology();
+        let n = topo.n_panels();
+        let x = &x[..];
+        let centres: Vec<f64> = topo
+            .corners()
+            .iter()
+            .flat_map(|c| (0..3).map(move |d| 0.25 * c.iter().map(|&k| x[3 * k + d]).sum::<f64>()).collect::<Vec<_>>())
+            .collect();
+        let reps = if n < 1000 { 5 } else { 1 };
+        let t = std::time::Instant::now();
+        for _ in 0..reps {
+            std::hint::black_box(influence_values(topo, x, &centres));
+        }
+        let t_primal = t.elapsed().as_secs_f64() / reps as f64;
+        let bars: Vec<f64> = (0..n * n).map(|k| ((k * 7919) % 1000) as f64 / 1000.0 - 0.5).collect();
+        let t = std::time::Instant::now();
+        for _ in 0..reps {
+            std::hint::black_box(influence_vjp_values(topo, x, &centres, &bars, &bars));
+        }
+        let t_vjp = t.elapsed().as_secs_f64() / reps as f64;
+        eprintln!(
+            "{}: {n} panels: primal {:.1} ms, reverse {:.1} ms, ratio {:.2}",
+            surface.name(),
+            1e3 * t_primal,
+            1e3 * t_vjp,
+            t_vjp / t_primal
+        );
+    }
+}
