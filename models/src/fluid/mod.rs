@@ -9,6 +9,9 @@
 //! - `influence`: [`influence`], the doublet and source influence matrices as a model operation
 //!   with hand-derived forward and reverse rules (`kernel` holds the loops).
 //! - `steady`: [`steady_flow`], a closed body in a steady free stream without a wake.
+//! - `kinematics`: prescribed motions ([`rigid_steady`], [`heave`], [`pitch`],
+//!   [`constant_acceleration`], [`travelling_wave`]) and the mid-step meshes ([`step_meshes`]).
+//! - `unsteady`: [`unsteady_flow`], the time march on `scan` with a shed wake.
 //! - `error`: [`FluidError`].
 //!
 //! # Conventions
@@ -46,15 +49,21 @@ mod bodies;
 mod error;
 mod influence;
 mod kernel;
+mod kinematics;
 mod panels;
 mod steady;
 mod surface;
 #[cfg(test)]
 mod tests;
+mod unsteady;
+#[cfg(test)]
+mod unsteady_tests;
 
 pub use bodies::{WingOptions, eel_body, naca_half_thickness, prolate_spheroid, rectangular_wing, sphere};
 pub use error::FluidError;
 pub use influence::{Influence, InfluenceJvp, InfluenceVjp, PanelTopology, influence, influence_values, influence_vjp_values};
 pub use panels::{PanelGeometry, panel_geometry};
 pub use steady::{SteadyFlow, node_input, steady_flow, surface_gradient};
+pub use kinematics::{Kinematics, StepMeshes, constant_acceleration, heave, pitch, rigid_steady, step_meshes, travelling_wave};
+pub use unsteady::{UnsteadyFlow, UnsteadyOptions, unsteady_flow};
 pub use surface::{Closure, NEIGHBOUR_SLOTS, Orientation, Surface, SurfaceOptions, TrailingEdge};
