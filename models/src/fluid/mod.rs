@@ -12,6 +12,8 @@
 //! - `kinematics`: prescribed motions ([`rigid_steady`], [`heave`], [`pitch`],
 //!   [`constant_acceleration`], [`travelling_wave`]) and the mid-step meshes ([`step_meshes`]).
 //! - `unsteady`: [`unsteady_flow`], the time march on `scan` with a shed wake.
+//! - `boundary_layer`: Thwaites' laminar boundary layer on a batch of marching lines (graph
+//!   operations), the laminar separation point, and the maps between panels and stations.
 //! - `error`: [`FluidError`].
 //!
 //! # Conventions
@@ -46,6 +48,9 @@
 //!   perturbations that keep the coincident corners together, as every parametrized motion of
 //!   the body does.
 mod bodies;
+mod boundary_layer;
+#[cfg(test)]
+mod boundary_layer_tests;
 mod error;
 mod influence;
 mod kernel;
@@ -59,6 +64,11 @@ mod unsteady;
 #[cfg(test)]
 mod unsteady_tests;
 
+pub use boundary_layer::{
+    BoundaryLayer, BoundaryLayerCheck, BoundaryLayerError, BoundaryLayerOptions, LaminarSeparation, PanelStations,
+    SEPARATION_LAMBDA, ThwaitesQuadrature, check_stations, laminar_separation, panel_mean, panel_stations,
+    thwaites_boundary_layer,
+};
 pub use bodies::{WingOptions, eel_body, naca_half_thickness, prolate_spheroid, rectangular_wing, sphere};
 pub use error::FluidError;
 pub use influence::{Influence, InfluenceJvp, InfluenceVjp, PanelTopology, influence, influence_values, influence_vjp_values};
