@@ -20,7 +20,6 @@ mod error;
 pub mod fluid;
 pub mod geometry;
 pub mod io;
-pub mod fluid;
 mod structure;
 
 pub use bench::{
