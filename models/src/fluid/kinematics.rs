@@ -123,6 +123,7 @@ pub fn heave(
 ///
 /// # Errors
 /// [`GraphError`] from building.
+#[allow(clippy::too_many_arguments)]
 pub fn pitch(
     g: &mut Graph,
     nodes_ref: VarId,

@@ -14,6 +14,7 @@
 //! - `unsteady`: [`unsteady_flow`], the time march on `scan` with a shed wake.
 //! - `boundary_layer`: Thwaites' laminar boundary layer on a batch of marching lines (graph
 //!   operations), the laminar separation point, and the maps between panels and stations.
+//! - `forces`: skin [`friction`] from the boundary layer and the [`total_force`] model.
 //! - `error`: [`FluidError`].
 //!
 //! # Conventions
@@ -52,6 +53,7 @@ mod boundary_layer;
 #[cfg(test)]
 mod boundary_layer_tests;
 mod error;
+mod forces;
 mod influence;
 mod kernel;
 mod kinematics;
@@ -74,6 +76,7 @@ pub use error::FluidError;
 pub use influence::{Influence, InfluenceJvp, InfluenceVjp, PanelTopology, influence, influence_values, influence_vjp_values};
 pub use panels::{PanelGeometry, panel_geometry};
 pub use steady::{SteadyFlow, node_input, steady_flow, surface_gradient};
+pub use forces::{Friction, MarchingLines, friction, total_force};
 pub use kinematics::{Kinematics, StepMeshes, constant_acceleration, heave, pitch, rigid_steady, step_meshes, travelling_wave};
 pub use unsteady::{UnsteadyFlow, UnsteadyOptions, unsteady_flow};
 pub use surface::{Closure, NEIGHBOUR_SLOTS, Orientation, Surface, SurfaceOptions, TrailingEdge};

@@ -5,7 +5,7 @@ use super::*;
 use anguilla_graph::{Array, CheckOptions, Graph, Program, check_derivatives};
 
 /// The x-force of every step of a closed body accelerating from rest at `a` (m/s²) along +x in
-/// still water, and its enclosed volume.
+/// still water.
 fn accelerating_force_x(surface: &Surface, x: &[f64], a: f64, dt: f64, n_steps: usize) -> Vec<f64> {
     let mut g = Graph::new();
     let nodes = node_input(&mut g, "nodes", x);
@@ -27,8 +27,146 @@ fn sphere_added_mass_from_constant_acceleration_is_half_the_displaced_mass() {
     let exact = -0.5 * 1000.0 * std::f64::consts::PI / 6.0 * a;
     let panel_volume = -0.5 * 1000.0 * volume * a;
     eprintln!("sphere {} panels: F_x per step {fx:?}, exact −½ρVa = {exact:.4}, with the panels' volume {panel_volume:.4}", surface.n_panels());
-    assert_eq!(fx[0].abs() < 1e-6 * exact.abs(), true, "first step has no ∂μ/∂t: {}", fx[0]);
+    assert!(fx[0].abs() < 1e-6 * exact.abs(), "first step has no ∂μ/∂t: {}", fx[0]);
     for &f in &fx[1..] {
         assert!((f / exact - 1.0).abs() < 0.02, "{f} vs {exact}");
     }
+}
+
+/// One row per distinct node (coincident nodes — seams, collapsed rows, a closed trailing
+/// edge — share a row) and the gather map back to all nodes, so finite differences keep
+/// coincident nodes together as every parametrized motion does.
+fn independent_nodes(x: &[f64]) -> (Vec<f64>, anguilla_ops::Indices) {
+    let mut rows: Vec<[f64; 3]> = Vec::new();
+    let mut map = Vec::with_capacity(x.len() / 3);
+    for p in x.chunks(3) {
+        match rows.iter().position(|r| r.iter().zip(p).all(|(a, b)| (a - b).abs() < 1e-12)) {
+            Some(r) => map.push(r),
+            None => {
+                map.push(rows.len());
+                rows.push([p[0], p[1], p[2]]);
+            }
+        }
+    }
+    (rows.into_iter().flatten().collect(), anguilla_ops::Indices::vector(map))
+}
+
+fn small_wing(aspect_ratio: f64, n_chordwise: usize, n_spanwise: usize) -> (Surface, Vec<f64>) {
+    rectangular_wing(&WingOptions { aspect_ratio, chord_m: 1.0, thickness_ratio: 0.06, n_chordwise, n_spanwise }).unwrap()
+}
+
+/// Lift coefficients `C_L = F_z/(½ρU²S)` per step of a wing in a free stream at incidence
+/// `alpha_rad` switched on at t = 0.
+fn impulsive_lift(surface: &Surface, x: &[f64], area_m2: f64, alpha_rad: f64, dt: f64, n_steps: usize) -> Vec<f64> {
+    let mut g = Graph::new();
+    let nodes = node_input(&mut g, "nodes", x);
+    let kin = rigid_steady(&mut g, nodes, dt, n_steps).unwrap();
+    let meshes = step_meshes(&mut g, &kin).unwrap();
+    let v = g.input_with("free_stream_m_s", Array::vector(vec![alpha_rad.cos(), 0.0, alpha_rad.sin()]));
+    let flow = unsteady_flow(&mut g, surface, x, &meshes, v, &UnsteadyOptions::default()).unwrap();
+    let mut p = Program::compile(&g, &[flow.pressure_force_n]).unwrap();
+    p.run().unwrap();
+    let q = 0.5 * 1000.0 * area_m2;
+    p.get(flow.pressure_force_n)
+        .unwrap()
+        .chunks(3)
+        .map(|f| (f[2] * alpha_rad.cos() - f[0] * alpha_rad.sin()) / q)
+        .collect()
+}
+
+#[test]
+fn wing_lift_is_positive_and_grows_towards_the_steady_value_after_an_impulsive_start() {
+    let (surface, x) = small_wing(8.0, 5, 8);
+    let alpha = 5f64.to_radians();
+    let cl = impulsive_lift(&surface, &x, 8.0, alpha, 0.25, 12);
+    let steady = impulsive_lift(&surface, &x, 8.0, alpha, 1e3, 1)[0];
+    eprintln!("C_L(t) {cl:?}, steady {steady:.4} ({:.3}/rad)", steady / alpha);
+    assert!(steady > 0.0 && steady / alpha > 3.0 && steady / alpha < 2.0 * std::f64::consts::PI, "{steady}");
+    for w in cl[2..].windows(2) {
+        assert!(w[1] >= w[0] - 1e-9, "lift must grow after the start: {cl:?}");
+    }
+    assert!(cl[11] < steady && cl[11] > 0.6 * steady, "{} vs {steady}", cl[11]);
+}
+
+#[test]
+fn wing_mean_force_derivatives_through_the_march_pass_check_derivatives() {
+    let (surface, x) = small_wing(4.0, 3, 3);
+    let (free, map) = independent_nodes(&x);
+    let mut g = Graph::new();
+    let free_var = g.input_with("independent_nodes", Array::new([free.len() / 3, 3], free));
+    let nodes = anguilla_ops::gather(&mut g, free_var, 0, &map).unwrap();
+    let kin = heave(&mut g, nodes, [0.0, 0.0, 1.0], 0.1, 0.3, 0.4, 3).unwrap();
+    let meshes = step_meshes(&mut g, &kin).unwrap();
+    let v = g.input_with("free_stream_m_s", Array::vector(vec![1.0, 0.0, 0.05]));
+    let options = UnsteadyOptions { checkpoints: 2, ..UnsteadyOptions::default() };
+    let flow = unsteady_flow(&mut g, &surface, &x, &meshes, v, &options).unwrap();
+    let report =
+        check_derivatives(&g, &[flow.mean_pressure_force_n], &[v, free_var], &[], &CheckOptions::rtol(1e-5)).unwrap();
+    eprintln!("{report}");
+    assert!(report.passed, "{report}");
+}
+
+#[test]
+fn sphere_force_derivatives_through_an_accelerating_march_pass_check_derivatives() {
+    let (surface, x) = sphere(1.0, 32).unwrap();
+    let (free, map) = independent_nodes(&x);
+    let mut g = Graph::new();
+    let free_var = g.input_with("independent_nodes", Array::new([free.len() / 3, 3], free));
+    let nodes = anguilla_ops::gather(&mut g, free_var, 0, &map).unwrap();
+    let kin = constant_acceleration(&mut g, nodes, [1.0, 0.0, 0.0], 2.0, 0.1, 3).unwrap();
+    let meshes = step_meshes(&mut g, &kin).unwrap();
+    let v = g.input_with("free_stream_m_s", Array::vector(vec![-0.5, 0.1, 0.0]));
+    let flow = unsteady_flow(&mut g, &surface, &x, &meshes, v, &UnsteadyOptions { checkpoints: 1, ..Default::default() }).unwrap();
+    let report =
+        check_derivatives(&g, &[flow.mean_pressure_force_n], &[v, free_var], &[], &CheckOptions::rtol(1e-5)).unwrap();
+    eprintln!("{report}");
+    assert!(report.passed, "{report}");
+}
+
+/// The B5 workload on an eel panel mesh with `n_side_chordwise × n_side_spanwise` side
+/// panels: returns the graph, its inputs (independent nodes, U, f, a_tail) and the outputs
+/// (mean pressure force, mean total force).
+pub(super) fn eel_b5(
+    n_side_chordwise: usize,
+    n_side_spanwise: usize,
+    frequency_hz: f64,
+    a_tail_fraction: f64,
+    steps_per_cycle: usize,
+    cycles: usize,
+) -> (Graph, [VarId; 4], VarId, VarId) {
+    let (surface, x, _) = eel_body(crate::geometry::PanelMeshOptions { n_side_chordwise, n_side_spanwise }).unwrap();
+    let xs: Vec<f64> = x.chunks(3).map(|p| p[0]).collect();
+    let x_nose = xs.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+    let length = x_nose - xs.iter().cloned().fold(f64::INFINITY, f64::min);
+    let (free, map) = independent_nodes(&x);
+    let mut g = Graph::new();
+    let free_var = g.input_with("independent_nodes", Array::new([free.len() / 3, 3], free));
+    let nodes = anguilla_ops::gather(&mut g, free_var, 0, &map).unwrap();
+    let speed = g.input_with("speed_m_s", Array::scalar(0.297));
+    let f = g.input_with("frequency_hz", Array::scalar(frequency_hz));
+    let a_tail = g.input_with("a_tail_m", Array::scalar(a_tail_fraction * length));
+    let kin = travelling_wave(&mut g, nodes, x_nose, length, 1.0, f, a_tail, steps_per_cycle, cycles).unwrap();
+    let meshes = step_meshes(&mut g, &kin).unwrap();
+    let ex = g.constant(Array::vector(vec![-1.0, 0.0, 0.0]));
+    let v = anguilla_ops::mul(&mut g, ex, speed).unwrap();
+    let options = UnsteadyOptions::default();
+    let flow = unsteady_flow(&mut g, &surface, &x, &meshes, v, &options).unwrap();
+    let nu = g.constant(Array::scalar(1.0e-6));
+    let fr = friction(&mut g, &surface, &meshes, &flow, nu, options.density_kg_m3).unwrap();
+    let one = g.constant(Array::scalar(1.0));
+    let (_, mean_total) = total_force(&mut g, flow.pressure_force_n, fr.force_n, one, one).unwrap();
+    (g, [free_var, speed, f, a_tail], flow.mean_pressure_force_n, mean_total)
+}
+
+use anguilla_graph::VarId;
+
+#[test]
+fn eel_travelling_wave_mean_force_with_boundary_layer_derivatives_pass_check_derivatives() {
+    let (g, inputs, _, total) = eel_b5(3, 3, 1.5, 0.1, 4, 1);
+    let fx = anguilla_ops::Indices::vector(vec![0]);
+    let mut g = g;
+    let total_x = anguilla_ops::gather(&mut g, total, 0, &fx).unwrap();
+    let report = check_derivatives(&g, &[total_x], &inputs, &[], &CheckOptions::rtol(1e-5)).unwrap();
+    eprintln!("{report}");
+    assert!(report.passed, "{report}");
 }
