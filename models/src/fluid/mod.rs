@@ -73,7 +73,9 @@ pub use boundary_layer::{
 };
 pub use bodies::{WingOptions, eel_body, naca_half_thickness, prolate_spheroid, rectangular_wing, sphere};
 pub use error::FluidError;
-pub use influence::{Influence, InfluenceJvp, InfluenceVjp, PanelTopology, influence, influence_values, influence_vjp_values};
+pub use influence::{
+    Influence, InfluenceJvp, InfluenceVjp, PanelTopology, influence, influence_values, influence_vjp_values,
+};
 pub use panels::{PanelGeometry, panel_geometry};
 pub use steady::{SteadyFlow, node_input, steady_flow, surface_gradient};
 pub use forces::{Friction, MarchingLines, friction, total_force};
