@@ -82,9 +82,9 @@ fn wagner_exact(s: f64) -> f64 {
 }
 
 fn wagner() {
-    println!("## Impulsive start vs Wagner Φ(s), α = 2°, t/c = 0.04, Δt = c/(8U) (s = 2Ut/c)");
+    println!("## Impulsive start vs Wagner Φ(s), α = 2°, t/c = 0.12, Δt = c/(8U) (s = 2Ut/c)");
     for (ar, nc, ns) in [(20.0, 8, 24), (10.0, 8, 16)] {
-        let (surface, x) = wing(ar, nc, ns, 0.04);
+        let (surface, x) = wing(ar, nc, ns, 0.12);
         let alpha = 2f64.to_radians();
         let steady = impulsive(&surface, &x, ar, alpha, 1e3, 1)[0];
         let dt = 0.125;
@@ -110,15 +110,15 @@ fn wagner() {
 }
 
 fn slope() {
-    println!("## Steady lift slope (α = 2°), thickness t/c = 0.04: 2-D thickness factor 1 + 0.77·t/c = 1.031 stated");
-    println!("| AR | panels | C_Lα (panel) | C_Lα/1.031 | lifting surface | error (corrected) |");
+    println!("## Steady lift slope (α = 2°), thickness t/c = 0.12: 2-D thickness factor 1 + 0.77·t/c = 1.092 stated");
+    println!("| AR | panels | C_Lα (panel) | C_Lα/1.092 | lifting surface | error (corrected) |");
     println!("|---|---|---|---|---|---|");
     for (ar, oracle) in [(4.0, 3.63), (6.0, 4.23)] {
         for (nc, ns) in [(8, 16), (12, 24)] {
-            let (surface, x) = wing(ar, nc, ns, 0.04);
+            let (surface, x) = wing(ar, nc, ns, 0.12);
             let alpha = 2f64.to_radians();
             let cl = impulsive(&surface, &x, ar, alpha, 1e3, 1)[0] / alpha;
-            let corrected = cl / (1.0 + 0.77 * 0.04);
+            let corrected = cl / (1.0 + 0.77 * 0.12);
             println!(
                 "| {ar} | {} | {cl:.4} | {corrected:.4} | {oracle} | {:+.2} % |",
                 surface.n_panels(),
@@ -138,10 +138,10 @@ fn theodorsen(k: f64) -> (f64, f64) {
 }
 
 fn heave_table() {
-    println!("## Heave h = h0·sin ωt, h0/b = 0.1, AR 10, t/c = 0.04: lift vs Theodorsen, mean thrust vs Garrick");
+    println!("## Heave h = h0·sin ωt, h0/b = 0.1, AR 10, t/c = 0.12: lift vs Theodorsen, mean thrust vs Garrick");
     println!("| k | |C_L| panel | |C_L| Theodorsen | ratio | phase panel (deg) | phase Theodorsen | C_T panel | C_T Garrick | ratio |");
     println!("|---|---|---|---|---|---|---|---|---|---|");
-    let (surface, x) = wing(10.0, 8, 16, 0.04);
+    let (surface, x) = wing(10.0, 8, 16, 0.12);
     for k in [0.1, 0.5, 1.0] {
         // b = c/2 = 0.5, U = 1: ω = k U/b.
         let b = 0.5;

@@ -40,6 +40,9 @@ pub fn vjp_blocked(
     }
     let active = g.descendants_blocked(wrt, blocked);
     let needed = g.ancestors_blocked(outputs, blocked);
+    // The operations to visit are fixed before seeding: an output listed twice sums its seeds
+    // with a new operation, which must not be visited (nor indexed in `active`/`needed`).
+    let relevant: Vec<_> = g.op_ids().filter(|&op| active.ops[op] && needed.ops[op]).collect();
     let mut cot: IdVec<VarId, Tangent> = IdVec::filled(g.n_vars(), None);
     for (&o, &s) in outputs.iter().zip(seeds) {
         if active.vars[o] {
@@ -52,7 +55,6 @@ pub fn vjp_blocked(
     for &w in wrt {
         is_wrt[w] = true;
     }
-    let relevant: Vec<_> = g.op_ids().filter(|&op| active.ops[op] && needed.ops[op]).collect();
     for &op in relevant.iter().rev() {
         let site = g.site(op);
         let y_bar: Vec<Tangent> = site.outputs.iter().map(|&o| if is_wrt[o] { None } else { cot[o] }).collect();

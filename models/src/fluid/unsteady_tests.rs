@@ -51,8 +51,9 @@ fn independent_nodes(x: &[f64]) -> (Vec<f64>, anguilla_ops::Indices) {
     (rows.into_iter().flatten().collect(), anguilla_ops::Indices::vector(map))
 }
 
-fn small_wing(aspect_ratio: f64, n_chordwise: usize, n_spanwise: usize) -> (Surface, Vec<f64>) {
-    rectangular_wing(&WingOptions { aspect_ratio, chord_m: 1.0, thickness_ratio: 0.06, n_chordwise, n_spanwise }).unwrap()
+/// A wing of unit chord; thick enough that its coarse leading-edge panels are not a fold.
+fn small_wing(aspect_ratio: f64, thickness_ratio: f64, n_chordwise: usize, n_spanwise: usize) -> (Surface, Vec<f64>) {
+    rectangular_wing(&WingOptions { aspect_ratio, chord_m: 1.0, thickness_ratio, n_chordwise, n_spanwise }).unwrap()
 }
 
 /// Lift coefficients `C_L = F_z/(½ρU²S)` per step of a wing in a free stream at incidence
@@ -76,7 +77,7 @@ fn impulsive_lift(surface: &Surface, x: &[f64], area_m2: f64, alpha_rad: f64, dt
 
 #[test]
 fn wing_lift_is_positive_and_grows_towards_the_steady_value_after_an_impulsive_start() {
-    let (surface, x) = small_wing(8.0, 5, 8);
+    let (surface, x) = small_wing(8.0, 0.12, 6, 8);
     let alpha = 5f64.to_radians();
     let cl = impulsive_lift(&surface, &x, 8.0, alpha, 0.25, 12);
     let steady = impulsive_lift(&surface, &x, 8.0, alpha, 1e3, 1)[0];
@@ -90,7 +91,7 @@ fn wing_lift_is_positive_and_grows_towards_the_steady_value_after_an_impulsive_s
 
 #[test]
 fn wing_mean_force_derivatives_through_the_march_pass_check_derivatives() {
-    let (surface, x) = small_wing(4.0, 3, 3);
+    let (surface, x) = small_wing(4.0, 0.2, 4, 3);
     let (free, map) = independent_nodes(&x);
     let mut g = Graph::new();
     let free_var = g.input_with("independent_nodes", Array::new([free.len() / 3, 3], free));
@@ -117,8 +118,9 @@ fn sphere_force_derivatives_through_an_accelerating_march_pass_check_derivatives
     let meshes = step_meshes(&mut g, &kin).unwrap();
     let v = g.input_with("free_stream_m_s", Array::vector(vec![-0.5, 0.1, 0.0]));
     let flow = unsteady_flow(&mut g, &surface, &x, &meshes, v, &UnsteadyOptions { checkpoints: 1, ..Default::default() }).unwrap();
-    let report =
-        check_derivatives(&g, &[flow.mean_pressure_force_n], &[v, free_var], &[], &CheckOptions::rtol(1e-5)).unwrap();
+    // The drag (x); the side forces are zero by symmetry and their differences only noise.
+    let drag = anguilla_ops::gather(&mut g, flow.mean_pressure_force_n, 0, &anguilla_ops::Indices::vector(vec![0])).unwrap();
+    let report = check_derivatives(&g, &[drag], &[v, free_var], &[], &CheckOptions::rtol(1e-5)).unwrap();
     eprintln!("{report}");
     assert!(report.passed, "{report}");
 }
@@ -161,6 +163,17 @@ pub(super) fn eel_b5(
 use anguilla_graph::VarId;
 
 #[test]
+fn eel_travelling_wave_mean_pressure_force_derivatives_pass_check_derivatives() {
+    let (g, inputs, pressure, _) = eel_b5(3, 3, 1.5, 0.1, 4, 1);
+    let fx = anguilla_ops::Indices::vector(vec![0]);
+    let mut g = g;
+    let thrust = anguilla_ops::gather(&mut g, pressure, 0, &fx).unwrap();
+    let report = check_derivatives(&g, &[thrust], &inputs, &[], &CheckOptions::rtol(1e-5)).unwrap();
+    eprintln!("{report}");
+    assert!(report.passed, "{report}");
+}
+
+#[test]
 fn eel_travelling_wave_mean_force_with_boundary_layer_derivatives_pass_check_derivatives() {
     let (g, inputs, _, total) = eel_b5(3, 3, 1.5, 0.1, 4, 1);
     let fx = anguilla_ops::Indices::vector(vec![0]);
@@ -169,4 +182,46 @@ fn eel_travelling_wave_mean_force_with_boundary_layer_derivatives_pass_check_der
     let report = check_derivatives(&g, &[total_x], &inputs, &[], &CheckOptions::rtol(1e-5)).unwrap();
     eprintln!("{report}");
     assert!(report.passed, "{report}");
+}
+
+#[test]
+#[ignore = "validation tables, about a minute in debug: cargo test -p anguilla-models --lib fluid::unsteady_tests -- --ignored --nocapture"]
+fn validation_tables_added_mass_wagner_and_eel_amplitude_scaling() {
+    // 6:1 spheroid axial added mass (Lamb: 0.04518).
+    for n in [400, 800] {
+        let (surface, x) = prolate_spheroid(6.0, 1.0, n).unwrap();
+        let volume = std::f64::consts::PI / 6.0 * 6.0;
+        let fx = accelerating_force_x(&surface, &x, 2.0, 0.05, 3);
+        let k = -fx[2] / (1000.0 * volume * 2.0);
+        eprintln!("spheroid 6:1, {} panels: k1 = {k:.5} (Lamb 0.04518, {:+.2} %)", surface.n_panels(), 100.0 * (k / 0.04518 - 1.0));
+    }
+    // Impulsive start at AR 20 and 10 against Wagner (s = 2Ut/c at the mid-step time).
+    let wagner = [(4.0, 0.75797), (6.0, 0.81255), (8.0, 0.84913), (10.0, 0.87504), (15.0, 0.91478), (20.0, 0.93665)];
+    for (ar, ns) in [(20.0, 16), (10.0, 12)] {
+        let (surface, x) = small_wing(ar, 0.12, 6, ns);
+        let alpha = 2f64.to_radians();
+        let steady = impulsive_lift(&surface, &x, ar, alpha, 1e3, 1)[0];
+        let dt = 0.125;
+        let cl = impulsive_lift(&surface, &x, ar, alpha, dt, 84);
+        eprintln!("AR {ar}, {} panels: steady C_L/α = {:.4}/rad", surface.n_panels(), steady / alpha);
+        for (s, phi) in wagner {
+            // Mid-step time (k + ½)Δt = s/2 → k = s/(2Δt) − ½; interpolate between steps.
+            let kf = s / (2.0 * dt) - 0.5;
+            let k0 = kf.floor() as usize;
+            let w = kf - k0 as f64;
+            let c = (1.0 - w) * cl[k0] + w * cl[k0 + 1];
+            eprintln!("  s = {s:>4}: C_L/C_L,steady = {:.4}, Φ = {phi:.4}, deviation {:+.2} %", c / steady, 100.0 * (c / steady / phi - 1.0));
+        }
+    }
+    // B5 eel at 1.5 Hz: amplitude scaling of the mean pressure thrust on a coarse mesh.
+    let mut t = Vec::new();
+    for a in [0.0, 0.05, 0.1] {
+        let (g, _, pressure, total) = eel_b5(7, 5, 1.5, a, 30, 1);
+        let mut p = Program::compile(&g, &[pressure, total]).unwrap();
+        p.run().unwrap();
+        let (tp, tt) = (p.get(pressure).unwrap()[0], p.get(total).unwrap()[0]);
+        eprintln!("eel 7×5, 30 steps, a_tail = {a} L: mean pressure force x {tp:.5e} N, with friction {tt:.5e} N");
+        t.push(tp);
+    }
+    eprintln!("eel: (T(0.05 L) − T0)/(T(0.1 L) − T0) = {:.4} (amplitude² scaling: 0.25)", (t[1] - t[0]) / (t[2] - t[0]));
 }
