@@ -9,8 +9,12 @@
 //! - `influence`: [`influence`], the doublet and source influence matrices as a model operation
 //!   with hand-derived forward and reverse rules (`kernel` holds the loops).
 //! - `steady`: [`steady_flow`], a closed body in a steady free stream without a wake.
+//! - `kinematics`: prescribed motions ([`rigid_steady`], [`heave`], [`pitch`],
+//!   [`constant_acceleration`], [`travelling_wave`]) and the mid-step meshes ([`step_meshes`]).
+//! - `unsteady`: [`unsteady_flow`], the time march on `scan` with a shed wake.
 //! - `boundary_layer`: Thwaites' laminar boundary layer on a batch of marching lines (graph
 //!   operations), the laminar separation point, and the maps between panels and stations.
+//! - `forces`: skin [`friction`] from the boundary layer and the [`total_force`] model.
 //! - `error`: [`FluidError`].
 //!
 //! # Conventions
@@ -49,13 +53,18 @@ mod boundary_layer;
 #[cfg(test)]
 mod boundary_layer_tests;
 mod error;
+mod forces;
 mod influence;
 mod kernel;
+mod kinematics;
 mod panels;
 mod steady;
 mod surface;
 #[cfg(test)]
 mod tests;
+mod unsteady;
+#[cfg(test)]
+mod unsteady_tests;
 
 pub use boundary_layer::{
     BoundaryLayer, BoundaryLayerCheck, BoundaryLayerError, BoundaryLayerOptions, LaminarSeparation, PanelStations,
@@ -69,4 +78,7 @@ pub use influence::{
 };
 pub use panels::{PanelGeometry, panel_geometry};
 pub use steady::{SteadyFlow, node_input, steady_flow, surface_gradient};
+pub use forces::{Friction, MarchingLines, friction, total_force};
+pub use kinematics::{Kinematics, StepMeshes, constant_acceleration, heave, pitch, rigid_steady, step_meshes, travelling_wave};
+pub use unsteady::{UnsteadyFlow, UnsteadyOptions, unsteady_flow};
 pub use surface::{Closure, NEIGHBOUR_SLOTS, Orientation, Surface, SurfaceOptions, TrailingEdge};
