@@ -22,7 +22,7 @@
 //!    link: the head ahead of the front module moves rigidly, the passive tail is carried
 //!    along); the contributions of the modules add up.
 //! 5. **Meshes**: any mesh stored as constant parametric coordinates (the panel mesh's nodes
-//!    from [`PanelMesh::params`], whatever they are) follows as `X_k = B·P_k`; the composed map
+//!    from [`PanelMesh::params`](crate::geometry::PanelMesh::params), whatever they are) follows as `X_k = B·P_k`; the composed map
 //!    is assembled once so an instant costs one sparse product ([`dynamic_mesh_nodes`]).
 //!
 //! Frames: the FEM's module frame and the body frame have the same axes — x along the body
@@ -445,8 +445,9 @@ pub fn kinematics(g: &mut Graph, positions: VarId, frequency_hz: VarId) -> Resul
     let mid_positions = scale(g, sum, 0.5)?;
     let diff = sub(g, next, prev)?;
     let per_step = scale(g, diff, n as f64)?;
+    let shape = g.shape(per_step).clone();
     let f = reshape(g, frequency_hz, [1, 1, 1])?;
-    let f = broadcast_to(g, f, g.shape(per_step).clone())?;
+    let f = broadcast_to(g, f, shape)?;
     let velocities_m_s = mul(g, per_step, f)?;
     Ok(Kinematics { positions, mid_positions, velocities_m_s })
 }
@@ -459,5 +460,9 @@ pub fn kinematics(g: &mut Graph, positions: VarId, frequency_hz: VarId) -> Resul
 pub fn split_instants(g: &mut Graph, positions: VarId) -> Result<Vec<VarId>, EelError> {
     let dims = g.shape(positions).dims().to_vec();
     let parts = split(g, positions, 0, &vec![1; dims[0]])?;
-    parts.into_iter().map(|p| Ok(reshape(g, p, [dims[1], dims[2]])?)).collect()
+    let mut out = Vec::with_capacity(parts.len());
+    for p in parts {
+        out.push(reshape(g, p, [dims[1], dims[2]])?);
+    }
+    Ok(out)
 }

@@ -33,6 +33,8 @@ struct Synthetic {
     prog: Program,
     body: anguilla_graph::VarId,
     panels: anguilla_graph::VarId,
+    /// Instant 5 of the panel nodes from the list form ([`split_instants`]).
+    instant5: anguilla_graph::VarId,
     dynamic: DynamicGeometry,
     base_ctrl: Vec<[f64; 3]>,
     base_panels: Vec<[f64; 3]>,
@@ -49,10 +51,11 @@ fn synthetic(options: &DynamicOptions, cv: &[f64]) -> Synthetic {
     let c = g.input_with("control_vectors_m", Array::new([5, 3], cv.to_vec()));
     let body = dynamic_body_points(&mut g, &dynamic, p, c).unwrap();
     let panels = dynamic_mesh_nodes(&mut g, &dynamic, &basis, p, c).unwrap();
-    let mut prog = Program::compile(&g, &[body, panels]).unwrap();
+    let instant5 = split_instants(&mut g, panels).unwrap()[5];
+    let mut prog = Program::compile(&g, &[body, panels, instant5]).unwrap();
     prog.run().unwrap();
     let base_panels = basis.apply(&base_ctrl);
-    Synthetic { prog, body, panels, dynamic, base_ctrl, base_panels }
+    Synthetic { prog, body, panels, instant5, dynamic, base_ctrl, base_panels }
 }
 
 /// Displacement `[k][n][d]` of `v` (flattened (K, n, 3)) from `base`.
@@ -68,12 +71,13 @@ fn fit_reproduces_a_displacement_that_is_a_quadratic_spline_of_the_module_parame
     let module = baseline_module_mesh(0).unwrap();
     let (lo, hi) = module_u_range(&module).unwrap();
     let cv = synthetic_control_vectors();
+    let cv_ref = &cv;
     let d: Vec<f64> = module
         .params
         .iter()
         .flat_map(|p| {
             let e = displacement_basis((p[0] - lo) / (hi - lo));
-            (0..3).map(move |k| (0..5).map(|c| e[c] * cv[3 * c + k]).sum::<f64>())
+            (0..3).map(move |k| (0..5).map(|c| e[c] * cv_ref[3 * c + k]).sum::<f64>())
         })
         .collect();
     let mut g = Graph::new();
@@ -129,7 +133,8 @@ fn the_mesh_map_equals_the_panel_basis_applied_to_the_body_points_at_every_insta
         err = x.iter().flatten().zip(got).fold(err, |m, (a, b)| m.max((a - b).abs()));
     }
     assert!(err < 1e-15, "{err:.3e} m");
-    assert!(s.base_panels.len() == panel.params().len());
+    let n = 3 * panel.params().len();
+    assert_eq!(s.prog.get(s.instant5).unwrap(), &nodes[5 * n..6 * n], "the list form holds the same instants");
 }
 
 /// Second divided differences in u of the slabs' lateral displacement at the slab triplet
@@ -291,7 +296,7 @@ fn the_body_wave_of_the_module_solution() {
     step_to(&mut prog, sg.design.structure.pressure, 0.0, 20e3, &StepOptions::default()).unwrap();
     let (w, cot) = (prog.get(sg.work).unwrap()[0], prog.get(sg.cost_of_transport).unwrap()[0]);
     let cv = prog.get(sg.control_vectors).unwrap().to_vec();
-    eprintln!("20 kPa, level 0: W = {w:.5e} J, CoT = {cot:.5e} J/m at 0.7 Hz, 0.2974 m/s; D⁺ = {cv:.3e?}");
+    eprintln!("20 kPa, level 0: W = {w:.5e} J, CoT = {cot:.5e} J/m at 0.7 Hz, 0.2974 m/s; D⁺ = {cv:.3?}");
     assert!(w > 0.0 && (cot - w * 0.7 / 0.2974).abs() < 1e-15 * cot.abs().max(1.0));
     // The same kinematics on the baseline control points (the design graph's body at the
     // baseline design is the baseline body) for the exact lag.
@@ -376,8 +381,7 @@ fn swim_chain_derivatives_pass_the_derivative_check() {
     let sp = sum_all(g, sp).unwrap();
     let sv = mul(g, k.velocities_m_s, wv).unwrap();
     let sv = sum_all(g, sv).unwrap();
-    let s = &sg.design;
-    let wrt = [s.structure.pressure, sg.frequency, s.height, s.width_deltas, sg.speed];
+    let wrt = [sg.design.structure.pressure, sg.frequency, sg.design.height, sg.design.width_deltas, sg.speed];
     let options = CheckOptions { typical: Some(1e-3), ..CheckOptions::rtol(1e-5) };
     let started = std::time::Instant::now();
     let report = check_derivatives(g, &[sp, sv, sg.cost_of_transport], &wrt, &[], &options).unwrap();

@@ -1,7 +1,7 @@
 //! The eel robot's models: the actuator module — its mesh on the geometry model's body,
 //! regions, chamber loads and clamp, the design (height, width deltas) composed with the
-//! structure solve, checkpoints of a load path, and the bending study — and later the dynamic
-//! geometry, the energy cost and the co-design.
+//! structure solve, checkpoints of a load path, and the bending study — the dynamic geometry
+//! of the swimming body and its energy cost, and later the co-design.
 //!
 //! The generic finite elements it runs on are [`crate::structure`]; the body and the module
 //! meshes come from [`crate::geometry`].
