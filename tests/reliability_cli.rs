@@ -110,9 +110,9 @@ fn an_error_into_a_finished_runs_out_leaves_it_byte_identical() {
     assert!(o.status.success(), "{}", stderr(&o));
     let before = snapshot(&coupon);
     let line = assert_fails(
-        &anguilla(&["simulate", "uniaxial", "--param", "E=-1", "--stretch", "1:2:0.5", "--out", s(&coupon)]),
+        &anguilla(&["simulate", "uniaxial", "--param", "E=-1,nu=0.45", "--stretch", "1:2:0.5", "--out", s(&coupon)]),
         1,
-        "E",
+        "E = -1",
     );
     assert_left_as_found_plus_error(&before, &coupon, &line);
     // And a later success clears error.txt.
@@ -501,7 +501,18 @@ fn every_command_takes_threads() {
     assert!(o.status.success(), "{}", stderr(&o));
     let o = anguilla(&["optimize", &data("hs001.toml"), "--threads", "2", "--out", s(&out)]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let o = anguilla(&["simulate", "uniaxial", "--stretch", "1:2:0.5", "--threads", "2", "--out", s(&out)]);
+    let o = anguilla(&[
+        "simulate",
+        "uniaxial",
+        "--param",
+        "E=1e5,nu=0.45",
+        "--stretch",
+        "1:2:0.5",
+        "--threads",
+        "2",
+        "--out",
+        s(&out),
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let o = anguilla(&[
         "calibrate",
@@ -536,9 +547,36 @@ fn nothing_but_the_final_error_line_reaches_a_redirected_stderr() {
         vec!["bench".into(), "B5".into()],
         vec!["geometry".into(), "--refine".into(), "0".into(), "--out".into(), o("geo")],
         vec!["optimize".into(), data("hs071.toml"), "--out".into(), o("opt")],
-        vec!["simulate".into(), "uniaxial".into(), "--stretch".into(), "1:2:0.5".into(), "--out".into(), o("uni")],
-        vec!["simulate".into(), "equibiaxial".into(), "--stretch".into(), "1:2:0.5".into(), "--out".into(), o("equi")],
-        vec!["simulate".into(), "pure-shear".into(), "--stretch".into(), "1:2:0.5".into(), "--out".into(), o("ps")],
+        vec![
+            "simulate".into(),
+            "uniaxial".into(),
+            "--param".into(),
+            "E=1e5,nu=0.45".into(),
+            "--stretch".into(),
+            "1:2:0.5".into(),
+            "--out".into(),
+            o("uni"),
+        ],
+        vec![
+            "simulate".into(),
+            "equibiaxial".into(),
+            "--param".into(),
+            "E=1e5,nu=0.45".into(),
+            "--stretch".into(),
+            "1:2:0.5".into(),
+            "--out".into(),
+            o("equi"),
+        ],
+        vec![
+            "simulate".into(),
+            "pure-shear".into(),
+            "--param".into(),
+            "E=1e5,nu=0.45".into(),
+            "--stretch".into(),
+            "1:2:0.5".into(),
+            "--out".into(),
+            o("ps"),
+        ],
         vec![
             "simulate".into(),
             "bending".into(),
