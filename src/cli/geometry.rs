@@ -77,7 +77,7 @@ fn produce(args: &GeometryArgs, out: &mut RunDir) -> Result<GeometryRun, String>
         && args.max_memory_mib * 1048576.0 > physical
     {
         return Err(format!(
-            "--max-memory-mib = {}: more than this machine's {:.0} MiB of memory",
+            "--max-memory-mib = {:?}: more than this machine's {:.0} MiB of memory",
             args.max_memory_mib,
             physical / 1048576.0
         ));

@@ -113,7 +113,7 @@ pub fn coupon_curve(
     let (set, free) = lateral(mode);
     for &stretch in stretches {
         if !(stretch > 0.0 && stretch.is_finite()) {
-            return Err(StructureError::Domain(format!("{mode}: stretch {stretch} is not positive")));
+            return Err(StructureError::Domain(format!("stretch {stretch} is not positive")));
         }
         let (a, f) = if incompressible {
             let a = incompressible_lateral(mode, stretch);
