@@ -1,7 +1,7 @@
 //! `anguilla calibrate`, `discover` and `predict` on actuator-bending data through the module
 //! finite elements (coarsest mesh): E_s recovered from noise-free bending curves (one design and
 //! two heights), the shipped worn-actuator data set explained, and bad bending input answered
-//! with one clear line and nothing but `error.txt` in `--out`.
+//! with one clear line and only `error.txt` added to `--out`.
 
 use anguilla::models::eel::{BendingOptions, MODULE_HEIGHT_M, simulate_bending};
 use anguilla::models::structure::Material;
@@ -116,14 +116,17 @@ fn calibrate_through_two_designs_of_different_height_and_width() {
     assert_eq!(o.status.code(), Some(1));
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(stderr.contains("design 'tall': --width-deltas-m[1] = 0.5") && stderr.contains("outside"), "{stderr}");
-    assert_eq!(files(&out), vec!["error.txt".to_string()]);
+    // The earlier results are left as they were; only error.txt is added.
+    let earlier = ["calibration.json", "error.txt", "fit.svg"].map(String::from).to_vec();
+    assert_eq!(files(&out), earlier);
+    assert_eq!(std::fs::read_to_string(out.join("calibration.json")).unwrap(), "{}");
     // A design the file does not define names its line.
     std::fs::write(&designs, "[designs.base]\nheight_m = 0.06667\n").unwrap();
     let o = run(bin().arg("discover").arg(&data).arg("--designs").arg(&designs).arg("--out").arg(&out));
     assert_eq!(o.status.code(), Some(1));
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(stderr.contains("bend.csv:5: column 'design': design 'tall' is not defined"), "{stderr}");
-    assert_eq!(files(&out), vec!["error.txt".to_string()]);
+    assert_eq!(files(&out), earlier);
 }
 
 #[test]
