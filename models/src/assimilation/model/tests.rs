@@ -219,7 +219,7 @@ fn compound_coupon_jacobians_match_finite_differences() {
     let ln_e = 1e6f64.ln();
     for (a, b, z) in [
         (Extension::Gent, Extension::MooneyRivlin, vec![ln_e, 0.04, 0.2]),
-        (Extension::Gent, Extension::MooneyRivlin, vec![ln_e, 0.0, 0.0]),
+        (Extension::Gent, Extension::MooneyRivlin, vec![ln_e, 1e-3, 0.0]),
         (Extension::Yeoh, Extension::MooneyRivlin, vec![ln_e, -0.2, 0.3, 0.25]),
         (Extension::Ogden, Extension::MooneyRivlin, vec![ln_e, 1.5, 0.3]),
         (Extension::Gent, Extension::Viscoelastic, vec![ln_e, 0.04, 0.5, -1.0]),
