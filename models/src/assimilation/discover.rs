@@ -716,13 +716,26 @@ pub fn discover(
         let ok: Vec<usize> = (0..compounds.len())
             .filter(|&i| compounds[i].p_adjusted < options.alpha && compounds[i].post_check_failures.is_empty())
             .collect();
-        if let Some(&first) = ok.first() {
-            let best = &compounds[first];
-            let k = best.fit.z.len();
-            let alts: Vec<usize> = ok[1..]
+        if let Some(&top) = ok.first() {
+            // The simplest passing pair within 2 AICc units of the best, as for single causes.
+            let k = ok
+                .iter()
+                .filter(|&&i| compounds[i].aicc - compounds[top].aicc < 2.0)
+                .map(|&i| compounds[i].fit.z.len())
+                .min()
+                .unwrap_or(0);
+            let first = ok
                 .iter()
                 .copied()
-                .filter(|&i| compounds[i].aicc - best.aicc < 2.0 && compounds[i].fit.z.len() <= k)
+                .find(|&i| compounds[i].aicc - compounds[top].aicc < 2.0 && compounds[i].fit.z.len() == k)
+                .unwrap_or(top);
+            let best = &compounds[first];
+            let alts: Vec<usize> = ok
+                .iter()
+                .copied()
+                .filter(|&i| {
+                    i != first && compounds[i].aicc - compounds[top].aicc < 2.0 && compounds[i].fit.z.len() == k
+                })
                 .collect();
             let mut names = best.causes();
             for &i in &alts {
@@ -936,6 +949,9 @@ fn compound_candidates(
             }
             if resp.costly() {
                 starts.truncate(2);
+            } else {
+                // A cheap model also starts from spread points over both parts' boxes.
+                starts.extend(super::fit::starts(&pair, starts[0][0], 6).into_iter().skip(1));
             }
             jobs.push((pair, resp, starts, i, j));
         }
