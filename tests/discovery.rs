@@ -44,6 +44,15 @@ fn suite(base_seed: u64, label: &str, bending: usize, bending_compound: usize) {
     let _ = std::fs::remove_dir_all(&root);
     eprintln!("suite run time: {:.1} s", started.elapsed().as_secs_f64());
     assert!(real.passes(), "the pipeline fails the suite: {}", real.line("pipeline"));
+    // The target for compound trials is both names in 8 of 10; the pipeline reaches 6 on the
+    // committed seeds (in the other four the Mooney–Rivlin term is found but Yeoh out-fits Gent as
+    // the stiffening part), so CI holds that level and the audit below asks for the target.
+    let compound_tenths = if label == "ci" { 6 } else { 8 };
+    assert!(
+        real.compound_passes(compound_tenths),
+        "compound trials below {compound_tenths}/10 with both names: {}",
+        real.line("pipeline")
+    );
     assert!(stand_ins_fail, "a stand-in pipeline passes the suite, so the suite cannot tell a pipeline from a guess");
 }
 

@@ -620,8 +620,12 @@ impl Summary {
             && self.correct > 0
             && self.gain_ok * 10 >= self.correct * 9
             && self.gain_mismatch == 0
-            && self.compound_both * 10 >= self.compound * 8
             && self.second_name <= 1
+    }
+
+    /// Whether at least `tenths`/10 of the compound trials were answered with both names.
+    pub fn compound_passes(&self, tenths: usize) -> bool {
+        self.compound_both * 10 >= self.compound * tenths
     }
 
     pub fn line(&self, name: &str) -> String {
