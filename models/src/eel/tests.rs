@@ -4,7 +4,7 @@
 
 use super::*;
 use crate::geometry::{Design, FacetTag};
-use crate::structure::{Assembly, ElementKind, FemNewtonOptions, Material, OutputKind, SolveOptions};
+use crate::structure::{Assembly, ElementKind, FemNewtonOptions, Material, OutputKind, SolveOptions, StepOptions, step_to};
 use anguilla_graph::{CheckOptions, Program, check_derivatives};
 
 fn level0_design() -> ModuleDesign {
