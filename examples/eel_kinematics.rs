@@ -62,14 +62,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let n_nodes = sg.panel_mesh.params().len();
     let n = sg.dynamic.options.steps_per_cycle;
     let rest = &positions[..3 * n_nodes];
-    let mut pvd = String::from("<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"0.1\">\n<Collection>\n");
+    let mut pvd =
+        String::from("<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"0.1\">\n<Collection>\n");
     for step in 0..=n {
         let x = &positions[step * 3 * n_nodes..(step + 1) * 3 * n_nodes];
         let v = &velocities[step.min(n - 1) * 3 * n_nodes..(step.min(n - 1) + 1) * 3 * n_nodes];
-        let mut grid = UnstructuredGrid {
-            points: x.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
-            ..Default::default()
-        };
+        let mut grid =
+            UnstructuredGrid { points: x.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(), ..Default::default() };
         for p in sg.panel_mesh.panels() {
             grid.push_cell(CellType::Quad, &p);
         }

@@ -115,10 +115,12 @@ pub fn displacement_basis(u_hat: f64) -> [f64; N_CONTROL_VECTORS] {
 /// # Errors
 /// [`GeometryError::InvalidMesh`] when the nodes span no range in u.
 pub fn module_u_range(module: &ModuleMesh) -> Result<(f64, f64), EelError> {
-    let (lo, hi) = module.params.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p[0]), b.max(p[0])));
+    let (lo, hi) =
+        module.params.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p[0]), b.max(p[0])));
     if !(hi > lo) {
-        return Err(GeometryError::InvalidMesh(format!("dynamic geometry: the module's nodes span u ∈ [{lo}, {hi}]"))
-            .into());
+        return Err(
+            GeometryError::InvalidMesh(format!("dynamic geometry: the module's nodes span u ∈ [{lo}, {hi}]")).into()
+        );
     }
     Ok((lo, hi))
 }

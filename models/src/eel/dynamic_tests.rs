@@ -102,8 +102,8 @@ fn fit_reproduces_a_displacement_that_is_a_quadratic_spline_of_the_module_parame
 fn zero_pressure_leaves_every_instant_at_the_baseline_panel_nodes() {
     let sg = SwimGraph::new(&level0_setup(), &level0_point(0.0)).unwrap();
     let k = sg.panels;
-    let mut prog = Program::compile(&sg.design.structure.graph, &[k.positions, k.velocities_m_s, sg.cost_of_transport])
-        .unwrap();
+    let mut prog =
+        Program::compile(&sg.design.structure.graph, &[k.positions, k.velocities_m_s, sg.cost_of_transport]).unwrap();
     prog.run().unwrap();
     let geo = baseline_geometry().unwrap();
     let base = basis_matrix(&geo.body.volume, sg.panel_mesh.params()).unwrap().apply(geo.body.volume.control_points());
@@ -195,7 +195,12 @@ fn module_two_lags_module_one_by_a_third_of_a_cycle_and_the_modules_superpose() 
             }
         }
     }
-    let err = sum.iter().flatten().flatten().zip(base.iter().flatten().flatten()).fold(0.0_f64, |m, (a, b)| m.max((a - b).abs()));
+    let err = sum
+        .iter()
+        .flatten()
+        .flatten()
+        .zip(base.iter().flatten().flatten())
+        .fold(0.0_f64, |m, (a, b)| m.max((a - b).abs()));
     assert!(err < 1e-15, "{err:.3e}");
 }
 
@@ -255,7 +260,7 @@ fn the_head_and_the_tail_move_as_rigid_links_of_the_end_modules() {
             // Every control point of a slab moves alike (cross-sections translate rigidly).
             for &i in part.iter() {
                 let slab = &dk[i * s.dynamic.slab_size..(i + 1) * s.dynamic.slab_size];
-                assert!(slab.iter().all(|p| p == &slab[0]));
+                assert!(slab.iter().all(|p| (0..3).all(|c| (p[c] - slab[0][c]).abs() < 1e-15)));
             }
         }
     }

@@ -13,7 +13,12 @@ use anguilla_ops::{div, mul};
 /// # Errors
 /// Shape errors from the graph.
 #[track_caller]
-pub fn cost_of_transport(g: &mut Graph, work_j: VarId, frequency_hz: VarId, speed_m_s: VarId) -> Result<VarId, EelError> {
+pub fn cost_of_transport(
+    g: &mut Graph,
+    work_j: VarId,
+    frequency_hz: VarId,
+    speed_m_s: VarId,
+) -> Result<VarId, EelError> {
     let power_w = mul(g, work_j, frequency_hz)?;
     Ok(div(g, power_w, speed_m_s)?)
 }

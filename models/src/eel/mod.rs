@@ -42,12 +42,12 @@ pub use dynamic::{
 };
 pub use energy::cost_of_transport;
 pub use error::EelError;
-pub use swim::{SwimGraph, SwimPoint, SwimSetup};
 pub use module::{
     CONTACT_FILL, DEFAULT_MODULE_LEVEL, FILL_REGION, MAX_MODULE_DIVISIONS, MAX_MODULE_LEVEL, MODULE_HEIGHT_M,
     MODULE_LENGTH_M, MODULE_WIDTH_M, SOFT_REGION, STIFF_REGION, baseline_parameters, hex_mesh_problem, module_hex_mesh,
     module_problem,
 };
+pub use swim::{SwimGraph, SwimPoint, SwimSetup};
 
 #[cfg(test)]
 mod angle_tests;

@@ -6,8 +6,8 @@
 
 use super::design::{DesignGraph, ModuleDesign, module_design_graph};
 use super::dynamic::{
-    DynamicGeometry, DynamicOptions, Kinematics, displacement_fit, dynamic_body_points, dynamic_mesh_nodes,
-    kinematics, nodal_displacement,
+    DynamicGeometry, DynamicOptions, Kinematics, displacement_fit, dynamic_body_points, dynamic_mesh_nodes, kinematics,
+    nodal_displacement,
 };
 use super::energy::cost_of_transport;
 use super::error::EelError;

@@ -4,7 +4,9 @@
 
 use super::*;
 use crate::geometry::{Design, FacetTag};
-use crate::structure::{Assembly, ElementKind, FemNewtonOptions, Material, OutputKind, SolveOptions, StepOptions, step_to};
+use crate::structure::{
+    Assembly, ElementKind, FemNewtonOptions, Material, OutputKind, SolveOptions, StepOptions, step_to,
+};
 use anguilla_graph::{CheckOptions, Program, check_derivatives};
 
 fn level0_design() -> ModuleDesign {
