@@ -131,6 +131,8 @@ pub fn module_u_range(module: &ModuleMesh) -> Result<(f64, f64), EelError> {
 ///
 /// # Errors
 /// [`GeometryError::InvalidMesh`] when the nodes do not determine the 5 control vectors.
+// Index loops follow the normal equations' index notation.
+#[allow(clippy::needless_range_loop)]
 pub fn displacement_fit_matrix(module: &ModuleMesh) -> Result<SparseMatrix, EelError> {
     let (lo, hi) = module_u_range(module)?;
     let rows: Vec<[f64; N_CONTROL_VECTORS]> =

@@ -235,6 +235,7 @@ fn line_residual(t: &[f64], y: &[f64]) -> f64 {
 }
 
 #[test]
+#[allow(clippy::needless_range_loop)]
 fn the_head_and_the_tail_move_as_rigid_links_of_the_end_modules() {
     let s = synthetic(&DynamicOptions::default(), &synthetic_control_vectors());
     let body = s.prog.get(s.body).unwrap();
