@@ -72,8 +72,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         for p in sg.panel_mesh.panels() {
             grid.push_cell(CellType::Quad, &p);
         }
-        // Lateral displacement from the instant τ = 0 (which is the static body: every module's
-        // weight sin(−φ) is 0 for module 1 and opposite for the other two).
+        // Lateral offset from the first instant τ = 0 (not the static body: there module 1's
+        // weight sin(0) is zero but modules 2 and 3 are bent, sin(−2π/3) and sin(−4π/3)).
         let dz: Vec<f64> = x.chunks_exact(3).zip(rest.chunks_exact(3)).map(|(a, b)| a[2] - b[2]).collect();
         grid.point_data.push(DataArray {
             name: "velocity_m_s".into(),
