@@ -9,8 +9,8 @@
 
 use anguilla_graph::{Array, Graph, Program, VarId, derivative};
 use anguilla_models::fluid::{
-    Surface, UnsteadyOptions, WingOptions, constant_acceleration, eel_body, friction, heave, node_input, prolate_spheroid,
-    rectangular_wing, rigid_steady, sphere, step_meshes, total_force, travelling_wave, unsteady_flow,
+    Surface, UnsteadyOptions, WingOptions, constant_acceleration, eel_body, friction, heave, node_input,
+    prolate_spheroid, rectangular_wing, rigid_steady, sphere, step_meshes, total_force, travelling_wave, unsteady_flow,
 };
 use anguilla_models::geometry::PanelMeshOptions;
 use std::f64::consts::PI;
@@ -34,7 +34,9 @@ fn added_mass() {
     println!("## Added mass from constant acceleration (a = 2 m/s², Δt = 0.05 s, still water)");
     println!("| body | panels | k (panel) | k (exact) | error |");
     println!("|---|---|---|---|---|");
-    for (name, ratio, n) in [("sphere", 1.0, 400), ("sphere", 1.0, 1600), ("spheroid 6:1", 6.0, 800), ("spheroid 6:1", 6.0, 2000)] {
+    for (name, ratio, n) in
+        [("sphere", 1.0, 400), ("sphere", 1.0, 1600), ("spheroid 6:1", 6.0, 800), ("spheroid 6:1", 6.0, 2000)]
+    {
         let (surface, x) = if ratio == 1.0 { sphere(1.0, n).unwrap() } else { prolate_spheroid(6.0, 1.0, n).unwrap() };
         let volume = if ratio == 1.0 { PI / 6.0 } else { PI / 6.0 * 6.0 };
         let mut g = Graph::new();
@@ -63,15 +65,30 @@ fn impulsive(surface: &Surface, x: &[f64], span: f64, alpha: f64, dt: f64, n_ste
     let meshes = step_meshes(&mut g, &kin).unwrap();
     let v = g.input_with("v", Array::vector(vec![alpha.cos(), 0.0, alpha.sin()]));
     let flow = unsteady_flow(&mut g, surface, x, &meshes, v, &UnsteadyOptions::default()).unwrap();
-    forces(&g, flow.pressure_force_n).iter().map(|f| (f[2] * alpha.cos() - f[0] * alpha.sin()) / (0.5 * RHO * span)).collect()
+    forces(&g, flow.pressure_force_n)
+        .iter()
+        .map(|f| (f[2] * alpha.cos() - f[0] * alpha.sin()) / (0.5 * RHO * span))
+        .collect()
 }
 
 fn wagner_exact(s: f64) -> f64 {
     // Table of fluid-validation.md §4c, linear in between.
     let t = [
-        (0.0, 0.5), (0.25, 0.52943), (0.5, 0.55566), (1.0, 0.60061), (1.5, 0.63785), (2.0, 0.66929), (3.0, 0.71956),
-        (4.0, 0.75797), (5.0, 0.78820), (6.0, 0.81255), (8.0, 0.84913), (10.0, 0.87504), (15.0, 0.91478),
-        (20.0, 0.93665), (30.0, 0.95916),
+        (0.0, 0.5),
+        (0.25, 0.52943),
+        (0.5, 0.55566),
+        (1.0, 0.60061),
+        (1.5, 0.63785),
+        (2.0, 0.66929),
+        (3.0, 0.71956),
+        (4.0, 0.75797),
+        (5.0, 0.78820),
+        (6.0, 0.81255),
+        (8.0, 0.84913),
+        (10.0, 0.87504),
+        (15.0, 0.91478),
+        (20.0, 0.93665),
+        (30.0, 0.95916),
     ];
     for w in t.windows(2) {
         if s <= w[1].0 {
@@ -139,7 +156,9 @@ fn theodorsen(k: f64) -> (f64, f64) {
 
 fn heave_table() {
     println!("## Heave h = h0·sin ωt, h0/b = 0.1, AR 10, t/c = 0.12: lift vs Theodorsen, mean thrust vs Garrick");
-    println!("| k | |C_L| panel | |C_L| Theodorsen | ratio | phase panel (deg) | phase Theodorsen | C_T panel | C_T Garrick | ratio |");
+    println!(
+        "| k | |C_L| panel | |C_L| Theodorsen | ratio | phase panel (deg) | phase Theodorsen | C_T panel | C_T Garrick | ratio |"
+    );
     println!("|---|---|---|---|---|---|---|---|---|---|");
     let (surface, x) = wing(10.0, 8, 16, 0.12);
     for k in [0.1, 0.5, 1.0] {
@@ -255,7 +274,11 @@ fn eel_table() {
 fn rss_mb() -> f64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
-        .and_then(|s| s.lines().find(|l| l.starts_with("VmHWM:")).map(|l| l.split_whitespace().nth(1).unwrap().parse::<f64>().unwrap()))
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .map(|l| l.split_whitespace().nth(1).unwrap().parse::<f64>().unwrap())
+        })
         .unwrap_or(0.0)
         / 1024.0
 }

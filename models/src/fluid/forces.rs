@@ -48,7 +48,8 @@ impl MarchingLines {
             )));
         }
         let half = n_ring / 2;
-        let mut lines = MarchingLines { panels: Vec::new(), strips: Vec::new(), upper: Vec::new(), chordwise: Vec::new() };
+        let mut lines =
+            MarchingLines { panels: Vec::new(), strips: Vec::new(), upper: Vec::new(), chordwise: Vec::new() };
         for j in 0..surface.n_span() - 1 {
             let ring: Option<Vec<usize>> = (0..n_ring).map(|i| surface.live_index(i, j)).collect();
             let Some(ring) = ring else { continue };
@@ -62,7 +63,10 @@ impl MarchingLines {
             }
         }
         if lines.panels.is_empty() {
-            return Err(FluidError::InvalidInput(format!("{}: no spanwise strip has all its panels live", surface.name())));
+            return Err(FluidError::InvalidInput(format!(
+                "{}: no spanwise strip has all its panels live",
+                surface.name()
+            )));
         }
         Ok(lines)
     }
@@ -134,7 +138,8 @@ pub fn friction(
     let speed = gather(g, flow.surface_speed_m_s, 1, &idx)?;
     let speed = reshape(g, speed, [s * n_lines, n_per])?;
     let stations = panel_stations(g, speed, length, None, None)?;
-    let bl = thwaites_boundary_layer(g, stations.s_m, stations.ue_m_s, viscosity_m2_s, &BoundaryLayerOptions::default())?;
+    let bl =
+        thwaites_boundary_layer(g, stations.s_m, stations.ue_m_s, viscosity_m2_s, &BoundaryLayerOptions::default())?;
     let shear = panel_mean(g, bl.kinematic_wall_shear_m2_s2)?;
     let shear_steps = reshape(g, shear, [s, n_lines * n_per])?;
     let q = gather(g, flow.surface_velocity_m_s, 1, &idx)?;
@@ -148,12 +153,7 @@ pub fn friction(
     let df = mul(g, shear_area, q_hat)?;
     let f = sum(g, df, &[1])?;
     let force_n = scale(g, f, density_kg_m3)?;
-    Ok(Friction {
-        force_n,
-        wall_shear_m2_s2: shear,
-        lambda: bl.pressure_gradient_parameter,
-        stations_m: stations.s_m,
-    })
+    Ok(Friction { force_n, wall_shear_m2_s2: shear, lambda: bl.pressure_gradient_parameter, stations_m: stations.s_m })
 }
 
 /// Total force of every step `[n_steps, 3]` and its mean over the steps `[3]`:

@@ -145,9 +145,13 @@ pub fn pitch(
     let a_dot_r_col = expand_dims(g, a_dot_r, 1)?;
     let axial = mul(g, a_dot_r_col, a_row)?;
     let radial = sub(g, r, axial)?;
-    let thetas: Vec<f64> = (0..=n_steps).map(|k| amplitude_rad * (2.0 * PI * frequency_hz * k as f64 * dt_s).sin()).collect();
+    let thetas: Vec<f64> =
+        (0..=n_steps).map(|k| amplitude_rad * (2.0 * PI * frequency_hz * k as f64 * dt_s).sin()).collect();
     // X_k − X_ref = (cos θ − 1)·(r − (a·r)a) + sin θ·(a × r).
-    let fields = [(radial, thetas.iter().map(|t| t.cos() - 1.0).collect()), (a_cross_r, thetas.iter().map(|t| t.sin()).collect())];
+    let fields = [
+        (radial, thetas.iter().map(|t| t.cos() - 1.0).collect()),
+        (a_cross_r, thetas.iter().map(|t| t.sin()).collect()),
+    ];
     let positions_m = superpose(g, nodes_ref, &fields)?;
     Ok(Kinematics { positions_m, dt_s: constant_dt(g, dt_s), n_steps })
 }

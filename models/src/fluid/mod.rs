@@ -66,19 +66,21 @@ mod unsteady;
 #[cfg(test)]
 mod unsteady_tests;
 
+pub use bodies::{WingOptions, eel_body, naca_half_thickness, prolate_spheroid, rectangular_wing, sphere};
 pub use boundary_layer::{
     BoundaryLayer, BoundaryLayerCheck, BoundaryLayerError, BoundaryLayerOptions, LaminarSeparation, PanelStations,
     SEPARATION_LAMBDA, ThwaitesQuadrature, check_stations, laminar_separation, panel_mean, panel_stations,
     thwaites_boundary_layer,
 };
-pub use bodies::{WingOptions, eel_body, naca_half_thickness, prolate_spheroid, rectangular_wing, sphere};
 pub use error::FluidError;
+pub use forces::{Friction, MarchingLines, friction, total_force};
 pub use influence::{
     Influence, InfluenceJvp, InfluenceVjp, PanelTopology, influence, influence_values, influence_vjp_values,
 };
+pub use kinematics::{
+    Kinematics, StepMeshes, constant_acceleration, heave, pitch, rigid_steady, step_meshes, travelling_wave,
+};
 pub use panels::{PanelGeometry, panel_geometry};
 pub use steady::{SteadyFlow, node_input, steady_flow, surface_gradient};
-pub use forces::{Friction, MarchingLines, friction, total_force};
-pub use kinematics::{Kinematics, StepMeshes, constant_acceleration, heave, pitch, rigid_steady, step_meshes, travelling_wave};
-pub use unsteady::{UnsteadyFlow, UnsteadyOptions, unsteady_flow};
 pub use surface::{Closure, NEIGHBOUR_SLOTS, Orientation, Surface, SurfaceOptions, TrailingEdge};
+pub use unsteady::{UnsteadyFlow, UnsteadyOptions, unsteady_flow};

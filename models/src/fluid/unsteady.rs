@@ -263,7 +263,15 @@ pub fn unsteady_flow(
                     let loads = step_loads(b, &s, &flow, mu, dmu_dt, density)?;
                     Ok(StepOutputs {
                         carry: vec![mu],
-                        outputs: vec![loads.force, mu, loads.pressure, loads.speed, loads.velocity, loads.v2, flow.geo.areas_m2],
+                        outputs: vec![
+                            loads.force,
+                            mu,
+                            loads.pressure,
+                            loads.speed,
+                            loads.velocity,
+                            loads.v2,
+                            flow.geo.areas_m2,
+                        ],
                     })
                 },
                 ScanOptions::new(&label, options.checkpoints),
@@ -354,7 +362,15 @@ pub fn unsteady_flow(
                     let loads = step_loads(b, &s, &flow, mu, dmu_dt, density)?;
                     Ok(StepOutputs {
                         carry: vec![new_lines, new_wake_mu, mu],
-                        outputs: vec![loads.force, mu, loads.pressure, loads.speed, loads.velocity, loads.v2, flow.geo.areas_m2],
+                        outputs: vec![
+                            loads.force,
+                            mu,
+                            loads.pressure,
+                            loads.speed,
+                            loads.velocity,
+                            loads.v2,
+                            flow.geo.areas_m2,
+                        ],
                     })
                 },
                 ScanOptions::new(&label, options.checkpoints),

@@ -26,7 +26,10 @@ fn sphere_added_mass_from_constant_acceleration_is_half_the_displaced_mass() {
     let fx = accelerating_force_x(&surface, &x, a, 0.05, 4);
     let exact = -0.5 * 1000.0 * std::f64::consts::PI / 6.0 * a;
     let panel_volume = -0.5 * 1000.0 * volume * a;
-    eprintln!("sphere {} panels: F_x per step {fx:?}, exact −½ρVa = {exact:.4}, with the panels' volume {panel_volume:.4}", surface.n_panels());
+    eprintln!(
+        "sphere {} panels: F_x per step {fx:?}, exact −½ρVa = {exact:.4}, with the panels' volume {panel_volume:.4}",
+        surface.n_panels()
+    );
     assert!(fx[0].abs() < 1e-6 * exact.abs(), "first step has no ∂μ/∂t: {}", fx[0]);
     for &f in &fx[1..] {
         assert!((f / exact - 1.0).abs() < 0.02, "{f} vs {exact}");
@@ -117,9 +120,12 @@ fn sphere_force_derivatives_through_an_accelerating_march_pass_check_derivatives
     let kin = constant_acceleration(&mut g, nodes, [1.0, 0.0, 0.0], 2.0, 0.1, 3).unwrap();
     let meshes = step_meshes(&mut g, &kin).unwrap();
     let v = g.input_with("free_stream_m_s", Array::vector(vec![-0.5, 0.1, 0.0]));
-    let flow = unsteady_flow(&mut g, &surface, &x, &meshes, v, &UnsteadyOptions { checkpoints: 1, ..Default::default() }).unwrap();
+    let flow =
+        unsteady_flow(&mut g, &surface, &x, &meshes, v, &UnsteadyOptions { checkpoints: 1, ..Default::default() })
+            .unwrap();
     // The drag (x); the side forces are zero by symmetry and their differences only noise.
-    let drag = anguilla_ops::gather(&mut g, flow.mean_pressure_force_n, 0, &anguilla_ops::Indices::vector(vec![0])).unwrap();
+    let drag =
+        anguilla_ops::gather(&mut g, flow.mean_pressure_force_n, 0, &anguilla_ops::Indices::vector(vec![0])).unwrap();
     let report = check_derivatives(&g, &[drag], &[v, free_var], &[], &CheckOptions::rtol(1e-5)).unwrap();
     eprintln!("{report}");
     assert!(report.passed, "{report}");
@@ -195,7 +201,11 @@ fn validation_tables_added_mass_wagner_and_eel_amplitude_scaling() {
         let volume = std::f64::consts::PI / 6.0 * 6.0;
         let fx = accelerating_force_x(&surface, &x, 2.0, 0.05, 3);
         let k = -fx[2] / (1000.0 * volume * 2.0);
-        eprintln!("spheroid 6:1, {} panels: k1 = {k:.5} (Lamb 0.04518, {:+.2} %)", surface.n_panels(), 100.0 * (k / 0.04518 - 1.0));
+        eprintln!(
+            "spheroid 6:1, {} panels: k1 = {k:.5} (Lamb 0.04518, {:+.2} %)",
+            surface.n_panels(),
+            100.0 * (k / 0.04518 - 1.0)
+        );
     }
     // Impulsive start at AR 20 and 10 against Wagner (s = 2Ut/c at the mid-step time).
     let wagner = [(4.0, 0.75797), (6.0, 0.81255), (8.0, 0.84913), (10.0, 0.87504), (15.0, 0.91478), (20.0, 0.93665)];
@@ -212,7 +222,11 @@ fn validation_tables_added_mass_wagner_and_eel_amplitude_scaling() {
             let k0 = kf.floor() as usize;
             let w = kf - k0 as f64;
             let c = (1.0 - w) * cl[k0] + w * cl[k0 + 1];
-            eprintln!("  s = {s:>4}: C_L/C_L,steady = {:.4}, Φ = {phi:.4}, deviation {:+.2} %", c / steady, 100.0 * (c / steady / phi - 1.0));
+            eprintln!(
+                "  s = {s:>4}: C_L/C_L,steady = {:.4}, Φ = {phi:.4}, deviation {:+.2} %",
+                c / steady,
+                100.0 * (c / steady / phi - 1.0)
+            );
         }
     }
     // B5 eel at 1.5 Hz: amplitude scaling of the mean pressure thrust on a coarse mesh.
@@ -225,7 +239,10 @@ fn validation_tables_added_mass_wagner_and_eel_amplitude_scaling() {
         eprintln!("eel 7×5, 30 steps, a_tail = {a} L: mean pressure force x {tp:.5e} N, with friction {tt:.5e} N");
         t.push(tp);
     }
-    eprintln!("eel: (T(0.05 L) − T0)/(T(0.1 L) − T0) = {:.4} (amplitude² scaling: 0.25)", (t[1] - t[0]) / (t[2] - t[0]));
+    eprintln!(
+        "eel: (T(0.05 L) − T0)/(T(0.1 L) − T0) = {:.4} (amplitude² scaling: 0.25)",
+        (t[1] - t[0]) / (t[2] - t[0])
+    );
 }
 
 #[test]
@@ -248,7 +265,11 @@ fn b5_workload_forward_and_gradient_times() {
         let t_grad = t.elapsed().as_secs_f64();
         let rss = std::fs::read_to_string("/proc/self/status")
             .ok()
-            .and_then(|s| s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok()))
+            .and_then(|s| {
+                s.lines()
+                    .find(|l| l.starts_with("VmHWM:"))
+                    .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
+            })
             .unwrap_or(0.0)
             / 1024.0;
         eprintln!(
