@@ -41,7 +41,7 @@ impl MarchingLines {
     /// [`FluidError::InvalidInput`] for an odd ring or when no strip has all its panels live.
     pub fn new(surface: &Surface) -> Result<MarchingLines, FluidError> {
         let n_ring = surface.n_chord() - 1;
-        if n_ring % 2 != 0 || n_ring < 4 {
+        if !n_ring.is_multiple_of(2) || n_ring < 4 {
             return Err(FluidError::InvalidInput(format!(
                 "{}: a boundary layer needs an even number of panels around the ring (≥ 4), found {n_ring}",
                 surface.name()
