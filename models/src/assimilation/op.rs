@@ -211,7 +211,13 @@ mod tests {
     fn response(ext: Option<Extension>) -> SharedResponse {
         let text = "mode,stretch,nominal_stress_pa,time_s\nuniaxial,1.2,1,1\nuniaxial,1.8,1,2\nuniaxial,1.5,1,3\nuniaxial,2.2,1,4\nequibiaxial,1.3,1,5\nequibiaxial,1.6,1,6\n";
         let e = read_experiment("t.csv", text).unwrap();
-        let spec = ModelSpec { extension: ext, second: None, nu: 0.49, incompressible: true, scales: scales_for(&e, 1e6, 0.49) };
+        let spec = ModelSpec {
+            extension: ext,
+            second: None,
+            nu: 0.49,
+            incompressible: true,
+            scales: scales_for(&e, 1e6, 0.49),
+        };
         SharedResponse::new(Arc::new(CouponResponse::new(spec, &e).unwrap()))
     }
 

@@ -174,7 +174,7 @@ pub fn predict_rows(
     }
     // What predict evaluates is model_state; a report whose readable model or params say
     // otherwise (edited by hand) is refused rather than silently ignored.
-    let model_name = spec.extension.map_or("neo_hookean", |e| e.name());
+    let model_name = spec.name();
     let shown_name = section.get("model").or_else(|| section.get("name")).and_then(Value::as_str);
     if shown_name.is_some_and(|n| n != model_name) {
         return Err(bad(format!(
