@@ -167,7 +167,7 @@ fn vector_implicit_function_has_the_inverse_jacobian_as_its_derivative() {
     }
     let mut prog = Program::compile(&g, &[y]).unwrap();
     prog.run().unwrap();
-    assert!(prog.counter("jacobian_colors") >= 1, "mat_vec has no local Jacobian: colored assembly");
+    assert_eq!(prog.counter("jacobian_colors"), 0, "mat_vec declares its local Jacobian: no colored assembly");
     check(&g, &[y], &[p]);
 }
 

@@ -111,7 +111,7 @@ impl Law {
 ///
 /// # Examples
 /// ```
-/// use anguilla_models::Material;
+/// use anguilla_models::structure::Material;
 /// let (m, p) = Material::from_params("neo-hookean", &[("E", 0.22e6), ("nu", 0.499)]).unwrap();
 /// assert_eq!(m.name(), "neo_hookean");
 /// let stress = m.stress(&p, &nalgebra::Matrix3::identity()).unwrap();
