@@ -181,6 +181,7 @@ fn heave_table() {
         let q_s = 0.5 * RHO * 10.0;
         // Fourier coefficients of the last cycle at mid-step times.
         let (mut a_s, mut a_c, mut thrust) = (0.0, 0.0, 0.0);
+        #[allow(clippy::needless_range_loop)]
         for kk in n - steps_per_cycle..n {
             let t = (kk as f64 + 0.5) * dt;
             let cl = fs[kk][2] / q_s;

@@ -208,7 +208,10 @@ fn bending_refits_reach_their_optimum() {
         );
         let names_it = (verdict == "explained" && cause == [law.clone()])
             || (verdict == "ambiguous" && cause.iter().any(|c| c == law));
-        if !(rmse <= 1.1 * noise_rms) || !names_it {
+        // Written negated so a NaN RMSE counts as a failure.
+        #[allow(clippy::neg_cmp_op_on_partial_ord)]
+        let off_noise = !(rmse <= 1.1 * noise_rms);
+        if off_noise || !names_it {
             failures.push(format!("{law}: RMSE {:.3}× noise, verdict {verdict} {cause:?}", rmse / noise_rms));
         }
         let _ = std::fs::remove_dir_all(&dir);

@@ -12,6 +12,9 @@
 //! a zipped end row (nodes `(i, 0)` and `(n_chord − 1 − i, 0)` coinciding) connect panels
 //! without special cases. A trailing edge cuts the links across it: the doublet strength jumps
 //! there (by the wake's), so least-squares gradients must not difference across it.
+// Checks are written `!(x > tol)` on purpose so NaN fails them, and node loops index the
+// canonical-node table they update.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
 
 use super::error::FluidError;
 use super::influence::PanelTopology;
