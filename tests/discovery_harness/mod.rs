@@ -226,7 +226,7 @@ fn strength_range(hidden: Hidden) -> (f64, f64) {
 /// paper's 0.22 MPa, the hidden effect at a size drawn from its range, and the noise level set
 /// so the residual after refitting the baseline has a signal-to-noise ratio of 4–12.
 fn make_bending_trial(id: usize, seed: u64, name: &'static str) -> Trial {
-    use bending::{Effect, LEVELS_PA, SWEEPS};
+    use bending::{Effect, LEVELS_PA};
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let e_pa = 0.22e6 * ((2.0 * uniform(&mut rng) - 1.0) * 1.15f64.ln()).exp();
     let u = uniform(&mut rng);
@@ -258,14 +258,7 @@ fn make_bending_trial(id: usize, seed: u64, name: &'static str) -> Trial {
     let snr_target = 4.0 + 8.0 * uniform(&mut rng);
     let residual = bending::baseline_residual_rms(&LEVELS_PA, &levels);
     let sigma = residual / snr_target;
-    let mut pressures = Vec::with_capacity(SWEEPS * LEVELS_PA.len());
-    let mut y_obs = Vec::with_capacity(SWEEPS * LEVELS_PA.len());
-    for _ in 0..SWEEPS {
-        for (p, t) in LEVELS_PA.iter().zip(&levels) {
-            pressures.push(*p);
-            y_obs.push(t + sigma * gauss(&mut rng));
-        }
-    }
+    let (pressures, y_obs) = noisy_sweeps(&levels, sigma, &mut rng);
     Trial {
         id,
         seed,
@@ -288,12 +281,27 @@ fn make_bending_trial(id: usize, seed: u64, name: &'static str) -> Trial {
     }
 }
 
+/// The bending sweeps of a trial: every pressure level `SWEEPS` times, each angle with Gaussian
+/// noise of standard deviation `sigma` (draws in sweep order).
+fn noisy_sweeps(levels: &[f64], sigma: f64, rng: &mut ChaCha8Rng) -> (Vec<f64>, Vec<f64>) {
+    use bending::{LEVELS_PA, SWEEPS};
+    let mut pressures = Vec::with_capacity(SWEEPS * LEVELS_PA.len());
+    let mut y_obs = Vec::with_capacity(SWEEPS * LEVELS_PA.len());
+    for _ in 0..SWEEPS {
+        for (p, t) in LEVELS_PA.iter().zip(levels) {
+            pressures.push(*p);
+            y_obs.push(t + sigma * gauss(rng));
+        }
+    }
+    (pressures, y_obs)
+}
+
 /// Builds a bending trial hiding a measurement effect (`deadband` or `angle_bias`) and Gent
 /// stiffening at once: sizes drawn from the single trials' ranges, the noise set so that each
 /// effect alone leaves a residual with a signal-to-noise ratio of at least 4–12 after refitting
 /// the baseline.
 fn make_bending_compound_trial(id: usize, seed: u64, a: &'static str, b: &'static str) -> Trial {
-    use bending::{Effect, LEVELS_PA, SWEEPS};
+    use bending::{Effect, LEVELS_PA};
     assert_eq!(b, "gent", "bending compounds pair a measurement effect with gent");
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let e_pa = 0.22e6 * ((2.0 * uniform(&mut rng) - 1.0) * 1.15f64.ln()).exp();
@@ -313,14 +321,7 @@ fn make_bending_compound_trial(id: usize, seed: u64, a: &'static str, b: &'stati
     let weaker =
         bending::baseline_residual_rms(&LEVELS_PA, &alone_a).min(bending::baseline_residual_rms(&LEVELS_PA, &alone_b));
     let sigma = weaker / snr_target;
-    let mut pressures = Vec::with_capacity(SWEEPS * LEVELS_PA.len());
-    let mut y_obs = Vec::with_capacity(SWEEPS * LEVELS_PA.len());
-    for _ in 0..SWEEPS {
-        for (p, t) in LEVELS_PA.iter().zip(&levels) {
-            pressures.push(*p);
-            y_obs.push(t + sigma * gauss(&mut rng));
-        }
-    }
+    let (pressures, y_obs) = noisy_sweeps(&levels, sigma, &mut rng);
     Trial {
         id,
         seed,
