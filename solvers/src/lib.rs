@@ -29,7 +29,7 @@ pub use nonlinear::{
 };
 pub use optimize::{
     ConstraintSpec, Control, EvaluationKind, EvaluationRecord, Functions, Gradients, GraphFunctions, History,
-    Iteration, Observer, OptimizeError, Outcome, Problem, ProblemSpec, ScaledGradients, ScaledValues, SqpOptions,
-    SqpReport, Status, Values, VariableSpec, check_sizes, constraints_json, error_kind_name, evaluation_from_json,
-    evaluation_json, iteration_json, rebuild_error, sqp, summary_json, variables_json,
+    Iteration, Observer, OptimizeError, Outcome, PrepareFn, Problem, ProblemSpec, ScaledGradients, ScaledValues,
+    SqpOptions, SqpReport, Status, Values, VariableSpec, check_sizes, constraints_json, error_kind_name,
+    evaluation_from_json, evaluation_json, iteration_json, rebuild_error, sqp, summary_json, variables_json,
 };

@@ -12,6 +12,7 @@
 
 mod bench;
 mod calibrate;
+mod codesign;
 mod discover;
 mod expr;
 mod geometry;
@@ -21,6 +22,9 @@ mod predict;
 mod problem_file;
 pub mod run_dir;
 mod simulate;
+mod simulate_swim;
+mod swim_output;
+mod swim_settings;
 
 use clap::{Parser, Subcommand};
 use std::fmt;
@@ -69,6 +73,10 @@ pub enum Command {
     Discover(discover::DiscoverArgs),
     /// Evaluate a discovery report's model at new rows (CSV with a predicted column on stdout).
     Predict(predict::PredictArgs),
+    /// The eel robot's control co-design (the paper's Table II): SQP on the whole chain for the
+    /// baseline control and the chosen parametrization; summary, history, report.md and plots
+    /// in --out.
+    Codesign(codesign::CodesignArgs),
 }
 
 /// Runs the chosen subcommand.
@@ -85,6 +93,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Command::Calibrate(args) => calibrate::run(args),
         Command::Discover(args) => discover::run(args),
         Command::Predict(args) => predict::run(args),
+        Command::Codesign(args) => codesign::run(args),
     }
 }
 

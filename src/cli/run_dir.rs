@@ -158,13 +158,16 @@ impl RunDir {
     }
 
     /// Where a result called `name` is staged, for writers that take a path (the file must be
-    /// written there before the run ends; it moves into `--out` on success).
+    /// written there before the run ends; it moves into `--out` on success). A name may lie in
+    /// a subdirectory (`frames/swim_0000.vtu`); the subdirectory is created in `--out` when the
+    /// results move in.
     ///
     /// # Errors
     /// The staging directory cannot be created.
     pub fn staged_path(&mut self, name: &str) -> Result<PathBuf, CliError> {
-        std::fs::create_dir_all(&self.staging)
-            .map_err(|e| CliError::error(format!("{}: cannot create: {e}", self.staging.display())))?;
+        let parent = self.staging.join(name).parent().map(Path::to_path_buf).unwrap_or_else(|| self.staging.clone());
+        std::fs::create_dir_all(&parent)
+            .map_err(|e| CliError::error(format!("{}: cannot create: {e}", parent.display())))?;
         if !self.staged.iter().any(|n| n == name) {
             self.staged.push(name.to_string());
         }
@@ -190,10 +193,14 @@ impl RunDir {
     pub fn commit(&mut self) -> Result<(), CliError> {
         for name in std::mem::take(&mut self.staged) {
             let to = self.out.join(&name);
+            if let Some(parent) = to.parent() {
+                std::fs::create_dir_all(parent)
+                    .map_err(|e| CliError::error(format!("{}: cannot create: {e}", parent.display())))?;
+            }
             std::fs::rename(self.staging.join(&name), &to)
                 .map_err(|e| CliError::error(format!("{}: cannot move into place: {e}", to.display())))?;
         }
-        let _ = std::fs::remove_dir(&self.staging);
+        let _ = std::fs::remove_dir_all(&self.staging);
         match std::fs::remove_file(self.out.join(ERROR_FILE)) {
             Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
                 Err(CliError::error(format!("{}: cannot remove: {e}", self.out.join(ERROR_FILE).display())))

@@ -37,6 +37,10 @@ pub enum Experiment {
     Equibiaxial(CouponArgs),
     /// Pure-shear coupon: DIR/pure-shear.csv (stretch,nominal_stress_pa).
     PureShear(CouponArgs),
+    /// The robot swimming along +x for one design and control: DIR/forces.csv, summary.json
+    /// (net force, thrust, friction, work, cost of transport), swim.pvd with frames/*.vtu and
+    /// forces.svg.
+    Swim(super::simulate_swim::SwimArgs),
 }
 
 /// Material selection shared by the experiments.
@@ -173,7 +177,7 @@ fn parse_range(text: &str, flag: &str, max_points: usize) -> Result<Vec<f64>, Cl
 }
 
 /// Parses `--material` and `--param` into a material and its values.
-fn material(args: &MaterialArgs, default: Option<&str>) -> Result<(Material, Vec<f64>), CliError> {
+pub(super) fn material(args: &MaterialArgs, default: Option<&str>) -> Result<(Material, Vec<f64>), CliError> {
     let text = args.param.as_deref().or(default).unwrap_or("");
     let mut base = None;
     let mut pairs: Vec<(String, f64)> = Vec::new();
@@ -238,6 +242,7 @@ pub fn run(args: SimulateArgs) -> Result<(), CliError> {
         Experiment::Uniaxial(a) => coupon(a, CouponMode::Uniaxial),
         Experiment::Equibiaxial(a) => coupon(a, CouponMode::Equibiaxial),
         Experiment::PureShear(a) => coupon(a, CouponMode::PureShear),
+        Experiment::Swim(a) => super::simulate_swim::run(a),
     }
 }
 

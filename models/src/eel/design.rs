@@ -230,10 +230,28 @@ pub fn module_design_graph(
     pressure_pa: f64,
     options: &SolveOptions,
 ) -> Result<DesignGraph, EelError> {
-    StructureGraph::check_params(&md.asm, params)?;
     let mut g = Graph::new();
     let height = g.input_with("height_m", Array::scalar(md.design.height_m));
     let width_deltas = g.input_with("width_deltas_m", Array::vector(md.design.width_deltas_m.to_vec()));
+    module_design_graph_on(g, md, params, pressure_pa, options, height, width_deltas)
+}
+
+/// As [`module_design_graph`] on a graph `g` that already holds the design's height (m,
+/// scalar) and width deltas (m, shape (4,)) — inputs or values computed from other design
+/// variables, such as one width delta broadcast to all four sections.
+///
+/// # Errors
+/// As [`module_design_graph`].
+pub fn module_design_graph_on(
+    mut g: Graph,
+    md: &ModuleDesign,
+    params: &[Vec<f64>],
+    pressure_pa: f64,
+    options: &SolveOptions,
+    height: VarId,
+    width_deltas: VarId,
+) -> Result<DesignGraph, EelError> {
+    StructureGraph::check_params(&md.asm, params)?;
     let geometry = geometry_model(&mut g, &md.geometry, height, width_deltas, &NestedOptions::default())?;
     let x = module_nodes(&mut g, &md.geometry, &md.module, geometry.body_points)?;
     let structure = StructureGraph::on_nodes(g, md.asm.clone(), x, params, pressure_pa, options)?;

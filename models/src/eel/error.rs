@@ -1,5 +1,6 @@
-//! The eel models' errors: the structure's and the geometry's, and checkpoints.
+//! The eel models' errors: the structure's, the geometry's and the fluid's, and checkpoints.
 
+use crate::fluid::FluidError;
 use crate::geometry::GeometryError;
 use crate::structure::StructureError;
 use anguilla_graph::{EvalError, GraphError};
@@ -14,6 +15,9 @@ pub enum EelError {
     /// The geometry model failed or a design is outside its bounds.
     #[error(transparent)]
     Geometry(#[from] GeometryError),
+    /// The fluid model failed (a panel surface that cannot carry panels).
+    #[error(transparent)]
+    Fluid(#[from] FluidError),
     /// A checkpoint that cannot be read or written, or belongs to another problem.
     #[error("checkpoint: {0}")]
     Checkpoint(String),

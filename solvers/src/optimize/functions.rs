@@ -46,6 +46,11 @@ where
     }
 }
 
+/// Prepares a program for an evaluation at the design point `x` (model units) after its
+/// inputs are set: e.g. a continuation that brings an implicit operation's warm start to the
+/// solution at `x` (a load path from rest), when Newton from the last state may not converge.
+pub type PrepareFn = Box<dyn FnMut(&[f64], &mut Program) -> Result<(), EvalError>>;
+
 /// The functions of a graph: one primal program for the objective and constraints, one
 /// Jacobian program for their derivatives with respect to the design variables.
 pub struct GraphFunctions {
@@ -54,6 +59,7 @@ pub struct GraphFunctions {
     inputs: Vec<(VarId, Range<usize>)>,
     outputs: Vec<(VarId, usize)>,
     reset_state: bool,
+    prepare: Option<PrepareFn>,
 }
 
 impl std::fmt::Debug for GraphFunctions {
@@ -89,12 +95,18 @@ impl GraphFunctions {
             })
             .collect();
         let outputs = outputs.iter().map(|&v| (v, g.shape(v).size())).collect();
-        Ok(GraphFunctions { primal, jacobian, inputs, outputs, reset_state: false })
+        Ok(GraphFunctions { primal, jacobian, inputs, outputs, reset_state: false, prepare: None })
     }
 
     /// Whether to reset the programs' run state (warm starts) before every evaluation.
     pub fn reset_state_each_evaluation(&mut self, reset: bool) {
         self.reset_state = reset;
+    }
+
+    /// Calls `prepare` on the primal and the Jacobian program before each of their runs,
+    /// after the inputs are set and the state is reset.
+    pub fn prepare_each_evaluation(&mut self, prepare: PrepareFn) {
+        self.prepare = Some(prepare);
     }
 
     fn read_values(
@@ -120,6 +132,9 @@ impl Functions for GraphFunctions {
         if self.reset_state {
             self.primal.reset_state();
         }
+        if let Some(prepare) = &mut self.prepare {
+            prepare(x, &mut self.primal)?;
+        }
         self.primal.run()?;
         let (primal, outputs) = (&self.primal, &self.outputs);
         Self::read_values(outputs, |k| primal.get(outputs[k].0).map(<[f64]>::to_vec))
@@ -131,6 +146,9 @@ impl Functions for GraphFunctions {
         }
         if self.reset_state {
             self.jacobian.program_mut().reset_state();
+        }
+        if let Some(prepare) = &mut self.prepare {
+            prepare(x, self.jacobian.program_mut())?;
         }
         let jac = self.jacobian.evaluate()?;
         let n = jac.cols;

@@ -20,7 +20,7 @@ mod sqp;
 mod subproblem;
 
 pub use error::OptimizeError;
-pub use functions::{Functions, GraphFunctions};
+pub use functions::{Functions, GraphFunctions, PrepareFn};
 pub use history::{
     History, check_sizes, constraints_json, evaluation_from_json, evaluation_json, iteration_json, summary_json,
     variables_json,

@@ -7,7 +7,7 @@
 //! units. A negative scaler swaps the roles of the lower and upper bound.
 
 use super::error::OptimizeError;
-use super::functions::{ClosureFunctions, Functions, GraphFunctions};
+use super::functions::{ClosureFunctions, Functions, GraphFunctions, PrepareFn};
 use super::spec::{
     ConstraintSpec, EvaluationKind, EvaluationRecord, Gradients, Outcome, ProblemSpec, ScaledGradients, ScaledValues,
     Values, VariableSpec,
@@ -224,7 +224,22 @@ impl Problem {
         Self::from_graph_with(g, true)
     }
 
+    /// As [`from_graph_without_warm_starts`](Self::from_graph_without_warm_starts), with
+    /// `prepare` called on each program before each evaluation (after the state is reset):
+    /// the hook through which a model brings its implicit operations to the solution at the
+    /// point by a continuation of its own, so each evaluation still depends on its point alone.
+    ///
+    /// # Errors
+    /// As [`from_graph`](Self::from_graph).
+    pub fn from_graph_prepared(g: &Graph, prepare: PrepareFn) -> Result<Problem, OptimizeError> {
+        Self::from_graph_inner(g, true, Some(prepare))
+    }
+
     fn from_graph_with(g: &Graph, reset_state: bool) -> Result<Problem, OptimizeError> {
+        Self::from_graph_inner(g, reset_state, None)
+    }
+
+    fn from_graph_inner(g: &Graph, reset_state: bool, prepare: Option<PrepareFn>) -> Result<Problem, OptimizeError> {
         let objective =
             g.objective().ok_or_else(|| OptimizeError::InvalidProblem("the graph has no marked objective".into()))?;
         let mut variables = Vec::new();
@@ -266,6 +281,9 @@ impl Problem {
         outputs.extend(g.constraints().iter().map(|c| c.var));
         let mut functions = GraphFunctions::new(g, &dvs, &outputs)?;
         functions.reset_state_each_evaluation(reset_state);
+        if let Some(prepare) = prepare {
+            functions.prepare_each_evaluation(prepare);
+        }
         Self::new(spec, Box::new(functions))
     }
 
