@@ -118,16 +118,19 @@ fn execute(args: &CodesignArgs, out: &mut RunDir) -> Result<Status, CliError> {
     let settings = args.swim.to_json(&setup);
     let options = SqpOptions { max_iterations: args.max_iterations, ..SqpOptions::default() };
     let baseline_start = start(BASELINE_SPEED_M_S);
+    // The control problem at the baseline speed is the baseline itself: one run, history.jsonl.
+    let baseline_only = parametrization == Parametrization::Control && speed_m_s == BASELINE_SPEED_M_S;
+    let baseline_history = if baseline_only { "history.jsonl" } else { "baseline_history.jsonl" };
     let baseline = solve(
         &setup,
         &baseline_start,
         Parametrization::Control,
         &options,
         args,
-        &out.path().join("baseline_history.jsonl"),
+        &out.path().join(baseline_history),
         args.stop_after_iterations,
     )?;
-    let main = if parametrization == Parametrization::Control && speed_m_s == BASELINE_SPEED_M_S {
+    let main = if baseline_only {
         None
     } else if baseline.status != Status::Converged {
         return finish(args, out, &setup, &settings, parametrization, &baseline, None, started);
@@ -325,6 +328,12 @@ fn finish(
     out.write("cross_sections.svg", cross_sections(baseline, main)?.to_svg())?;
     out.write("convergence.svg", convergence_plot(baseline, main).to_svg())?;
     write_swim_files(out, setup, &final_problem.point, &final_problem.result)?;
+    if status == Status::Infeasible {
+        // No zero net force inside the bounds: show where the net force is over f and p.
+        let (csv, plot) = net_force_map(setup, &final_problem.point)?;
+        out.write("net_force_map.csv", csv)?;
+        out.write("net_force_map.svg", plot.to_svg())?;
+    }
     out.commit()?;
     print_line(&summary.to_string())?;
     let _ = args;
@@ -473,4 +482,50 @@ fn convergence_plot(baseline: &Solved, main: Option<&Solved>) -> LinePlot {
         series,
         equal_aspect: false,
     }
+}
+
+/// Frequencies and pressures of the net-force map written when no design trims.
+const MAP_FREQUENCIES_HZ: [f64; 3] = [0.5, 0.75, 1.0];
+const MAP_PRESSURES_KPA: [f64; 4] = [5.0, 15.0, 25.0, 35.0];
+
+/// The cycle-mean net force over a grid of frequencies and pressures at `point`'s shape and
+/// speed: `net_force_map.csv` (frequency_hz,pressure_kpa,net_force_mean_n,
+/// thrust_pressure_mean_n,drag_friction_mean_n; empty force cells where the module cannot
+/// carry the pressure) and its plot.
+fn net_force_map(setup: &SwimSetup, point: &SwimPoint) -> Result<(String, LinePlot), CliError> {
+    let mut csv = String::from("frequency_hz,pressure_kpa,net_force_mean_n,thrust_pressure_mean_n,drag_friction_mean_n\n");
+    let mut series = Vec::new();
+    for (k, &f) in MAP_FREQUENCIES_HZ.iter().enumerate() {
+        let mut points = Vec::new();
+        for &p in &MAP_PRESSURES_KPA {
+            log_line(&format!("codesign: net-force map at {f} Hz, {p} kPa"));
+            let at = SwimPoint { frequency_hz: f, pressure_pa: p * 1e3, ..*point };
+            match evaluate_swim(setup, &at) {
+                Ok(r) => {
+                    csv.push_str(&format!(
+                        "{f},{p},{},{},{}\n",
+                        r.net_force_mean_n, r.thrust_pressure_mean_n, r.drag_friction_mean_n
+                    ));
+                    points.push([p, 1e3 * r.net_force_mean_n]);
+                }
+                Err(_) => csv.push_str(&format!("{f},{p},,,\n")),
+            }
+        }
+        series.push(Series {
+            name: format!("{f} Hz"),
+            points,
+            color: ["#1f77b4", "#2ca02c", "#d62728"][k].into(),
+            width: 2.0,
+            dashed: false,
+            closed: false,
+        });
+    }
+    let plot = LinePlot {
+        title: format!("Cycle-mean net force at {:.4} m/s (zero is trim)", point.speed_m_s),
+        x_label: "peak pressure (kPa)".into(),
+        y_label: "net force along +x (mN)".into(),
+        series,
+        equal_aspect: false,
+    };
+    Ok((csv, plot))
 }
