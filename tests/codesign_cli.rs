@@ -36,7 +36,9 @@ fn assert_fails(o: &Output, want: &str) {
 #[test]
 fn simulate_swim_writes_forces_summary_frames_and_plot() {
     let out = tmp("swim");
-    let o = anguilla(&[&["simulate", "swim", "--pressure-kpa", "10", "--out", out.to_str().unwrap()], &COARSE[..]].concat());
+    let o = anguilla(
+        &[&["simulate", "swim", "--pressure-kpa", "10", "--out", out.to_str().unwrap()], &COARSE[..]].concat(),
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(files(&out), ["forces.csv", "forces.svg", "frames", "summary.json", "swim.pvd"]);
     let s = json(&out.join("summary.json"));

@@ -493,7 +493,8 @@ const MAP_PRESSURES_KPA: [f64; 4] = [5.0, 15.0, 25.0, 35.0];
 /// thrust_pressure_mean_n,drag_friction_mean_n; empty force cells where the module cannot
 /// carry the pressure) and its plot.
 fn net_force_map(setup: &SwimSetup, point: &SwimPoint) -> Result<(String, LinePlot), CliError> {
-    let mut csv = String::from("frequency_hz,pressure_kpa,net_force_mean_n,thrust_pressure_mean_n,drag_friction_mean_n\n");
+    let mut csv =
+        String::from("frequency_hz,pressure_kpa,net_force_mean_n,thrust_pressure_mean_n,drag_friction_mean_n\n");
     let mut series = Vec::new();
     for (k, &f) in MAP_FREQUENCIES_HZ.iter().enumerate() {
         let mut points = Vec::new();

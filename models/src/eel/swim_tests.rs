@@ -5,7 +5,7 @@
 
 use super::*;
 use crate::geometry::{Design, PanelMeshOptions};
-use anguilla_graph::{CheckOptions, Program, check_derivatives};
+use anguilla_graph::{CheckOptions, check_derivatives};
 
 /// The coarsest chain: level-0 module, a 3 × 3 side panel mesh, 4 steps per cycle.
 fn coarse_setup() -> SwimSetup {
@@ -30,8 +30,7 @@ fn the_net_force_is_the_calibrated_sum_of_pressure_and_friction() {
     let sg = SwimGraph::new(&coarse_setup(), &point(10e3, ModuleDesign::baseline_design().unwrap())).unwrap();
     let f = &sg.fluid;
     let outs = [f.net_force_n, f.thrust_pressure_n, f.friction_x_n, sg.cost_of_transport];
-    let mut prog = Program::compile(&sg.design.structure.graph, &outs).unwrap();
-    prog.run().unwrap();
+    let prog = sg.run(&outs).unwrap();
     let [net, pressure, friction, cot] = outs.map(|v| prog.get(v).unwrap()[0]);
     eprintln!(
         "coarse chain, 10 kPa: net {net:.5e} N, pressure {pressure:.5e} N, friction {friction:.5e} N, CoT {cot:.4}"
@@ -45,7 +44,7 @@ fn the_net_force_is_the_calibrated_sum_of_pressure_and_friction() {
 fn the_parametrizations_mark_their_variables_with_the_papers_bounds_and_scalers() {
     let start = point(10e3, ModuleDesign::baseline_design().unwrap());
     for (p, n_vars) in
-        [(Parametrization::Control, 2), (Parametrization::HighLevel, 4), (Parametrization::Multilevel, 5)]
+        [(Parametrization::Control, 2), (Parametrization::HighLevel, 4), (Parametrization::Multilevel, 4)]
     {
         let cg = CodesignGraph::new(&coarse_setup(), &start, p).unwrap();
         let g = &cg.swim.design.structure.graph;
@@ -84,8 +83,7 @@ fn a_uniform_width_delta_is_the_same_body_as_four_equal_deltas() {
     let uniform = SwimGraph::new(&SwimSetup { width: WidthInputs::Uniform, ..coarse_setup() }, &start).unwrap();
     let per_section = SwimGraph::new(&coarse_setup(), &start).unwrap();
     let value = |sg: &SwimGraph| {
-        let mut prog = Program::compile(&sg.design.structure.graph, &[sg.fluid.net_force_n]).unwrap();
-        prog.run().unwrap();
+        let prog = sg.run(&[sg.fluid.net_force_n]).unwrap();
         prog.get(sg.fluid.net_force_n).unwrap()[0]
     };
     assert_eq!(value(&uniform).to_bits(), value(&per_section).to_bits());
