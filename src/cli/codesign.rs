@@ -132,7 +132,8 @@ fn execute(args: &CodesignArgs, out: &mut RunDir) -> Result<Status, CliError> {
     )?;
     let main = if baseline_only {
         None
-    } else if baseline.status != Status::Converged {
+    } else if baseline.status == Status::IterationLimit {
+        // Stopped by --stop-after-iterations or --max-iterations: --resume goes on from here.
         return finish(args, out, &setup, &settings, parametrization, &baseline, None, started);
     } else {
         let main_start = SwimPoint { speed_m_s, ..baseline.point };
@@ -324,16 +325,18 @@ fn finish(
     });
     let text = serde_json::to_string_pretty(&summary).map_err(|e| CliError::error(format!("summary.json: {e}")))?;
     out.write("summary.json", format!("{text}\n"))?;
-    out.write("report.md", report_md(parametrization, baseline, main, settings, reduction, wall_s))?;
+    // No zero net force inside the bounds: show where the net force is over f and p.
+    let map = if status == Status::Infeasible { Some(net_force_map(setup, &final_problem.point)?) } else { None };
+    let mut report = report_md(parametrization, baseline, main, settings, reduction, wall_s);
+    if let Some((csv, plot, rows)) = &map {
+        out.write("net_force_map.csv", csv)?;
+        out.write("net_force_map.svg", plot.to_svg())?;
+        report.push_str(&map_section(&final_problem.point, rows, setup));
+    }
+    out.write("report.md", report)?;
     out.write("cross_sections.svg", cross_sections(baseline, main)?.to_svg())?;
     out.write("convergence.svg", convergence_plot(baseline, main).to_svg())?;
     write_swim_files(out, setup, &final_problem.point, &final_problem.result)?;
-    if status == Status::Infeasible {
-        // No zero net force inside the bounds: show where the net force is over f and p.
-        let (csv, plot) = net_force_map(setup, &final_problem.point)?;
-        out.write("net_force_map.csv", csv)?;
-        out.write("net_force_map.svg", plot.to_svg())?;
-    }
     out.commit()?;
     print_line(&summary.to_string())?;
     let _ = args;
@@ -492,7 +495,11 @@ const MAP_PRESSURES_KPA: [f64; 4] = [5.0, 15.0, 25.0, 35.0];
 /// speed: `net_force_map.csv` (frequency_hz,pressure_kpa,net_force_mean_n,
 /// thrust_pressure_mean_n,drag_friction_mean_n; empty force cells where the module cannot
 /// carry the pressure) and its plot.
-fn net_force_map(setup: &SwimSetup, point: &SwimPoint) -> Result<(String, LinePlot), CliError> {
+/// One point of the net-force map: f (Hz), p (kPa), net, pressure thrust and friction drag (N).
+type MapRow = (f64, f64, f64, f64, f64);
+
+fn net_force_map(setup: &SwimSetup, point: &SwimPoint) -> Result<(String, LinePlot, Vec<MapRow>), CliError> {
+    let mut rows = Vec::new();
     let mut csv =
         String::from("frequency_hz,pressure_kpa,net_force_mean_n,thrust_pressure_mean_n,drag_friction_mean_n\n");
     let mut series = Vec::new();
@@ -508,6 +515,7 @@ fn net_force_map(setup: &SwimSetup, point: &SwimPoint) -> Result<(String, LinePl
                         r.net_force_mean_n, r.thrust_pressure_mean_n, r.drag_friction_mean_n
                     ));
                     points.push([p, 1e3 * r.net_force_mean_n]);
+                    rows.push((f, p, r.net_force_mean_n, r.thrust_pressure_mean_n, r.drag_friction_mean_n));
                 }
                 Err(_) => csv.push_str(&format!("{f},{p},,,\n")),
             }
@@ -528,5 +536,28 @@ fn net_force_map(setup: &SwimSetup, point: &SwimPoint) -> Result<(String, LinePl
         series,
         equal_aspect: false,
     };
-    Ok((csv, plot))
+    Ok((csv, plot, rows))
+}
+
+/// Why no design trims, from the map's numbers.
+fn map_section(point: &SwimPoint, rows: &[MapRow], setup: &SwimSetup) -> String {
+    let (a, b) = (setup.fluid.inviscid_scale, setup.fluid.friction_scale);
+    let best = rows.iter().copied().fold(None, |acc: Option<MapRow>, r| match acc {
+        Some(x) if x.2 >= r.2 => Some(x),
+        _ => Some(r),
+    });
+    let mut md = format!(
+        "\n## No zero net force inside the bounds\n\nSQP ended infeasible. The map of the cycle-mean net force over f and p at the final shape and {:.4} m/s (`net_force_map.csv`, `net_force_map.svg`):\n\n| f (Hz) | p (kPa) | net (N) | pressure thrust (N) | friction drag (N) |\n|---|---|---|---|---|\n",
+        point.speed_m_s
+    );
+    for r in rows {
+        md.push_str(&format!("| {} | {} | {:+.4e} | {:+.4e} | {:.4e} |\n", r.0, r.1, r.2, r.3, r.4));
+    }
+    if let Some(r) = best {
+        md.push_str(&format!(
+            "\nThe largest net force on the map is {:+.4e} N (at {} Hz, {} kPa): {a} × the pressure thrust {:+.4e} N against {b} × the friction drag {:.4e} N = {:.4e} N. The pressure thrust would have to reach {:.4e} N for trim; the friction multiplier fitted by the paper to its robot's towed drag makes the drag larger than anything the module's strokes produce inside the bounds, so the zero-net-force constraint has no solution here and the run says so instead of forcing it.\n",
+            r.2, r.0, r.1, r.3, r.4, b * r.4, b * r.4 / a
+        ));
+    }
+    md
 }

@@ -272,6 +272,8 @@ pub struct SwimFluid {
     pub reference_nodes_m: Vec<f64>,
     /// The mid-step meshes and node velocities the march runs on.
     pub meshes: StepMeshes,
+    /// The free stream `−U·x̂` in the body frame `[3]` (m/s).
+    pub free_stream_m_s: VarId,
     /// The unsteady flow.
     pub flow: UnsteadyFlow,
     /// The boundary layer's friction.
@@ -346,6 +348,7 @@ impl SwimFluid {
             surface,
             reference_nodes_m,
             meshes,
+            free_stream_m_s: free_stream,
             flow,
             friction,
             inviscid_scale,
