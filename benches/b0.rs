@@ -12,7 +12,7 @@ fn allocations() -> u64 {
 }
 
 fn main() -> ExitCode {
-    let options = BenchOptions { size: None, allocations };
+    let options = BenchOptions { size: None, allocations, ..BenchOptions::default() };
     let result = run_benchmark(Benchmark::B0, &options, &mut |record| match serde_json::to_string(record) {
         Ok(line) => println!("{line}"),
         Err(e) => eprintln!("error: cannot write the JSON: {e}"),

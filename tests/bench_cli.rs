@@ -46,12 +46,30 @@ fn b3_prints_its_line_with_no_factorization_in_the_adjoint() {
 
 #[test]
 fn missing_benchmarks_say_so() {
-    let out = anguilla(&["bench", "b5"]);
+    let out = anguilla(&["bench", "b6"]);
     assert!(out.status.success());
     assert_eq!(
         String::from_utf8(out.stdout).unwrap(),
-        "{\"bench\":\"B5\",\"status\":\"not_available\",\"reason\":\"the fluid model does not exist yet\"}\n"
+        "{\"bench\":\"B6\",\"status\":\"not_available\",\"reason\":\"the eel co-design does not exist yet\"}\n"
     );
+}
+
+#[test]
+fn b5_reads_steps_per_cycle_and_cycles() {
+    let out = anguilla(&["bench", "B5", "--cycles", "0"]);
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8(out.stderr).unwrap();
+    assert_eq!(stderr, "error: B5: --cycles: B5 needs a positive whole number\n");
+    let out = anguilla(&["bench", "B5", "--size", "3"]);
+    assert_eq!(out.status.code(), Some(1));
+    let out = anguilla(&["bench", "B5", "--steps-per-cycle", "1"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let line = String::from_utf8(out.stdout).unwrap();
+    let r: serde_json::Value = serde_json::from_str(line.trim()).unwrap();
+    assert_eq!((r["bench"].as_str(), r["panels"].as_u64(), r["steps"].as_u64()), (Some("B5"), Some(456), Some(1)));
+    for field in ["net_force_mean_n", "thrust_pressure_mean_n", "t_forward_s", "t_gradient_s", "gradient_ratio"] {
+        assert!(r[field].as_f64().unwrap().is_finite(), "{field}: {r}");
+    }
 }
 
 #[test]

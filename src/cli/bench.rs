@@ -16,6 +16,12 @@ pub struct BenchArgs {
     /// = scalars).
     #[arg(long)]
     pub size: Option<String>,
+    /// B5: solver steps per actuation cycle (default 30).
+    #[arg(long, value_name = "S")]
+    pub steps_per_cycle: Option<usize>,
+    /// B5: actuation cycles from rest (default 1).
+    #[arg(long, value_name = "C")]
+    pub cycles: Option<usize>,
     /// `--threads`.
     #[command(flatten)]
     pub common: super::run_dir::CommonArgs,
@@ -49,7 +55,12 @@ pub fn run(args: BenchArgs) -> Result<(), CliError> {
         Selection::One(b) => vec![b],
         Selection::All => Benchmark::ALL.to_vec(),
     };
-    let options = BenchOptions { size: args.size, allocations: crate::allocations };
+    let options = BenchOptions {
+        size: args.size,
+        allocations: crate::allocations,
+        steps_per_cycle: args.steps_per_cycle,
+        cycles: args.cycles,
+    };
     for bench in selected {
         let mut printed = Ok(());
         run_benchmark(bench, &options, &mut |record| {

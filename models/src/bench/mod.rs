@@ -10,6 +10,7 @@ mod b1;
 mod b2;
 mod b3;
 mod b4;
+mod b5;
 mod counting;
 
 pub use b0::{B0Graph, B0Options, B0Report, build_b0, run_b0};
@@ -17,6 +18,7 @@ pub use b1::{B1Graph, B1Options, B1Report, build_b1, parse_b1_sizes, reference_e
 pub use b2::{B2Options, B2Report, b2_problem, run_b2};
 pub use b3::{B3Graph, B3Options, B3Report, b3_implicit_options, build_b3, negative_laplacian, run_b3};
 pub use b4::{B4Record, HS_PROBLEMS, HsProblem, hs_problem, run_b4, run_b4_problem};
+pub use b5::{B5Graph, B5Options, B5Report, build_b5, run_b5};
 pub use counting::CountingAllocator;
 
 use crate::error::ModelError;
@@ -97,6 +99,17 @@ pub struct BenchOptions {
     pub size: Option<String>,
     /// The allocation counter of the running binary.
     pub allocations: AllocationCounter,
+    /// B5: solver steps per actuation cycle (`--steps-per-cycle`; `None` for 30).
+    pub steps_per_cycle: Option<usize>,
+    /// B5: cycles from rest (`--cycles`; `None` for 1).
+    pub cycles: Option<usize>,
+}
+
+impl Default for BenchOptions {
+    /// Default sizes, no allocation counter (it reads 0).
+    fn default() -> Self {
+        BenchOptions { size: None, allocations: || 0, steps_per_cycle: None, cycles: None }
+    }
 }
 
 /// A benchmark that cannot run yet, as a record.
@@ -124,6 +137,8 @@ pub enum BenchRecord {
     B3(B3Report),
     /// B4's record of one problem.
     B4(B4Record),
+    /// B5's measurement.
+    B5(B5Report),
     /// A benchmark that does not exist yet.
     NotAvailable(NotAvailable),
 }
@@ -229,7 +244,24 @@ pub fn run_benchmark(
             }
             return run_b4(&mut |r| emit(&BenchRecord::B4(r)));
         }
-        Benchmark::B5 => "the fluid model does not exist yet",
+        Benchmark::B5 => {
+            if let Some(size) = &options.size {
+                return Err(ModelError::InvalidOption {
+                    option: "--size".into(),
+                    message: format!(
+                        "B5 is sized by --steps-per-cycle S and --cycles C (the mesh is fixed), got '{size}'"
+                    ),
+                });
+            }
+            let defaults = B5Options::default();
+            let b5 = B5Options {
+                steps_per_cycle: options.steps_per_cycle.unwrap_or(defaults.steps_per_cycle),
+                cycles: options.cycles.unwrap_or(defaults.cycles),
+                ..defaults
+            };
+            emit(&BenchRecord::B5(run_b5(&b5)?));
+            return Ok(());
+        }
         Benchmark::B6 => "the eel co-design does not exist yet",
     };
     emit(&BenchRecord::NotAvailable(NotAvailable { bench: bench.name(), status: "not_available", reason }));
@@ -251,21 +283,31 @@ mod tests {
 
     #[test]
     fn missing_workloads_say_so() {
-        let options = BenchOptions { size: None, allocations: || 0 };
+        let options = BenchOptions::default();
         let mut records = Vec::new();
-        run_benchmark(Benchmark::B5, &options, &mut |r| records.push(r.clone())).unwrap();
+        run_benchmark(Benchmark::B6, &options, &mut |r| records.push(r.clone())).unwrap();
         let line = serde_json::to_string(&records[0]).unwrap();
-        assert_eq!(line, r#"{"bench":"B5","status":"not_available","reason":"the fluid model does not exist yet"}"#);
+        assert_eq!(line, r#"{"bench":"B6","status":"not_available","reason":"the eel co-design does not exist yet"}"#);
+    }
+
+    #[test]
+    fn b5_takes_steps_and_cycles_not_a_size() {
+        let options = BenchOptions { size: Some("456".into()), ..BenchOptions::default() };
+        let e = run_benchmark(Benchmark::B5, &options, &mut |_| panic!("nothing runs")).unwrap_err();
+        assert!(e.to_string().starts_with("--size: B5 is sized by --steps-per-cycle"), "{e}");
+        let options = BenchOptions { cycles: Some(0), ..BenchOptions::default() };
+        let e = run_benchmark(Benchmark::B5, &options, &mut |_| panic!("nothing runs")).unwrap_err();
+        assert!(e.to_string().starts_with("--cycles"), "{e}");
     }
 
     #[test]
     fn b3_reads_its_grid_size() {
-        let options = BenchOptions { size: Some("12".into()), allocations: || 0 };
+        let options = BenchOptions { size: Some("12".into()), ..BenchOptions::default() };
         let mut records = Vec::new();
         run_benchmark(Benchmark::B3, &options, &mut |r| records.push(r.clone())).unwrap();
         let BenchRecord::B3(r) = &records[0] else { panic!("a B3 record: {records:?}") };
         assert_eq!(r.states, 144);
-        let options = BenchOptions { size: Some("-3".into()), allocations: || 0 };
+        let options = BenchOptions { size: Some("-3".into()), ..BenchOptions::default() };
         let e = run_benchmark(Benchmark::B3, &options, &mut |_| {}).unwrap_err();
         assert!(e.to_string().starts_with("--size: B3 takes the interior grid points per side"), "{e}");
     }
@@ -275,7 +317,7 @@ mod tests {
         for (bench, size) in
             [(Benchmark::B0, "100000000000"), (Benchmark::B1, "100000x100000x100000"), (Benchmark::B3, "4000000000")]
         {
-            let options = BenchOptions { size: Some(size.into()), allocations: || 0 };
+            let options = BenchOptions { size: Some(size.into()), ..BenchOptions::default() };
             let e = run_benchmark(bench, &options, &mut |_| panic!("nothing runs")).unwrap_err();
             assert!(e.to_string().contains("GiB of memory"), "{bench}: {e}");
         }
@@ -283,7 +325,7 @@ mod tests {
 
     #[test]
     fn a_bad_size_is_an_invalid_option() {
-        let options = BenchOptions { size: Some("20x10x10".into()), allocations: || 0 };
+        let options = BenchOptions { size: Some("20x10x10".into()), ..BenchOptions::default() };
         let e = run_benchmark(Benchmark::B0, &options, &mut |_| {}).unwrap_err();
         assert!(e.to_string().starts_with("--size: B0 takes"), "{e}");
     }

@@ -5,8 +5,13 @@
 //! [`influence`] serves body panels (closed surfaces, field points = collocation points) and
 //! wake sheets (open surfaces, field points = the body's collocation points) alike: a
 //! [`PanelTopology`] is only a list of quadrilaterals over a node array.
+//!
+//! [`doublet_potential`] is the wake's form: the potential `Σ_j D_ij μ_j` of doublet panels
+//! with given strengths, over the first `n_live` panels only, without forming the matrix or
+//! the source coefficients. A growing wake in a preallocated buffer passes the number of rows
+//! shed so far, so the rows that carry no strength yet cost nothing.
 
-use super::kernel::{Frame, FrameBar, V3, pair, pair_jvp, pair_vjp};
+use super::kernel::{Frame, FrameBar, V3, doublet, doublet_jvp, doublet_vjp, pair, pair_jvp, pair_vjp};
 use anguilla_graph::{
     ArrayMut, ArrayRef, EvalCtx, EvalError, Graph, GraphError, Op, Shape, ShapeError, Site, Tangent, VarId, materialize,
 };
@@ -319,4 +324,260 @@ pub fn influence_vjp_values(
         }
     }
     (nodes_bar, points_bar)
+}
+
+/// The potential at field points of doublet panels with strengths `μ`, counting only the first
+/// `n_live` panels: `φ_i = Σ_{j < n_live} D_ij μ_j` with `D` the doublet matrix of
+/// [`Influence`] (the panels from `n_live` on are taken to carry no strength).
+///
+/// # Rules
+/// - inputs: nodes `[n_nodes, 3]` (m), field points `[M, 3]` (m), strengths `[N]` (m²/s),
+///   `n_live` a scalar holding a whole number in `0..=N` (rounded; a count, so its derivative
+///   is zero); output: potential `[M]` (m²/s);
+/// - jvp: [`DoubletPotentialJvp`]; vjp: [`DoubletPotentialVjp`] (both decline further
+///   derivatives); no cotangent for `n_live`.
+#[derive(Clone, Debug)]
+pub struct DoubletPotential {
+    topology: Arc<PanelTopology>,
+}
+
+impl DoubletPotential {
+    /// The operation for `topology` (as [`doublet_potential`] adds it).
+    pub fn new(topology: Arc<PanelTopology>) -> Self {
+        DoubletPotential { topology }
+    }
+}
+
+fn check_potential(
+    topo: &PanelTopology,
+    name: &str,
+    nodes: &Shape,
+    points: &Shape,
+    strengths: &Shape,
+    live: &Shape,
+) -> Result<usize, ShapeError> {
+    let m = check_primal(topo, name, nodes, points)?;
+    if strengths.dims() != [topo.n_panels()] {
+        return Err(ShapeError::new(format!(
+            "{name}: strengths must have shape ({},), found {strengths}",
+            topo.n_panels()
+        )));
+    }
+    if live.rank() != 0 {
+        return Err(ShapeError::new(format!("{name}: the live panel count must be a scalar, found {live}")));
+    }
+    Ok(m)
+}
+
+/// The live panel count of a `n_live` input: rounded and kept within `0..=n`.
+fn live_count(value: f64, n: usize) -> Result<usize, EvalError> {
+    if !(value.is_finite() && value >= -0.5 && value <= n as f64 + 0.5) {
+        return Err(EvalError::domain(format!("doublet potential: live panel count {value} is not in 0..={n}")));
+    }
+    Ok(value.round() as usize)
+}
+
+impl Op for DoubletPotential {
+    fn name(&self) -> &'static str {
+        "doublet_potential"
+    }
+    fn infer(&self, inputs: &[Shape]) -> Result<Vec<Shape>, ShapeError> {
+        let [nodes, points, strengths, live] = anguilla_graph::arity::<4>(self, inputs)?;
+        let m = check_potential(&self.topology, self.name(), nodes, points, strengths, live)?;
+        Ok(vec![Shape::from([m])])
+    }
+    fn evaluate(&self, x: &[ArrayRef<'_>], y: &mut [ArrayMut<'_>], _ctx: &mut EvalCtx<'_>) -> Result<(), EvalError> {
+        let topo = &self.topology;
+        let (nodes, points, mu) = (x[0].data, x[1].data, x[2].data);
+        let live = live_count(x[3].data[0], topo.n_panels())?;
+        let out = &mut *y[0].data;
+        out.fill(0.0);
+        for (j, &mu_j) in mu.iter().enumerate().take(live) {
+            // A panel without strength adds exactly nothing (its influence is finite).
+            if mu_j == 0.0 {
+                continue;
+            }
+            let f = topo.frame(nodes, j);
+            for (i, o) in out.iter_mut().enumerate() {
+                *o += mu_j * doublet(point(points, i), &f);
+            }
+        }
+        Ok(())
+    }
+    fn jvp(&self, g: &mut Graph, at: &Site, x_dot: &[Tangent]) -> Result<Vec<Tangent>, GraphError> {
+        if x_dot[..3].iter().all(Option::is_none) {
+            return Ok(vec![None]);
+        }
+        let dots: Vec<VarId> = (0..3).map(|k| materialize(g, x_dot[k], at.input(k))).collect();
+        let outs = g.apply(
+            DoubletPotentialJvp { topology: self.topology.clone() },
+            &[at.input(0), at.input(1), at.input(2), at.input(3), dots[0], dots[1], dots[2]],
+        )?;
+        Ok(vec![Some(outs[0])])
+    }
+    fn vjp(&self, g: &mut Graph, at: &Site, y_bar: &[Tangent], wanted: &[bool]) -> Result<Vec<Tangent>, GraphError> {
+        let want = [wanted[0], wanted[1], wanted[2]];
+        if y_bar[0].is_none() || !want.iter().any(|w| *w) {
+            return Ok(vec![None; wanted.len()]);
+        }
+        let phi_bar = materialize(g, y_bar[0], at.output(0));
+        let outs = g.apply(
+            DoubletPotentialVjp { topology: self.topology.clone(), wanted: want },
+            &[at.input(0), at.input(1), at.input(2), at.input(3), phi_bar],
+        )?;
+        let mut it = outs.into_iter();
+        let mut bars: Vec<Tangent> = want.iter().map(|&w| if w { it.next() } else { None }).collect();
+        bars.push(None);
+        Ok(bars)
+    }
+    fn describe(&self) -> String {
+        format!("{} doublet panels over {} nodes", self.topology.n_panels(), self.topology.n_nodes)
+    }
+}
+
+/// Forward rule of [`DoubletPotential`]: `φ̇_i = Σ_{j < n_live} (Ḋ_ij μ_j + D_ij μ̇_j)`.
+///
+/// # Rules
+/// - inputs: nodes, field points, strengths, `n_live`, and the tangents of the first three;
+///   output: the potential's tangent `[M]`;
+/// - jvp, vjp: declined ([`GraphError::NotDifferentiable`]).
+#[derive(Clone, Debug)]
+pub struct DoubletPotentialJvp {
+    topology: Arc<PanelTopology>,
+}
+
+impl Op for DoubletPotentialJvp {
+    fn name(&self) -> &'static str {
+        "doublet_potential_jvp"
+    }
+    fn infer(&self, inputs: &[Shape]) -> Result<Vec<Shape>, ShapeError> {
+        let [nodes, points, strengths, live, nodes_dot, points_dot, strengths_dot] =
+            anguilla_graph::arity::<7>(self, inputs)?;
+        let m = check_potential(&self.topology, self.name(), nodes, points, strengths, live)?;
+        if nodes_dot != nodes || points_dot != points || strengths_dot != strengths {
+            return Err(ShapeError::new("doublet_potential_jvp: tangents must have the shapes of their inputs"));
+        }
+        Ok(vec![Shape::from([m])])
+    }
+    fn evaluate(&self, x: &[ArrayRef<'_>], y: &mut [ArrayMut<'_>], _ctx: &mut EvalCtx<'_>) -> Result<(), EvalError> {
+        let topo = &self.topology;
+        let (nodes, points, mu) = (x[0].data, x[1].data, x[2].data);
+        let live = live_count(x[3].data[0], topo.n_panels())?;
+        let (nodes_dot, points_dot, mu_dot) = (x[4].data, x[5].data, x[6].data);
+        let out = &mut *y[0].data;
+        out.fill(0.0);
+        for j in 0..live {
+            let f = topo.frame(nodes, j);
+            let fd = f.jvp(topo.corners_of(nodes_dot, j));
+            for (i, o) in out.iter_mut().enumerate() {
+                let p = point(points, i);
+                let mut v = mu_dot[j] * doublet(p, &f);
+                if mu[j] != 0.0 {
+                    v += mu[j] * doublet_jvp(p, point(points_dot, i), &f, &fd);
+                }
+                *o += v;
+            }
+        }
+        Ok(())
+    }
+    fn jvp(&self, _g: &mut Graph, at: &Site, _x_dot: &[Tangent]) -> Result<Vec<Tangent>, GraphError> {
+        Err(declined(self.name(), at))
+    }
+    fn vjp(&self, _g: &mut Graph, at: &Site, _y_bar: &[Tangent], _wanted: &[bool]) -> Result<Vec<Tangent>, GraphError> {
+        Err(declined(self.name(), at))
+    }
+}
+
+/// Reverse rule of [`DoubletPotential`]: node, field-point and strength cotangents from `φ̄`.
+///
+/// # Rules
+/// - inputs: nodes, field points, strengths, `n_live`, `φ̄` `[M]`; outputs: the wanted ones of
+///   the node cotangent `[n_nodes, 3]`, the field-point cotangent `[M, 3]` and the strength
+///   cotangent `[N]` (zero from `n_live` on);
+/// - jvp, vjp: declined ([`GraphError::NotDifferentiable`]).
+#[derive(Clone, Debug)]
+pub struct DoubletPotentialVjp {
+    topology: Arc<PanelTopology>,
+    wanted: [bool; 3],
+}
+
+impl Op for DoubletPotentialVjp {
+    fn name(&self) -> &'static str {
+        "doublet_potential_vjp"
+    }
+    fn infer(&self, inputs: &[Shape]) -> Result<Vec<Shape>, ShapeError> {
+        let [nodes, points, strengths, live, phi_bar] = anguilla_graph::arity::<5>(self, inputs)?;
+        let m = check_potential(&self.topology, self.name(), nodes, points, strengths, live)?;
+        if phi_bar.dims() != [m] {
+            return Err(ShapeError::new(format!("doublet_potential_vjp: the cotangent must have shape ({m},)")));
+        }
+        Ok([nodes, points, strengths].iter().zip(self.wanted).filter(|(_, w)| *w).map(|(s, _)| (*s).clone()).collect())
+    }
+    fn evaluate(&self, x: &[ArrayRef<'_>], y: &mut [ArrayMut<'_>], _ctx: &mut EvalCtx<'_>) -> Result<(), EvalError> {
+        let topo = &self.topology;
+        let (nodes, points, mu, phi_bar) = (x[0].data, x[1].data, x[2].data, x[4].data);
+        let live = live_count(x[3].data[0], topo.n_panels())?;
+        let mut nodes_bar = vec![0.0; nodes.len()];
+        let mut points_bar = vec![0.0; points.len()];
+        let mut mu_bar = vec![0.0; mu.len()];
+        let geometry_wanted = self.wanted[0] || self.wanted[1];
+        for j in 0..live {
+            let f = topo.frame(nodes, j);
+            let mut fb = FrameBar::default();
+            for (i, &pb_i) in phi_bar.iter().enumerate() {
+                if pb_i == 0.0 {
+                    continue;
+                }
+                let p = point(points, i);
+                if self.wanted[2] {
+                    mu_bar[j] += pb_i * doublet(p, &f);
+                }
+                let d_bar = pb_i * mu[j];
+                if geometry_wanted && d_bar != 0.0 {
+                    let mut pb = point(&points_bar, i);
+                    doublet_vjp(p, &f, d_bar, &mut pb, &mut fb);
+                    points_bar[3 * i..3 * i + 3].copy_from_slice(&pb);
+                }
+            }
+            if self.wanted[0] && mu[j] != 0.0 {
+                let rb = f.vjp(&fb);
+                for (c, &k) in topo.corners[j].iter().enumerate() {
+                    for d in 0..3 {
+                        nodes_bar[3 * k + d] += rb[c][d];
+                    }
+                }
+            }
+        }
+        let mut outs = y.iter_mut();
+        for (w, bar) in self.wanted.iter().zip([nodes_bar, points_bar, mu_bar]) {
+            if *w {
+                outs.next().expect("an output per wanted input").data.copy_from_slice(&bar);
+            }
+        }
+        Ok(())
+    }
+    fn jvp(&self, _g: &mut Graph, at: &Site, _x_dot: &[Tangent]) -> Result<Vec<Tangent>, GraphError> {
+        Err(declined(self.name(), at))
+    }
+    fn vjp(&self, _g: &mut Graph, at: &Site, _y_bar: &[Tangent], _wanted: &[bool]) -> Result<Vec<Tangent>, GraphError> {
+        Err(declined(self.name(), at))
+    }
+}
+
+/// Adds the potential `[M]` at `field_points` `[M, 3]` of the doublet panels `topology` over
+/// `nodes` with strengths `strengths` `[N]`, counting the first `n_live` panels (a scalar
+/// graph value holding a whole number), to `g` (see [`DoubletPotential`]).
+///
+/// # Errors
+/// [`GraphError::Shape`] when the shapes do not fit the topology.
+#[track_caller]
+pub fn doublet_potential(
+    g: &mut Graph,
+    topology: &Arc<PanelTopology>,
+    nodes: VarId,
+    field_points: VarId,
+    strengths: VarId,
+    n_live: VarId,
+) -> Result<VarId, GraphError> {
+    Ok(g.apply(DoubletPotential { topology: topology.clone() }, &[nodes, field_points, strengths, n_live])?[0])
 }

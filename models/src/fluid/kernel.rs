@@ -260,8 +260,9 @@ struct Edge {
     u: f64,
 }
 
+/// One edge's intermediates; the logarithm of the source term only when `logarithm`.
 #[inline]
-fn edge(g: &PairGeometry, f: &Frame, k: usize) -> Edge {
+fn edge(g: &PairGeometry, f: &Frame, k: usize, logarithm: bool) -> Edge {
     let k1 = (k + 1) % 4;
     let (sl, sm, s) = (g.sl[k], g.sm[k], f.s[k]);
     let pn = g.pn;
@@ -275,7 +276,7 @@ fn edge(g: &PairGeometry, f: &Frame, k: usize) -> Edge {
     let t = if rn == 0.0 && dn == 0.0 { 0.0 } else { rn.atan2(dn) };
     let u = g.a_len[k] + g.a_len[k1];
     let den = u - s;
-    let gl_live = den > 1e-14 * u;
+    let gl_live = logarithm && den > 1e-14 * u;
     let gl = if gl_live { ((u + s) / den).ln() } else { 0.0 };
     Edge { a1, pa, pb, w, rn, dn, t, gl, gl_live, u }
 }
@@ -289,17 +290,43 @@ pub(crate) fn pair(p: V3, f: &Frame) -> (f64, f64) {
         if !f.live[k] {
             continue;
         }
-        let e = edge(&g, f, k);
+        let e = edge(&g, f, k, true);
         tsum += e.t;
         gsum += e.a1 * e.gl / f.s[k];
     }
     (-INV_4PI * tsum, -INV_4PI * (gsum - g.pn * tsum))
 }
 
+/// The doublet potential at `p` of panel `f` with unit strength (the first value of [`pair`],
+/// without the source's logarithms).
+#[inline]
+pub(crate) fn doublet(p: V3, f: &Frame) -> f64 {
+    let g = pair_geometry(p, f);
+    let mut tsum = 0.0;
+    for k in 0..4 {
+        if f.live[k] {
+            tsum += edge(&g, f, k, false).t;
+        }
+    }
+    -INV_4PI * tsum
+}
+
 /// Tangents `(doublet_dot, source_dot)` of [`pair`] for the point tangent `p_dot` and the
 /// frame tangent `fd`.
 #[inline]
 pub(crate) fn pair_jvp(p: V3, p_dot: V3, f: &Frame, fd: &FrameDot) -> (f64, f64) {
+    pair_jvp_with(p, p_dot, f, fd, true)
+}
+
+/// The tangent of [`doublet`] (the first value of [`pair_jvp`]).
+#[inline]
+pub(crate) fn doublet_jvp(p: V3, p_dot: V3, f: &Frame, fd: &FrameDot) -> f64 {
+    pair_jvp_with(p, p_dot, f, fd, false).0
+}
+
+/// [`pair_jvp`]; without `source` the second value is not the source's tangent.
+#[inline]
+fn pair_jvp_with(p: V3, p_dot: V3, f: &Frame, fd: &FrameDot, source: bool) -> (f64, f64) {
     let g = pair_geometry(p, f);
     let mut a_len_dot = [0.0; 4];
     let mut al_dot = [0.0; 4];
@@ -325,7 +352,7 @@ pub(crate) fn pair_jvp(p: V3, p_dot: V3, f: &Frame, fd: &FrameDot) -> (f64, f64)
             continue;
         }
         let k1 = (k + 1) % 4;
-        let e = edge(&g, f, k);
+        let e = edge(&g, f, k, source);
         let (sl, sm, s) = (g.sl[k], g.sm[k], f.s[k]);
         let (sl_dot, sm_dot, s_dot) = (fsl_dot[k], fsm_dot[k], fd.s[k]);
         let a1_dot = am_dot[k] * sl + g.am[k] * sl_dot - al_dot[k] * sm - g.al[k] * sm_dot;
@@ -359,6 +386,17 @@ pub(crate) fn pair_jvp(p: V3, p_dot: V3, f: &Frame, fd: &FrameDot) -> (f64, f64)
 /// Reverse rule of [`pair`]: adds `d_bar·∂doublet + s_bar·∂source` to `p_bar` and `fb`.
 #[inline]
 pub(crate) fn pair_vjp(p: V3, f: &Frame, d_bar: f64, s_bar: f64, p_bar: &mut V3, fb: &mut FrameBar) {
+    pair_vjp_with(p, f, d_bar, s_bar, p_bar, fb, true);
+}
+
+/// Reverse rule of [`doublet`]: adds `d_bar·∂doublet` to `p_bar` and `fb`.
+#[inline]
+pub(crate) fn doublet_vjp(p: V3, f: &Frame, d_bar: f64, p_bar: &mut V3, fb: &mut FrameBar) {
+    pair_vjp_with(p, f, d_bar, 0.0, p_bar, fb, false);
+}
+
+#[inline]
+fn pair_vjp_with(p: V3, f: &Frame, d_bar: f64, s_bar: f64, p_bar: &mut V3, fb: &mut FrameBar, source: bool) {
     let g = pair_geometry(p, f);
     let pn = g.pn;
     let pn2 = pn * pn;
@@ -366,7 +404,7 @@ pub(crate) fn pair_vjp(p: V3, f: &Frame, d_bar: f64, s_bar: f64, p_bar: &mut V3,
     let mut tsum = 0.0;
     let edges: [Option<Edge>; 4] = std::array::from_fn(|k| {
         if f.live[k] {
-            let e = edge(&g, f, k);
+            let e = edge(&g, f, k, source);
             tsum += e.t;
             Some(e)
         } else {

@@ -75,7 +75,8 @@ pub use boundary_layer::{
 pub use error::FluidError;
 pub use forces::{Friction, MarchingLines, friction, total_force};
 pub use influence::{
-    Influence, InfluenceJvp, InfluenceVjp, PanelTopology, influence, influence_values, influence_vjp_values,
+    DoubletPotential, DoubletPotentialJvp, DoubletPotentialVjp, Influence, InfluenceJvp, InfluenceVjp, PanelTopology,
+    doublet_potential, influence, influence_values, influence_vjp_values,
 };
 pub use kinematics::{
     Kinematics, StepMeshes, constant_acceleration, heave, pitch, rigid_steady, step_meshes, travelling_wave,

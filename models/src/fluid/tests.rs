@@ -24,6 +24,44 @@ fn influence_passes_check_op_near_and_far() {
 }
 
 #[test]
+fn doublet_potential_passes_check_op_and_is_the_truncated_doublet_matrix_times_the_strengths() {
+    let (topo, x) = two_panels();
+    let points = vec![0.5, 0.5, 0.3, 1.4, 0.6, -0.25, 1.0, 0.2, 0.4, 2.4, 1.3, 0.5, 5.0, -3.0, 2.0];
+    let mu = vec![0.7, -1.3];
+    let (d, _) = influence_values(&topo, &x, &points);
+    for live in [0usize, 1, 2] {
+        let inputs = [
+            Array::new([6, 3], x.clone()),
+            Array::new([5, 3], points.clone()),
+            Array::vector(mu.clone()),
+            Array::scalar(live as f64),
+        ];
+        check_op(DoubletPotential::new(topo.clone()), &inputs, Tol { rtol: 1e-6, second_order: false, seed: 5 })
+            .unwrap();
+        let mut g = Graph::new();
+        let v: Vec<_> = inputs.iter().enumerate().map(|(k, a)| g.input_with(&format!("x{k}"), a.clone())).collect();
+        let phi = doublet_potential(&mut g, &topo, v[0], v[1], v[2], v[3]).unwrap();
+        let mut p = Program::compile(&g, &[phi]).unwrap();
+        p.run().unwrap();
+        for (i, &got) in p.get(phi).unwrap().iter().enumerate() {
+            let expected: f64 = (0..live).map(|j| d[i * 2 + j] * mu[j]).sum();
+            assert!(
+                (got - expected).abs() <= 1e-15 * (1.0 + expected.abs()),
+                "live {live}, point {i}: {got} vs {expected}"
+            );
+        }
+    }
+    let mut g = Graph::new();
+    let nodes = g.input_with("nodes", Array::new([6, 3], x));
+    let pts = g.input_with("points", Array::new([1, 3], vec![0.5, 0.5, 0.3]));
+    let mu = g.input_with("mu", Array::vector(vec![1.0, 1.0]));
+    let live = g.constant(Array::scalar(3.0));
+    let phi = doublet_potential(&mut g, &topo, nodes, pts, mu, live).unwrap();
+    let err = Program::compile(&g, &[phi]).unwrap().run().unwrap_err();
+    assert!(err.to_string().contains("live panel count 3"), "{err}");
+}
+
+#[test]
 fn influence_second_derivatives_are_declined_with_a_named_error() {
     let (topo, x) = two_panels();
     let mut g = Graph::new();
@@ -407,4 +445,38 @@ fn influence_kernel_times_are_printed() {
             t_vjp / t_primal
         );
     }
+}
+
+/// One row per distinct node of `x` and the gather map back to all nodes.
+fn tied_nodes(x: &[f64]) -> (Vec<f64>, anguilla_ops::Indices) {
+    let mut rows: Vec<[f64; 3]> = Vec::new();
+    let mut map = Vec::with_capacity(x.len() / 3);
+    for p in x.chunks(3) {
+        match rows.iter().position(|r| r.iter().zip(p).all(|(a, b)| (a - b).abs() < 1e-12)) {
+            Some(r) => map.push(r),
+            None => {
+                map.push(rows.len());
+                rows.push([p[0], p[1], p[2]]);
+            }
+        }
+    }
+    (rows.into_iter().flatten().collect(), anguilla_ops::Indices::vector(map))
+}
+
+#[test]
+fn eel_influence_at_its_own_collocation_points_passes_check_derivatives() {
+    let (eel, x, _) = eel_body(crate::geometry::PanelMeshOptions { n_side_chordwise: 3, n_side_spanwise: 3 }).unwrap();
+    let (free, map) = tied_nodes(&x);
+    let mut g = Graph::new();
+    let free_var = g.input_with("independent_nodes", Array::new([free.len() / 3, 3], free));
+    let nodes = anguilla_ops::gather(&mut g, free_var, 0, &map).unwrap();
+    let geo = panel_geometry(&mut g, eel.topology(), nodes).unwrap();
+    let (d, s) = influence(&mut g, eel.topology(), nodes, geo.centres).unwrap();
+    let n = eel.n_panels();
+    let r = g.constant(Array::vector(random_values(n, 17)));
+    let dr = anguilla_ops::mat_vec(&mut g, d, r).unwrap();
+    let sr = anguilla_ops::mat_vec(&mut g, s, r).unwrap();
+    let report = check_derivatives(&g, &[dr, sr], &[free_var], &[], &CheckOptions::rtol(1e-6)).unwrap();
+    eprintln!("{n} panels: {report}");
+    assert!(report.passed, "{report}");
 }

@@ -27,7 +27,7 @@
 //! and recomputes the steps between them.
 
 use super::error::FluidError;
-use super::influence::{PanelTopology, influence};
+use super::influence::{PanelTopology, doublet_potential, influence};
 use super::kinematics::StepMeshes;
 use super::panels::{PanelGeometry, panel_geometry};
 use super::steady::surface_gradient;
@@ -282,7 +282,14 @@ pub fn unsteady_flow(
             let n_strips = te.strips.len();
             let n_lines = n_steps + 1;
             let flip = wake_flip(surface, x_ref);
-            let wake_topo = Arc::new(wake_topology(n_lines, n_span, &te.strips, flip)?);
+            // The newest row (between lines 0 and 1) enters the matrix; the older rows (between
+            // lines r and r + 1, r ≥ 1) enter the right-hand side as a potential, counting only
+            // the rows shed so far: at step k, k rows.
+            let first_topo = Arc::new(wake_topology(2, n_span, &te.strips, flip)?);
+            let old_topo = (n_steps >= 2).then(|| wake_topology(n_steps, n_span, &te.strips, flip)).transpose()?;
+            let old_topo = old_topo.map(Arc::new);
+            let live_rows =
+                g.constant(Array::vector((0..n_steps).map(|k| (k.min(n_steps - 1) * n_strips) as f64).collect()));
             let te_idx = Indices::vector(te.nodes.clone());
             // Placeholder lines: the first mesh's trailing edge moved r·V∞·Δt downstream; they
             // carry zero strength until a shed row reaches them.
@@ -303,12 +310,12 @@ pub fn unsteady_flow(
             scan(
                 g,
                 &[lines0, wake_mu0, mu0],
-                &[meshes.nodes_m, meshes.velocities_m_s, mask],
+                &[meshes.nodes_m, meshes.velocities_m_s, mask, live_rows],
                 &[free_stream_m_s, meshes.dt_s],
                 n_steps,
                 move |b, carry, x, p| {
                     let (lines, wake_mu, mu_prev) = (carry[0], carry[1], carry[2]);
-                    let (nodes, velocities, first_mask) = (x[0], x[1], x[2]);
+                    let (nodes, velocities, first_mask, n_live) = (x[0], x[1], x[2], x[3]);
                     let (v_inf, dt) = (p[0], p[1]);
                     let flow = step_flow(b, &s, nodes, velocities, v_inf)?;
                     // Wake lines: TE, TE + f·V_TE·Δt, older lines convected with the free stream.
@@ -327,24 +334,27 @@ pub fn unsteady_flow(
                         parts.push(add(b, older, v_dt)?);
                     }
                     let new_lines = concat(b, &parts, 0)?;
-                    let wake_nodes = reshape(b, new_lines, [n_lines * n_span, 3])?;
-                    let (c_wake, _) = influence(b, &wake_topo, wake_nodes, flow.geo.centres)?;
-                    // Frozen rows shift one downstream; row 0 is the new, unknown one.
-                    let zero_row = b.constant(Array::zeros([1, n_strips]));
-                    let mut old_parts = vec![zero_row];
-                    if n_steps >= 2 {
-                        old_parts.push(slice(b, wake_mu, 0, 0, n_steps - 1, 1)?);
-                    }
-                    let old = concat(b, &old_parts, 0)?;
-                    let old_flat = reshape(b, old, [n_steps * n_strips])?;
-                    let c_new = slice(b, c_wake, 1, 0, n_strips, 1)?;
+                    let first_lines = slice(b, new_lines, 0, 0, 2, 1)?;
+                    let first_nodes = reshape(b, first_lines, [2 * n_span, 3])?;
+                    let (c_new, _) = influence(b, &first_topo, first_nodes, flow.geo.centres)?;
                     let k_up = scatter_add(b, c_new, 1, &upper, n)?;
                     let k_lo = scatter_add(b, c_new, 1, &lower, n)?;
                     let a1 = add(b, flow.doublet, k_up)?;
                     let a = sub(b, a1, k_lo)?;
                     let b_sigma = mat_vec(b, flow.source, flow.sigma)?;
-                    let w_old = mat_vec(b, c_wake, old_flat)?;
-                    let known = add(b, b_sigma, w_old)?;
+                    let known = match &old_topo {
+                        Some(old_topo) => {
+                            // Frozen rows shift one downstream: row r ≥ 1 holds the strength
+                            // shed r steps ago.
+                            let old_lines = slice(b, new_lines, 0, 1, n_lines, 1)?;
+                            let old_nodes = reshape(b, old_lines, [n_steps * n_span, 3])?;
+                            let old_mu = slice(b, wake_mu, 0, 0, n_steps - 1, 1)?;
+                            let old_mu = reshape(b, old_mu, [(n_steps - 1) * n_strips])?;
+                            let w_old = doublet_potential(b, old_topo, old_nodes, flow.geo.centres, old_mu, n_live)?;
+                            add(b, b_sigma, w_old)?
+                        }
+                        None => b_sigma,
+                    };
                     let rhs = neg(b, known)?;
                     let mu = solve(b, a, rhs)?;
                     let mu_up = gather(b, mu, 0, &upper)?;
