@@ -82,6 +82,6 @@ pub use kinematics::{
     Kinematics, StepMeshes, constant_acceleration, heave, pitch, rigid_steady, step_meshes, travelling_wave,
 };
 pub use panels::{PanelGeometry, panel_geometry};
-pub use steady::{SteadyFlow, node_input, steady_flow, surface_gradient};
+pub use steady::{SteadyFlow, node_input, steady_flow, surface_gradient, surface_gradient_unfolded};
 pub use surface::{Closure, NEIGHBOUR_SLOTS, Orientation, Surface, SurfaceOptions, TrailingEdge};
 pub use unsteady::{UnsteadyFlow, UnsteadyOptions, unsteady_flow};

@@ -480,3 +480,80 @@ fn eel_influence_at_its_own_collocation_points_passes_check_derivatives() {
     eprintln!("{n} panels: {report}");
     assert!(report.passed, "{report}");
 }
+
+/// The eel's nose-face corner triangles (1 mm, next to 9 cm side panels across a right angle):
+/// the chord to the side panel's centre projected on a triangle's plane moves by the chord
+/// times the triangle's tilt, so the projected-chord gradient changes by percents over
+/// micrometres of node motion and central differences at the usual step miss it; offsets
+/// measured along the surface keep the gradient smooth.
+#[test]
+fn surface_gradient_across_the_eel_nose_corner_is_smooth_in_the_nodes() {
+    let (eel, x, _) = eel_body(crate::geometry::PanelMeshOptions { n_side_chordwise: 3, n_side_spanwise: 3 }).unwrap();
+    let (free, map) = tied_nodes(&x);
+    let n = eel.n_panels();
+    let check = |unfolded: bool| {
+        let mut g = Graph::new();
+        let free_var = g.input_with("independent_nodes", Array::new([free.len() / 3, 3], free.clone()));
+        let nodes = anguilla_ops::gather(&mut g, free_var, 0, &map).unwrap();
+        let geo = panel_geometry(&mut g, eel.topology(), nodes).unwrap();
+        // A smooth field over the body: a linear function of the centres.
+        let w = g.constant(Array::vector(vec![0.3, 1.0, 3.0]));
+        let f = anguilla_ops::einsum(&mut g, "jd,d->j", &[geo.centres, w]).unwrap();
+        let (gl, gm) = if unfolded {
+            surface_gradient_unfolded(&mut g, &eel, nodes, &geo, f).unwrap()
+        } else {
+            surface_gradient(&mut g, &eel, &geo, f).unwrap()
+        };
+        let r = g.constant(Array::vector(random_values(n, 23)));
+        let (gl, gm) = (anguilla_ops::mul(&mut g, gl, r).unwrap(), anguilla_ops::mul(&mut g, gm, r).unwrap());
+        let total_l = anguilla_ops::sum_all(&mut g, gl).unwrap();
+        let total_m = anguilla_ops::sum_all(&mut g, gm).unwrap();
+        check_derivatives(&g, &[total_l, total_m], &[free_var], &[], &CheckOptions::rtol(1e-5)).unwrap()
+    };
+    let chord = check(false);
+    eprintln!("projected chords: {chord}");
+    assert!(!chord.passed, "the projected-chord gradient is expected to be too steep for central differences");
+    let surface = check(true);
+    eprintln!("offsets along the surface: {surface}");
+    assert!(surface.passed, "{surface}");
+}
+
+/// On a flat patch the offsets along the surface are the chords between the centres.
+#[test]
+fn unfolded_and_chord_gradients_agree_on_a_flat_sheet() {
+    let (n_chord, n_span) = (5, 4);
+    let mut x = Vec::new();
+    for i in 0..n_chord {
+        for j in 0..n_span {
+            let (u, v) = (i as f64 + 0.1 * (j as f64).powi(2), j as f64 * (1.0 + 0.05 * i as f64));
+            x.extend([u, v, 0.0]);
+        }
+    }
+    let sheet = Surface::new(
+        SurfaceOptions {
+            name: "flat sheet".into(),
+            n_chord,
+            n_span,
+            orientation: Orientation::GridOrderOutward,
+            closure: Closure::Open,
+            trailing_edge: false,
+        },
+        &x,
+    )
+    .unwrap();
+    let mut g = Graph::new();
+    let nodes = node_input(&mut g, "nodes", &x);
+    let geo = panel_geometry(&mut g, sheet.topology(), nodes).unwrap();
+    let w = g.constant(Array::vector(vec![0.7, -1.3, 0.0]));
+    let f = anguilla_ops::einsum(&mut g, "jd,d->j", &[geo.centres, w]).unwrap();
+    let f2 = anguilla_ops::square(&mut g, f).unwrap();
+    let (a_l, a_m) = surface_gradient(&mut g, &sheet, &geo, f2).unwrap();
+    let (b_l, b_m) = surface_gradient_unfolded(&mut g, &sheet, nodes, &geo, f2).unwrap();
+    let mut p = Program::compile(&g, &[a_l, a_m, b_l, b_m]).unwrap();
+    p.run().unwrap();
+    for (a, b) in [(a_l, b_l), (a_m, b_m)] {
+        for (u, v) in p.get(a).unwrap().iter().zip(p.get(b).unwrap()) {
+            assert!((u - v).abs() < 1e-12 * (1.0 + u.abs()), "{u} vs {v}");
+        }
+    }
+}

@@ -15,7 +15,8 @@
 //!   placeholder panels downstream of the first trailing edge;
 //! - `(C + K_w) μ = −B σ − C_w μ_w,old`, with `K_w` adding the new row's influence `±C_w0` to the
 //!   columns of the upper and lower trailing-edge panels (`μ_w0 = μ_upper − μ_lower`);
-//! - `Q = (V_rel·l̂ − ∂μ/∂l) l̂ + (V_rel·m̂ − ∂μ/∂m) m̂`;
+//! - `Q = (V_rel·l̂ − ∂μ/∂l) l̂ + (V_rel·m̂ − ∂μ/∂m) m̂`, the gradient of μ by least squares
+//!   over offsets measured along the surface ([`super::surface_gradient_unfolded`]);
 //! - `p − p∞ = ½ρ(|V_rel|² − |Q|²) + ρ ∂μ/∂t`, i.e.
 //!   `Cp = 1 − |Q|²/|V_rel|² + (2/|V_rel|²) ∂μ/∂t`, `∂μ/∂t` the backward difference (0 at the
 //!   first step); the gauge pressure is formed without dividing by `|V_rel|²`, so a body
@@ -30,7 +31,7 @@ use super::error::FluidError;
 use super::influence::{PanelTopology, doublet_potential, influence};
 use super::kinematics::StepMeshes;
 use super::panels::{PanelGeometry, panel_geometry};
-use super::steady::surface_gradient;
+use super::steady::surface_gradient_unfolded;
 use super::surface::Surface;
 use anguilla_graph::{Array, Graph, GraphError, ScanOptions, StepOutputs, VarId, scale, scan};
 use anguilla_ops::{
@@ -139,6 +140,7 @@ fn corner_mean(g: &mut Graph, topology: &PanelTopology, v: VarId) -> Result<VarI
 
 /// Per-step quantities shared by the wake and wake-free bodies.
 struct StepFlow {
+    nodes: VarId,
     sigma: VarId,
     v_rel: VarId,
     geo: PanelGeometry,
@@ -161,7 +163,7 @@ fn step_flow(
     let vn = sum(g, vn_terms, &[1])?;
     let sigma = neg(g, vn)?;
     let (doublet, source) = influence(g, surface.topology(), nodes, geo.centres)?;
-    Ok(StepFlow { sigma, v_rel, geo, doublet, source })
+    Ok(StepFlow { nodes, sigma, v_rel, geo, doublet, source })
 }
 
 /// Surface velocity, pressure and force of one step, from μ and the step's μ increment rate.
@@ -182,7 +184,7 @@ fn step_loads(
     density: f64,
 ) -> Result<StepLoads, GraphError> {
     let geo = &flow.geo;
-    let (mu_l, mu_m) = surface_gradient(g, surface, geo, mu)?;
+    let (mu_l, mu_m) = surface_gradient_unfolded(g, surface, flow.nodes, geo, mu)?;
     let vl_terms = mul(g, flow.v_rel, geo.l_hat)?;
     let v_l = sum(g, vl_terms, &[1])?;
     let vm_terms = mul(g, flow.v_rel, geo.m_hat)?;

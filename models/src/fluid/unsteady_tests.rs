@@ -101,7 +101,9 @@ fn wing_mean_force_derivatives_through_the_march_pass_check_derivatives() {
     let nodes = anguilla_ops::gather(&mut g, free_var, 0, &map).unwrap();
     let kin = heave(&mut g, nodes, [0.0, 0.0, 1.0], 0.1, 0.3, 0.4, 3).unwrap();
     let meshes = step_meshes(&mut g, &kin).unwrap();
-    let v = g.input_with("free_stream_m_s", Array::vector(vec![1.0, 0.0, 0.05]));
+    // A side-slip too: at zero side-slip dF_x/dV_y is zero by symmetry and its difference
+    // only rounding.
+    let v = g.input_with("free_stream_m_s", Array::vector(vec![1.0, 0.02, 0.05]));
     let options = UnsteadyOptions { checkpoints: 2, ..UnsteadyOptions::default() };
     let flow = unsteady_flow(&mut g, &surface, &x, &meshes, v, &options).unwrap();
     let report =
@@ -168,8 +170,12 @@ pub(super) fn eel_b5(
 
 use anguilla_graph::VarId;
 
+/// The nose face's corner triangles once made these fail (0.6 % and 2.7×): their gradient of
+/// μ used the chord to the side panel across the corner projected on the triangle's plane,
+/// which swings with the triangle's tilt, so the force was a steep (but smooth) function of
+/// the nose nodes' x and the central differences were off, not the derivatives (see
+/// `fluid::tests::surface_gradient_across_the_eel_nose_corner_is_smooth_in_the_nodes`).
 #[test]
-#[ignore = "fails: x-coordinates of the flat nose face's nodes give 0.6 % (pressure) and 2.7× (with the boundary layer) against central differences; forward and reverse agree, so a primal/derivative mismatch in a shared rule, likely the influence kernel for field points in a panel's plane"]
 fn eel_travelling_wave_mean_pressure_force_derivatives_pass_check_derivatives() {
     let (g, inputs, pressure, _) = eel_b5(3, 3, 1.5, 0.1, 4, 1);
     let fx = anguilla_ops::Indices::vector(vec![0]);
@@ -181,7 +187,6 @@ fn eel_travelling_wave_mean_pressure_force_derivatives_pass_check_derivatives() 
 }
 
 #[test]
-#[ignore = "fails: x-coordinates of the flat nose face's nodes give 0.6 % (pressure) and 2.7× (with the boundary layer) against central differences; forward and reverse agree, so a primal/derivative mismatch in a shared rule, likely the influence kernel for field points in a panel's plane"]
 fn eel_travelling_wave_mean_force_with_boundary_layer_derivatives_pass_check_derivatives() {
     let (g, inputs, _, total) = eel_b5(3, 3, 1.5, 0.1, 4, 1);
     let fx = anguilla_ops::Indices::vector(vec![0]);
@@ -304,313 +309,4 @@ fn eel_travelling_wave_thrust_is_positive_and_scales_with_amplitude_squared() {
     eprintln!("eel 7×5 at 1.5 Hz: mean pressure force x {t:?} N; half-amplitude change ratio {ratio:.4}");
     assert!(t[2] > 0.0, "{t:?}");
     assert!((ratio / 0.25 - 1.0).abs() < 0.1, "{ratio}");
-}
-
-#[test]
-#[ignore]
-fn diag_bisect() {
-    let (surface, x, _) =
-        eel_body(crate::geometry::PanelMeshOptions { n_side_chordwise: 3, n_side_spanwise: 3 }).unwrap();
-    let (free, map) = independent_nodes(&x);
-    for k in [33usize, 35] {
-        eprintln!("free node {k}: {:?}", &free[3 * k..3 * k + 3]);
-    }
-    for which in 0..4 {
-        let mut g = Graph::new();
-        let free_var = g.input_with("independent_nodes", Array::new([free.len() / 3, 3], free.clone()));
-        let nodes = anguilla_ops::gather(&mut g, free_var, 0, &map).unwrap();
-        let v = g.input_with("free_stream_m_s", Array::vector(vec![-0.297, 0.0, 0.0]));
-        let fx = anguilla_ops::Indices::vector(vec![0]);
-        let out = match which {
-            0 => {
-                let f = steady_flow(&mut g, &surface, nodes, v, 1000.0).unwrap().force_n;
-                anguilla_ops::gather(&mut g, f, 0, &fx).unwrap()
-            }
-            1 => steady_flow(&mut g, &surface, nodes, v, 1000.0).unwrap().mu_m2_s,
-            _ => {
-                let kin = rigid_steady(&mut g, nodes, 0.1, 2).unwrap();
-                let meshes = step_meshes(&mut g, &kin).unwrap();
-                let opts = UnsteadyOptions::default();
-                let f = unsteady_flow(&mut g, &surface, &x, &meshes, v, &opts).unwrap();
-                if which == 2 {
-                    anguilla_ops::gather(&mut g, f.mean_pressure_force_n, 0, &fx).unwrap()
-                } else {
-                    f.mu_m2_s
-                }
-            }
-        };
-        let report = check_derivatives(&g, &[out], &[free_var], &[], &CheckOptions::rtol(1e-5)).unwrap();
-        eprintln!("case {which}: {report}");
-    }
-}
-
-#[test]
-#[ignore]
-fn diag_pairs() {
-    let (surface, x, _) =
-        eel_body(crate::geometry::PanelMeshOptions { n_side_chordwise: 3, n_side_spanwise: 3 }).unwrap();
-    let (free, map) = independent_nodes(&x);
-    let n = surface.n_panels();
-    let topo = surface.topology().clone();
-    let map_v: Vec<usize> = (0..x.len() / 3).map(|k| map.values()[k]).collect();
-    let expand = |f: &[f64]| -> Vec<f64> { map_v.iter().flat_map(|&r| f[3 * r..3 * r + 3].to_vec()).collect() };
-    let centres = |xn: &[f64]| -> Vec<f64> {
-        topo.corners()
-            .iter()
-            .flat_map(|c| (0..3).map(|d| 0.25 * c.iter().map(|&k| xn[3 * k + d]).sum::<f64>()).collect::<Vec<_>>())
-            .collect()
-    };
-    for coord in [96usize, 90, 108, 101, 107] {
-        let mut g = Graph::new();
-        let free_var = g.input_with("independent_nodes", Array::new([free.len() / 3, 3], free.clone()));
-        let nodes = anguilla_ops::gather(&mut g, free_var, 0, &map).unwrap();
-        let geo = panel_geometry(&mut g, surface.topology(), nodes).unwrap();
-        let (d, s) = influence(&mut g, surface.topology(), nodes, geo.centres).unwrap();
-        let mut seed = vec![0.0; free.len()];
-        seed[coord] = 1.0;
-        let seed_v = g.constant(Array::new([free.len() / 3, 3], seed));
-        let dots = anguilla_graph::jvp(&mut g, &[d, s], &[free_var], &[seed_v]).unwrap();
-        let (dd, sd) = (dots[0].unwrap(), dots[1].unwrap());
-        let mut p = Program::compile(&g, &[dd, sd]).unwrap();
-        p.run().unwrap();
-        let (dd, sd) = (p.get(dd).unwrap().to_vec(), p.get(sd).unwrap().to_vec());
-        let h = 1e-7;
-        let eval = |delta: f64| {
-            let mut f = free.clone();
-            f[coord] += delta;
-            let xn = expand(&f);
-            influence_values(&topo, &xn, &centres(&xn))
-        };
-        let (dp, sp) = eval(h);
-        let (dm, sm) = eval(-h);
-        let (dp2, sp2) = eval(2.0 * h);
-        let (dm2, sm2) = eval(-2.0 * h);
-        let mut worst = Vec::new();
-        for k in 0..n * n {
-            let fd_d = (8.0 * (dp[k] - dm[k]) - (dp2[k] - dm2[k])) / (12.0 * h);
-            let fd_s = (8.0 * (sp[k] - sm[k]) - (sp2[k] - sm2[k])) / (12.0 * h);
-            worst.push(((fd_d - dd[k]).abs() / (fd_d.abs() + 1e-3), k, "D", fd_d, dd[k]));
-            worst.push(((fd_s - sd[k]).abs() / (fd_s.abs() + 1e-5), k, "S", fd_s, sd[k]));
-        }
-        worst.sort_by(|a, b| b.0.partial_cmp(&a.0).unwrap());
-        eprintln!("coordinate {coord}:");
-        for w in &worst[..8] {
-            let (i, j) = (w.1 / n, w.1 % n);
-            let f = topo.frame(&x, j);
-            let c = centres(&x);
-            let pc = [c[3 * i] - f.rc[0], c[3 * i + 1] - f.rc[1], c[3 * i + 2] - f.rc[2]];
-            let pn = pc[0] * f.n[0] + pc[1] * f.n[1] + pc[2] * f.n[2];
-            eprintln!(
-                "  {} point {i} ({:?}) panel {j} ({:?}): fd {:.6e} jvp {:.6e}, pn {pn:.3e}, size {:.3e}",
-                w.2,
-                surface.grid_index(i),
-                surface.grid_index(j),
-                w.3,
-                w.4,
-                f.size
-            );
-        }
-    }
-}
-
-#[test]
-#[ignore]
-fn diag_steps() {
-    let (g, inputs, pressure, _) = eel_b5(3, 3, 1.5, 0.1, 4, 1);
-    let mut g = g;
-    let fx = anguilla_ops::Indices::vector(vec![0]);
-    let thrust = anguilla_ops::gather(&mut g, pressure, 0, &fx).unwrap();
-    let grads = anguilla_graph::derivative(&mut g, thrust, &inputs[..1]).unwrap();
-    let mut p = Program::compile(&g, &[thrust, grads[0]]).unwrap();
-    p.run().unwrap();
-    let base: Vec<f64> = p.get(inputs[0]).unwrap().to_vec();
-    let grad = p.get(grads[0]).unwrap().to_vec();
-    let mut f = Program::compile(&g, &[thrust]).unwrap();
-    for coord in [108usize, 96, 123] {
-        for h in [1e-4, 3e-5, 1e-5, 3e-6, 1e-6, 3e-7, 1e-7] {
-            let mut at = |d: f64| {
-                let mut x = base.clone();
-                x[coord] += d;
-                f.set(inputs[0], &x).unwrap();
-                f.run().unwrap();
-                f.get(thrust).unwrap()[0]
-            };
-            let fd = (at(h) - at(-h)) / (2.0 * h);
-            eprintln!("coord {coord} h {h:.0e}: fd {fd:.9e} ad {:.9e} rel {:.3e}", grad[coord], fd / grad[coord] - 1.0);
-        }
-    }
-}
-
-#[test]
-#[ignore]
-fn diag_fields() {
-    let (surface, x, _) =
-        eel_body(crate::geometry::PanelMeshOptions { n_side_chordwise: 3, n_side_spanwise: 3 }).unwrap();
-    let xs: Vec<f64> = x.chunks(3).map(|p| p[0]).collect();
-    let x_nose = xs.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-    let length = x_nose - xs.iter().cloned().fold(f64::INFINITY, f64::min);
-    let (free, map) = independent_nodes(&x);
-    let mut g = Graph::new();
-    let free_var = g.input_with("independent_nodes", Array::new([free.len() / 3, 3], free.clone()));
-    let nodes = anguilla_ops::gather(&mut g, free_var, 0, &map).unwrap();
-    let f = g.input_with("frequency_hz", Array::scalar(1.5));
-    let a_tail = g.input_with("a_tail_m", Array::scalar(0.1 * length));
-    let kin = travelling_wave(&mut g, nodes, x_nose, length, 1.0, f, a_tail, 4, 1).unwrap();
-    let meshes = step_meshes(&mut g, &kin).unwrap();
-    let v = g.constant(Array::vector(vec![-0.297, 0.0, 0.0]));
-    let flow = unsteady_flow(&mut g, &surface, &x, &meshes, v, &UnsteadyOptions::default()).unwrap();
-    let step1 = anguilla_ops::slice(&mut g, meshes.nodes_m, 0, 1, 2, 1).unwrap();
-    let step1 = anguilla_ops::reshape(&mut g, step1, [surface.n_nodes(), 3]).unwrap();
-    let geo = panel_geometry(&mut g, surface.topology(), step1).unwrap();
-    let mu1 = anguilla_ops::slice(&mut g, flow.mu_m2_s, 0, 1, 2, 1).unwrap();
-    let mu1 = anguilla_ops::reshape(&mut g, mu1, [surface.n_panels()]).unwrap();
-    let (gl, gm) = surface_gradient(&mut g, &surface, &geo, mu1).unwrap();
-    let outs = [flow.mu_m2_s, flow.surface_velocity_m_s, geo.normals, geo.l_hat, geo.m_hat, geo.centres, gl, gm];
-    let names = ["mu", "velocity", "normals", "l", "m", "centres", "mu_l", "mu_m"];
-    let mut p = Program::compile(&g, &outs).unwrap();
-    let coord = 108;
-    let mut at = |d: f64| -> Vec<Vec<f64>> {
-        let mut fr = free.clone();
-        fr[coord] += d;
-        p.set(free_var, &fr).unwrap();
-        p.run().unwrap();
-        outs.iter().map(|&o| p.get(o).unwrap().to_vec()).collect()
-    };
-    let base = at(0.0);
-    let mut diffs = Vec::new();
-    for h in [1e-6, 1e-7] {
-        let (a, b) = (at(h), at(-h));
-        diffs.push(
-            a.iter()
-                .zip(&b)
-                .map(|(u, w)| u.iter().zip(w).map(|(x, y)| (x - y) / (2.0 * h)).collect::<Vec<_>>())
-                .collect::<Vec<_>>(),
-        );
-    }
-    let n = surface.n_panels();
-    for (k, name) in names.iter().enumerate() {
-        let (d1, d2) = (&diffs[0][k], &diffs[1][k]);
-        let scale = d2.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let mut worst: Vec<(f64, usize)> =
-            d1.iter().zip(d2).enumerate().map(|(i, (a, b))| ((a - b).abs() / (b.abs() + 1e-3 * scale), i)).collect();
-        worst.sort_by(|a, b| b.0.partial_cmp(&a.0).unwrap());
-        for &(r, i) in worst.iter().take(4) {
-            let per = if k < 2 { base[k].len() / 4 } else { base[k].len() };
-            let (step, rest) = (i / per, i % per);
-            let panel = if base[k].len() % (3 * n) == 0 { rest / 3 } else { rest };
-            let gi =
-                if panel < n && *name != "nodes" { format!("{:?}", surface.grid_index(panel)) } else { String::new() };
-            eprintln!(
-                "{name}[{i}] step {step} panel {panel} {gi}: d(h=1e-6) {:.6e} d(h=1e-7) {:.6e} rel {r:.3e} value {:.4e}",
-                d1[i], d2[i], base[k][i]
-            );
-        }
-    }
-}
-
-#[test]
-#[ignore]
-fn diag_stencil() {
-    for (nc, ns) in [(3usize, 3usize), (15, 11)] {
-        let (surface, x, _) =
-            eel_body(crate::geometry::PanelMeshOptions { n_side_chordwise: nc, n_side_spanwise: ns }).unwrap();
-        let topo = surface.topology();
-        let n = surface.n_panels();
-        let frames: Vec<_> = (0..n).map(|p| topo.frame(&x, p)).collect();
-        let mut rows = Vec::new();
-        for p in 0..n {
-            let f = &frames[p];
-            let (mut a, mut b, mut d) = (0.0, 0.0, 0.0);
-            for q in surface.neighbours()[p].iter().flatten() {
-                let off: Vec<f64> = (0..3).map(|k| frames[*q].rc[k] - f.rc[k]).collect();
-                let ol = off[0] * f.l[0] + off[1] * f.l[1] + off[2] * f.l[2];
-                let om = off[0] * f.m[0] + off[1] * f.m[1] + off[2] * f.m[2];
-                a += ol * ol;
-                b += ol * om;
-                d += om * om;
-            }
-            let tr = a + d;
-            let det = a * d - b * b;
-            let disc = ((tr * tr / 4.0) - det).max(0.0).sqrt();
-            let (l1, l2) = (tr / 2.0 + disc, tr / 2.0 - disc);
-            rows.push((l1 / l2, p, l2.sqrt(), l1.sqrt()));
-        }
-        rows.sort_by(|a, b| b.0.partial_cmp(&a.0).unwrap());
-        eprintln!("mesh {nc}x{ns}:");
-        for r in rows.iter().take(8) {
-            eprintln!(
-                "  panel {} {:?}: cond {:.3e}, offsets {:.3e} .. {:.3e} m, size {:.3e}, n {:?}",
-                r.1,
-                surface.grid_index(r.1),
-                r.0,
-                r.2,
-                r.3,
-                frames[r.1].size,
-                frames[r.1].n
-            );
-        }
-    }
-}
-
-#[test]
-#[ignore]
-fn diag_panel() {
-    let (surface, x, _) =
-        eel_body(crate::geometry::PanelMeshOptions { n_side_chordwise: 3, n_side_spanwise: 3 }).unwrap();
-    let topo = surface.topology();
-    for p in [32usize, 28, 33, 36] {
-        let f = topo.frame(&x, p);
-        eprintln!("panel {p} {:?}: corners {:?}", surface.grid_index(p), topo.corners()[p]);
-        for c in topo.corners()[p] {
-            eprintln!("    node {c}: {:?}", &x[3 * c..3 * c + 3]);
-        }
-        eprintln!(
-            "  n {:?} m {:?} l {:?} live {:?} s {:?} neighbours {:?}",
-            f.n,
-            f.m,
-            f.l,
-            f.live,
-            f.s,
-            surface.neighbours()[p]
-        );
-    }
-}
-
-#[test]
-#[ignore]
-fn diag_ls() {
-    let (surface, x, _) =
-        eel_body(crate::geometry::PanelMeshOptions { n_side_chordwise: 3, n_side_spanwise: 3 }).unwrap();
-    let topo = surface.topology();
-    let mu: Vec<f64> =
-        (0..surface.n_panels()).map(|p| topo.frame(&x, p).rc[2] * 3.0 + topo.frame(&x, p).rc[1]).collect();
-    let ls = |xn: &[f64], p: usize| {
-        let f = topo.frame(xn, p);
-        let mut s = [0.0; 5];
-        let mut offs = Vec::new();
-        for q in surface.neighbours()[p].iter().flatten() {
-            let fq = topo.frame(xn, *q);
-            let off: Vec<f64> = (0..3).map(|k| fq.rc[k] - f.rc[k]).collect();
-            let ol = off[0] * f.l[0] + off[1] * f.l[1] + off[2] * f.l[2];
-            let om = off[0] * f.m[0] + off[1] * f.m[1] + off[2] * f.m[2];
-            let df = mu[*q] - mu[p];
-            s[0] += ol * ol;
-            s[1] += ol * om;
-            s[2] += om * om;
-            s[3] += ol * df;
-            s[4] += om * df;
-            offs.push((ol, om));
-        }
-        let det = s[0] * s[2] - s[1] * s[1];
-        ((s[2] * s[3] - s[1] * s[4]) / det, (s[0] * s[4] - s[1] * s[3]) / det, det, offs, f.l, f.m)
-    };
-    for h in [-1e-5, -3e-6, -1e-6, 0.0, 1e-6, 3e-6, 1e-5] {
-        let mut xn = x.clone();
-        xn[3 * 41] += h;
-        let r = ls(&xn, 32);
-        eprintln!(
-            "h {h:+.0e}: mu_l {:.9e} mu_m {:.9e} det {:.4e} offs {:?} l {:?} m {:?}",
-            r.0, r.1, r.2, r.3, r.4, r.5
-        );
-    }
 }
