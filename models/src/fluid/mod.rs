@@ -75,12 +75,13 @@ pub use boundary_layer::{
 pub use error::FluidError;
 pub use forces::{Friction, MarchingLines, friction, total_force};
 pub use influence::{
-    Influence, InfluenceJvp, InfluenceVjp, PanelTopology, influence, influence_values, influence_vjp_values,
+    DoubletPotential, DoubletPotentialJvp, DoubletPotentialVjp, Influence, InfluenceJvp, InfluenceVjp, PanelTopology,
+    doublet_potential, influence, influence_values, influence_vjp_values,
 };
 pub use kinematics::{
     Kinematics, StepMeshes, constant_acceleration, heave, pitch, rigid_steady, step_meshes, travelling_wave,
 };
 pub use panels::{PanelGeometry, panel_geometry};
-pub use steady::{SteadyFlow, node_input, steady_flow, surface_gradient};
+pub use steady::{SteadyFlow, node_input, steady_flow, surface_gradient, surface_gradient_unfolded};
 pub use surface::{Closure, NEIGHBOUR_SLOTS, Orientation, Surface, SurfaceOptions, TrailingEdge};
 pub use unsteady::{UnsteadyFlow, UnsteadyOptions, unsteady_flow};

@@ -101,7 +101,9 @@ fn wing_mean_force_derivatives_through_the_march_pass_check_derivatives() {
     let nodes = anguilla_ops::gather(&mut g, free_var, 0, &map).unwrap();
     let kin = heave(&mut g, nodes, [0.0, 0.0, 1.0], 0.1, 0.3, 0.4, 3).unwrap();
     let meshes = step_meshes(&mut g, &kin).unwrap();
-    let v = g.input_with("free_stream_m_s", Array::vector(vec![1.0, 0.0, 0.05]));
+    // A side-slip too: at zero side-slip dF_x/dV_y is zero by symmetry and its difference
+    // only rounding.
+    let v = g.input_with("free_stream_m_s", Array::vector(vec![1.0, 0.02, 0.05]));
     let options = UnsteadyOptions { checkpoints: 2, ..UnsteadyOptions::default() };
     let flow = unsteady_flow(&mut g, &surface, &x, &meshes, v, &options).unwrap();
     let report =
@@ -168,8 +170,12 @@ pub(super) fn eel_b5(
 
 use anguilla_graph::VarId;
 
+/// The nose face's corner triangles once made these fail (0.6 % and 2.7×): their gradient of
+/// μ used the chord to the side panel across the corner projected on the triangle's plane,
+/// which swings with the triangle's tilt, so the force was a steep (but smooth) function of
+/// the nose nodes' x and the central differences were off, not the derivatives (see
+/// `fluid::tests::surface_gradient_across_the_eel_nose_corner_is_smooth_in_the_nodes`).
 #[test]
-#[ignore = "fails: x-coordinates of the flat nose face's nodes give 0.6 % (pressure) and 2.7× (with the boundary layer) against central differences; forward and reverse agree, so a primal/derivative mismatch in a shared rule, likely the influence kernel for field points in a panel's plane"]
 fn eel_travelling_wave_mean_pressure_force_derivatives_pass_check_derivatives() {
     let (g, inputs, pressure, _) = eel_b5(3, 3, 1.5, 0.1, 4, 1);
     let fx = anguilla_ops::Indices::vector(vec![0]);
@@ -181,7 +187,6 @@ fn eel_travelling_wave_mean_pressure_force_derivatives_pass_check_derivatives() 
 }
 
 #[test]
-#[ignore = "fails: x-coordinates of the flat nose face's nodes give 0.6 % (pressure) and 2.7× (with the boundary layer) against central differences; forward and reverse agree, so a primal/derivative mismatch in a shared rule, likely the influence kernel for field points in a panel's plane"]
 fn eel_travelling_wave_mean_force_with_boundary_layer_derivatives_pass_check_derivatives() {
     let (g, inputs, _, total) = eel_b5(3, 3, 1.5, 0.1, 4, 1);
     let fx = anguilla_ops::Indices::vector(vec![0]);
