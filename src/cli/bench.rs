@@ -62,6 +62,10 @@ pub fn run(args: BenchArgs) -> Result<(), CliError> {
         cycles: args.cycles,
     };
     for bench in selected {
+        if bench == Benchmark::B6 {
+            print_line(&super::codesign::bench_b6()?.to_string())?;
+            continue;
+        }
         let mut printed = Ok(());
         run_benchmark(bench, &options, &mut |record| {
             if printed.is_ok() {

@@ -16,7 +16,7 @@ use anguilla::models::eel::{
 use anguilla::models::geometry::{Design, EelGeometry};
 use anguilla::models::io::{LinePlot, Series};
 use anguilla::solvers::{Control, History, Iteration, Observer, Problem, SqpOptions, Status, check_sizes, sqp};
-use clap::Args;
+use clap::{Args, Parser};
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -90,6 +90,8 @@ struct Solved {
     /// (iteration, CoT) of every iteration.
     convergence: Vec<(usize, f64)>,
     result: SwimResult,
+    /// Seconds: building the graph, the structure's load paths, the rest of the evaluations.
+    timing: [f64; 3],
 }
 
 fn execute(args: &CodesignArgs, out: &mut RunDir) -> Result<Status, CliError> {
@@ -203,10 +205,13 @@ fn solve(
         "codesign {label}: building the swimming body (module level {}, {} element, {} steps per cycle) at {} m/s",
         setup.level, setup.element, setup.dynamic.steps_per_cycle, start.speed_m_s
     ));
+    let built = Instant::now();
     let cg =
         CodesignGraph::new(setup, start, parametrization).map_err(|e| CliError::error(format!("codesign: {e}")))?;
     check_start_carries(&cg, start)?;
-    let mut problem = cg.problem().map_err(|e| CliError::error(format!("codesign {label}: {e}")))?;
+    let (mut problem, clock) = cg.problem().map_err(|e| CliError::error(format!("codesign {label}: {e}")))?;
+    let t_build_s = built.elapsed().as_secs_f64();
+    let sqp_started = Instant::now();
     let (n, m) = (problem.n(), problem.m());
     let provenance = provenance(0);
     let (history, records) = if args.resume {
@@ -218,6 +223,7 @@ fn solve(
     problem.set_replay(records);
     let mut observer = CodesignObserver { label, history, stop_after, convergence: Vec::new(), last: Instant::now() };
     let report = sqp(&mut problem, options, &mut observer);
+    let t_sqp_s = sqp_started.elapsed().as_secs_f64();
     observer.history.finish().map_err(|e| CliError::error(e.to_string()))?;
     if problem.replay_diverged() {
         log_line(&format!("warning: codesign {label}: the run left the recorded history; it continued from there"));
@@ -243,6 +249,7 @@ fn solve(
         n_gev: report.n_gev,
         convergence: observer.convergence,
         result,
+        timing: [t_build_s, clock.seconds(), t_sqp_s - clock.seconds()],
     })
 }
 
@@ -320,6 +327,7 @@ fn finish(
         "n_model_evaluations": n_fev,
         "n_gradient_evaluations": n_gev,
         "wall_s": wall_s,
+        "timing": timing_json(baseline, main),
         "settings": settings,
         "provenance": provenance(0),
     });
@@ -560,4 +568,51 @@ fn map_section(point: &SwimPoint, rows: &[MapRow], setup: &SwimSetup) -> String 
         ));
     }
     md
+}
+
+/// `anguilla bench B6`: `codesign --parametrization multilevel` at default settings from a
+/// cold start (baseline included) in a scratch directory, reported as BENCHMARKS.md fixes it.
+///
+/// # Errors
+/// A failed run.
+pub fn bench_b6() -> Result<Value, CliError> {
+    let out = std::env::temp_dir().join(format!("anguilla-b6-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let cli = super::Cli::try_parse_from(["anguilla", "codesign", "--out", &out.display().to_string()])
+        .map_err(|e| CliError::error(format!("B6: {e}")))?;
+    let super::Command::Codesign(args) = cli.command else {
+        return Err(CliError::error("B6: not a codesign command line"));
+    };
+    let started = Instant::now();
+    let status = run_in(&args.out, |dir| execute(&args, dir)).map(|_| ());
+    let wall_s = started.elapsed().as_secs_f64();
+    let summary = std::fs::read_to_string(out.join("summary.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<Value>(&t).ok())
+        .ok_or_else(|| CliError::error(format!("B6: the run wrote no summary ({status:?})")))?;
+    let _ = std::fs::remove_dir_all(&out);
+    Ok(json!({
+        "bench": "B6",
+        "parametrization": "multilevel",
+        "status": summary["status"],
+        "wall_s": wall_s,
+        "n_model_evaluations": summary["n_model_evaluations"],
+        "n_gradient_evaluations": summary["n_gradient_evaluations"],
+        "reduction": summary["reduction"],
+        "t_structure_s": summary["timing"]["t_structure_s"],
+        "t_fluid_s": summary["timing"]["t_chain_s"],
+        "t_geometry_s": summary["timing"]["t_build_s"],
+        "timing": summary["timing"],
+    }))
+}
+
+/// Where the time went, summed over the problems solved.
+fn timing_json(baseline: &Solved, main: Option<&Solved>) -> Value {
+    let mut t = [0.0; 3];
+    for s in std::iter::once(baseline).chain(main) {
+        for (a, b) in t.iter_mut().zip(s.timing) {
+            *a += b;
+        }
+    }
+    json!({"t_build_s": t[0], "t_structure_s": t[1], "t_chain_s": t[2]})
 }

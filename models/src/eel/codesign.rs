@@ -134,9 +134,12 @@ impl CodesignGraph {
     /// uninterrupted one does), and a pressure the module cannot carry at a design is a model
     /// failure the optimizer backs off from.
     ///
+    /// Also returns the clock of the load paths: the seconds spent solving the structure
+    /// alone, so a run can say where its time goes.
+    ///
     /// # Errors
     /// [`OptimizeError`] when the programs cannot be built.
-    pub fn problem(&self) -> Result<Problem, OptimizeError> {
+    pub fn problem(&self) -> Result<(Problem, StructureClock), OptimizeError> {
         let g = &self.swim.design.structure.graph;
         let structure = Program::compile(g, &[self.swim.design.structure.u])?;
         let inputs: Vec<(VarId, std::ops::Range<usize>)> = {
@@ -151,9 +154,21 @@ impl CodesignGraph {
                 .collect()
         };
         let pressure = self.swim.design.structure.pressure;
-        let mut load_path = LoadPath { structure, inputs, pressure, last: None };
+        let clock = StructureClock::default();
+        let mut load_path = LoadPath { structure, inputs, pressure, last: None, clock: clock.clone() };
         let prepare: PrepareFn = Box::new(move |x, program| load_path.prepare(x, program));
-        Problem::from_graph_prepared(g, prepare)
+        Ok((Problem::from_graph_prepared(g, prepare)?, clock))
+    }
+}
+
+/// Seconds spent on the module's load paths (shared with the problem that spends them).
+#[derive(Clone, Debug, Default)]
+pub struct StructureClock(std::rc::Rc<std::cell::Cell<f64>>);
+
+impl StructureClock {
+    /// The seconds so far.
+    pub fn seconds(&self) -> f64 {
+        self.0.get()
     }
 }
 
@@ -164,6 +179,7 @@ struct LoadPath {
     pressure: VarId,
     /// The bits of the last point and the structure's solution there.
     last: Option<(Vec<u64>, Vec<f64>)>,
+    clock: StructureClock,
 }
 
 impl LoadPath {
@@ -182,7 +198,10 @@ impl LoadPath {
             }
             let target_pa = target_pa.ok_or_else(|| EvalError::input("the pressure is not a design variable"))?;
             self.structure.reset_state();
-            step_to(&mut self.structure, self.pressure, 0.0, target_pa, &StepOptions::default()).map_err(|e| {
+            let started = std::time::Instant::now();
+            let stepped = step_to(&mut self.structure, self.pressure, 0.0, target_pa, &StepOptions::default());
+            self.clock.0.set(self.clock.0.get() + started.elapsed().as_secs_f64());
+            stepped.map_err(|e| {
                 EvalError::domain(format!("the module's load path to {:.4} kPa at this design: {e}", target_pa / 1e3))
             })?;
             let u = self.structure.outputs().first().copied().ok_or_else(|| EvalError::input("no structure output"))?;
