@@ -1,6 +1,7 @@
 //! The models crate's error type.
 
 use crate::eel::EelError;
+use crate::fluid::{BoundaryLayerError, FluidError};
 use crate::structure::StructureError;
 use anguilla_graph::{EvalError, GraphError};
 use anguilla_solvers::OptimizeError;
@@ -20,6 +21,12 @@ pub enum ModelError {
     /// The eel robot's models failed (the actuator module's design, bending run or checkpoint).
     #[error(transparent)]
     Eel(#[from] EelError),
+    /// The panel method failed (a surface that cannot carry panels, sizes that do not fit).
+    #[error(transparent)]
+    Fluid(#[from] FluidError),
+    /// The boundary layer's input was bad when the program ran (a line and station named).
+    #[error(transparent)]
+    BoundaryLayer(#[from] BoundaryLayerError),
     /// Setting up an optimization or estimation problem failed.
     #[error(transparent)]
     Optimize(#[from] OptimizeError),
@@ -29,6 +36,14 @@ pub enum ModelError {
     /// Reading or writing a file (VTK, Gmsh, SVG) failed.
     #[error(transparent)]
     Io(#[from] crate::io::IoError),
+    /// A value about to be written is NaN or infinite (nothing is written).
+    #[error("{what} is {value}: not finite, nothing written")]
+    NonFiniteOutput {
+        /// Where: the file or frame, the column or field, the row or panel.
+        what: String,
+        /// The value found.
+        value: f64,
+    },
     /// An option has a value the model or workload cannot use.
     #[error("{option}: {message}")]
     InvalidOption {

@@ -21,6 +21,7 @@ mod predict;
 mod problem_file;
 pub mod run_dir;
 mod simulate;
+mod simulate_flow;
 
 use clap::{Parser, Subcommand};
 use std::fmt;
@@ -59,7 +60,8 @@ pub enum Command {
     /// Minimize a problem file's objective under its constraints (SQP), or fit its
     /// least-squares section (Levenberg-Marquardt); history and summary in --out.
     Optimize(optimize::OptimizeArgs),
-    /// Run a virtual experiment: the module's bending curve or a coupon stress–stretch curve.
+    /// Run a virtual experiment: the module's bending curve, a coupon stress–stretch curve or
+    /// the potential flow about a rigid body.
     Simulate(simulate::SimulateArgs),
     /// Fit a material law to measured coupon data: parameters, 95% intervals, RMSE and the
     /// parameter combinations the data cannot see (calibration.json, fit.svg in --out).

@@ -1,5 +1,6 @@
 //! `anguilla simulate`: the virtual bending experiment on the actuator module and the coupon
-//! curves (uniaxial, equibiaxial, pure shear), as CLI.md fixes them.
+//! curves (uniaxial, equibiaxial, pure shear), as CLI.md fixes them; `simulate flow` is
+//! [`super::simulate_flow`].
 
 use super::CliError;
 use super::run_dir::{CommonArgs, RunDir, log_line, provenance, run_in, stderr_is_terminal};
@@ -37,6 +38,10 @@ pub enum Experiment {
     Equibiaxial(CouponArgs),
     /// Pure-shear coupon: DIR/pure-shear.csv (stretch,nominal_stress_pa).
     PureShear(CouponArgs),
+    /// Potential flow about a rigid body (with --viscous the boundary layer and skin
+    /// friction): DIR/surface.csv, DIR/forces.csv, DIR/summary.json, DIR/flow.pvd with
+    /// DIR/frames/*.vtu (cp, mu, velocity, the wake sheet) and DIR/forces.svg.
+    Flow(super::simulate_flow::FlowArgs),
 }
 
 /// Material selection shared by the experiments.
@@ -238,6 +243,7 @@ pub fn run(args: SimulateArgs) -> Result<(), CliError> {
         Experiment::Uniaxial(a) => coupon(a, CouponMode::Uniaxial),
         Experiment::Equibiaxial(a) => coupon(a, CouponMode::Equibiaxial),
         Experiment::PureShear(a) => coupon(a, CouponMode::PureShear),
+        Experiment::Flow(a) => super::simulate_flow::run(a),
     }
 }
 

@@ -15,6 +15,9 @@
 //! - `boundary_layer`: Thwaites' laminar boundary layer on a batch of marching lines (graph
 //!   operations), the laminar separation point, and the maps between panels and stations.
 //! - `forces`: skin [`friction`] from the boundary layer and the [`total_force`] model.
+//! - `output`: ParaView time series of a surface and its wake ([`write_time_series`]), the
+//!   frames of an unsteady run ([`unsteady_frames`]) and force-history plots.
+//! - `cases`: the validation cases of `anguilla simulate flow` ([`run_flow_case`]).
 //! - `error`: [`FluidError`].
 //!
 //! # Conventions
@@ -50,6 +53,7 @@
 //!   the body does.
 mod bodies;
 mod boundary_layer;
+mod cases;
 #[cfg(test)]
 mod boundary_layer_tests;
 mod error;
@@ -57,6 +61,7 @@ mod forces;
 mod influence;
 mod kernel;
 mod kinematics;
+mod output;
 mod panels;
 mod steady;
 mod surface;
@@ -72,6 +77,10 @@ pub use boundary_layer::{
     SEPARATION_LAMBDA, ThwaitesQuadrature, check_stations, laminar_separation, panel_mean, panel_stations,
     thwaites_boundary_layer,
 };
+pub use cases::{
+    FlowBody, FlowCase, FlowMotion, FlowRun, PanelTable, SeparationEntry, ViscousTable, run_flow_case,
+    run_flow_case_with,
+};
 pub use error::FluidError;
 pub use forces::{Friction, MarchingLines, friction, total_force};
 pub use influence::{
@@ -79,6 +88,10 @@ pub use influence::{
 };
 pub use kinematics::{
     Kinematics, StepMeshes, constant_acceleration, heave, pitch, rigid_steady, step_meshes, travelling_wave,
+};
+pub use output::{
+    CellField, FlowFrame, WakeSheet, force_history_plot, frame_grid, frame_variables, unsteady_frames,
+    write_time_series, write_time_series_with,
 };
 pub use panels::{PanelGeometry, panel_geometry};
 pub use steady::{SteadyFlow, node_input, steady_flow, surface_gradient};
