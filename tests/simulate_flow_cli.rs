@@ -162,7 +162,8 @@ fn spheroid_acceleration_gives_lambs_added_mass() {
         s["added_mass_coefficient"]
     );
     assert!((lamb_k1(6.0) - 0.04518).abs() < 5e-5);
-    assert!((m / exact - 1.0).abs() < 0.05, "added mass {m} kg against Lamb's {exact} kg");
+    // −1.9 % at 300 panels against the exact volume (the panels enclose 2.8 % less).
+    assert!((m / exact - 1.0).abs() < 0.03, "added mass {m} kg against Lamb's {exact} kg");
     let (_, rows) = csv(&dir.join("forces.csv"));
     assert_eq!(rows.len(), 3);
     let pvd = std::fs::read_to_string(dir.join("flow.pvd")).unwrap();

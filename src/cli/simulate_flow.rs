@@ -35,8 +35,9 @@ pub struct FlowArgs {
     #[arg(long, value_name = "MOTION", default_value = "steady", allow_hyphen_values = true)]
     pub motion: String,
     /// The panel count aimed at (the mesh used is reported): sphere and spheroid ≈ 2n² panels
-    /// with n meridional stations; wing n panels per section side and 2n spanwise, 4n² in all;
-    /// eel the paper's 15 × 11 mesh (456 panels) scaled to it.
+    /// with n meridional stations; wing n panels per section side and 2n spanwise, 4n² in all
+    /// (n raised where a coarser leading edge would fold); eel the paper's 15 × 11 mesh (456
+    /// panels) scaled to it.
     #[arg(long, value_name = "N", default_value_t = 400)]
     pub panels: usize,
     /// Free-stream speed U (m/s).

@@ -29,6 +29,7 @@
 //! `ρ(τ_w/ρ)A Q̂` per panel and step joins the pressure force (both scales 1).
 
 use super::bodies::{WingOptions, eel_body, prolate_spheroid, rectangular_wing, sphere};
+use super::error::FluidError;
 use super::boundary_layer::{
     BoundaryLayerOptions, LaminarSeparation, laminar_separation, panel_mean, panel_stations, thwaites_boundary_layer,
 };
@@ -638,15 +639,27 @@ pub fn run_flow_case_with(case: &FlowCase, stage: &mut dyn FnMut(&str)) -> Resul
             (s, x, m, PI * diameter_m * diameter_m / 4.0, length_m)
         }
         FlowBody::Wing { aspect_ratio, thickness_percent, chord_m } => {
-            let (n_chordwise, n_spanwise) = wing_sizes(case.panels);
-            let (s, x) = rectangular_wing(&WingOptions {
-                aspect_ratio,
-                chord_m,
-                thickness_ratio: thickness_percent / 100.0,
-                n_chordwise,
-                n_spanwise,
-            })?;
-            let m = format!("rectangular wing, {n_chordwise} panels per side × {n_spanwise} spanwise");
+            let (n_aimed, n_spanwise) = wing_sizes(case.panels);
+            // A coarse section turns more than 120° between its two leading-edge panels (a
+            // fold to the surface's check); the chordwise count is raised until it does not.
+            let mut n_chordwise = n_aimed;
+            let (s, x) = loop {
+                let options = WingOptions {
+                    aspect_ratio,
+                    chord_m,
+                    thickness_ratio: thickness_percent / 100.0,
+                    n_chordwise,
+                    n_spanwise,
+                };
+                match rectangular_wing(&options) {
+                    Err(FluidError::FoldedPanel { .. }) if n_chordwise < n_aimed + 64 => n_chordwise += 1,
+                    other => break other?,
+                }
+            };
+            let mut m = format!("rectangular wing, {n_chordwise} panels per section side × {n_spanwise} spanwise");
+            if n_chordwise > n_aimed {
+                m.push_str(&format!(" (raised from {n_aimed} per side: a coarser leading edge folds)"));
+            }
             (s, x, m, aspect_ratio * chord_m * chord_m, chord_m)
         }
         FlowBody::Eel => {
