@@ -298,14 +298,20 @@ fn bad_input_is_one_line_naming_the_flag_and_leaves_only_error_txt() {
     fails("accelerate-on-wing", &["--body", "wing:6:12", "--motion", "accelerate:1"], 1, "--motion");
     fails("chord-on-sphere", &["--body", "sphere:1", "--chord-m", "2"], 1, "--chord-m");
     fails("too-many-panels", &["--body", "sphere:1", "--panels", "100000000000"], 1, "--panels");
-    fails("too-many-steps", &["--body", "wing:6:12", "--motion", "heave:0.1:1", "--cycles", "1000000000"], 1, "--panels");
+    fails(
+        "too-many-steps",
+        &["--body", "wing:6:12", "--motion", "heave:0.1:1", "--cycles", "1000000000"],
+        1,
+        "--panels",
+    );
     fails("panels-not-a-number", &["--body", "sphere:1", "--panels", "many"], 2, "--panels");
 }
 
 #[test]
 fn a_failed_run_keeps_an_earlier_result_and_a_rerun_replaces_the_frames() {
     let dir = out_dir("rerun");
-    let ok = flow(&dir, &["--body", "wing:4:12", "--motion", "impulsive:4", "--panels", "36", "--chords-travelled", "0.5"]);
+    let ok =
+        flow(&dir, &["--body", "wing:4:12", "--motion", "impulsive:4", "--panels", "36", "--chords-travelled", "0.5"]);
     assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
     let frames = |d: &Path| std::fs::read_dir(d.join("frames")).unwrap().count();
     assert_eq!(frames(&dir), 4);

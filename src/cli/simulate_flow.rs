@@ -27,8 +27,8 @@ pub struct FlowArgs {
     /// along +x); eel (the baseline robot's body, rigid, nose at +x, free stream along −x).
     #[arg(long, value_name = "BODY")]
     pub body: String,
-    /// The motion: steady; alpha:DEG (steady at incidence, wings); heave:H:K (z = H·chord·
-    /// sin ωt, K = ω·chord/(2U), wings); pitch:DEG:K (θ = DEG·sin ωt about the quarter chord,
+    /// The motion: steady; alpha:DEG (steady at incidence, wings); heave:H:K
+    /// (z = H·chord·sin ωt, K = ω·chord/(2U), wings); pitch:DEG:K (θ = DEG·sin ωt about the quarter chord,
     /// nose up positive, wings); impulsive:DEG (from rest to U at incidence DEG at t = 0,
     /// wings); accelerate:A (constant acceleration A m/s² along the free stream from U, sphere
     /// and spheroid).
@@ -236,7 +236,9 @@ fn progress_bar() -> ProgressBar {
         return ProgressBar::hidden();
     }
     let bar = ProgressBar::with_draw_target(None, ProgressDrawTarget::stderr());
-    bar.set_style(ProgressStyle::with_template("{spinner} simulate flow: {msg} [{elapsed}]").expect("a valid template"));
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} simulate flow: {msg} [{elapsed}]").expect("a valid template"),
+    );
     bar.enable_steady_tick(Duration::from_millis(120));
     bar
 }
@@ -278,7 +280,13 @@ fn mean_steps(case: &FlowCase, n_steps: usize) -> std::ops::Range<usize> {
     }
 }
 
-fn write_results(args: &FlowArgs, case: &FlowCase, run: &FlowRun, out: &mut RunDir, bar: &ProgressBar) -> Result<(), CliError> {
+fn write_results(
+    args: &FlowArgs,
+    case: &FlowCase,
+    run: &FlowRun,
+    out: &mut RunDir,
+    bar: &ProgressBar,
+) -> Result<(), CliError> {
     let n_steps = run.t_s.len();
     let q_area = run.dynamic_pressure_pa * run.reference_area_m2;
     // forces.csv
@@ -307,8 +315,19 @@ fn write_results(args: &FlowArgs, case: &FlowCase, run: &FlowRun, out: &mut RunD
     let mut surface = Csv::new("surface.csv", &columns);
     for p in 0..run.surface.n_panels() {
         let (c, nrm) = (t.centres_m[p], t.normals[p]);
-        let mut row =
-            vec![c[0], c[1], c[2], nrm[0], nrm[1], nrm[2], t.areas_m2[p], t.cp[p], t.mu_m2_s[p], t.sigma_m_s[p], t.ue_m_s[p]];
+        let mut row = vec![
+            c[0],
+            c[1],
+            c[2],
+            nrm[0],
+            nrm[1],
+            nrm[2],
+            t.areas_m2[p],
+            t.cp[p],
+            t.mu_m2_s[p],
+            t.sigma_m_s[p],
+            t.ue_m_s[p],
+        ];
         if let Some(v) = &run.viscous {
             row.extend([
                 v.theta_m[p],
@@ -371,9 +390,11 @@ fn write_results(args: &FlowArgs, case: &FlowCase, run: &FlowRun, out: &mut RunD
     let text = serde_json::to_string_pretty(&summary).map_err(|e| CliError::error(format!("summary.json: {e}")))?;
     // forces.svg
     let side: Vec<f64> = total.iter().map(|f| f[1]).collect();
-    let series = [("drag (N)", drags.as_slice()), ("lift (N)", lifts.as_slice()), ("side force fy (N)", side.as_slice())];
-    let plot = force_history_plot(&format!("simulate flow: {} in {}", args.body, args.motion), &run.t_s, &series, "force (N)")
-        .map_err(model_error)?;
+    let series =
+        [("drag (N)", drags.as_slice()), ("lift (N)", lifts.as_slice()), ("side force fy (N)", side.as_slice())];
+    let plot =
+        force_history_plot(&format!("simulate flow: {} in {}", args.body, args.motion), &run.t_s, &series, "force (N)")
+            .map_err(model_error)?;
     // The ParaView series goes into the staging directory as frames/ and flow.pvd.
     let staged_pvd = out.staged_path("flow.pvd")?;
     out.staged_path("frames")?;
@@ -413,9 +434,22 @@ mod tests {
             FlowBody::Wing { aspect_ratio: 6.0, thickness_percent: 12.0, chord_m: 0.5 }
         );
         assert_eq!(parse_body("eel", 1.0).unwrap(), FlowBody::Eel);
-        assert_eq!(parse_motion("heave:0.1:0.5").unwrap(), FlowMotion::Heave { amplitude_chords: 0.1, reduced_frequency: 0.5 });
+        assert_eq!(
+            parse_motion("heave:0.1:0.5").unwrap(),
+            FlowMotion::Heave { amplitude_chords: 0.1, reduced_frequency: 0.5 }
+        );
         assert_eq!(parse_motion("alpha:-4").unwrap(), FlowMotion::Alpha { deg: -4.0 });
-        for bad in ["cube:1", "sphere", "sphere:", "sphere:1:2", "sphere:x", "eel:3", "spheroid:6", "sphere:nan", "wing:inf:12"] {
+        for bad in [
+            "cube:1",
+            "sphere",
+            "sphere:",
+            "sphere:1:2",
+            "sphere:x",
+            "eel:3",
+            "spheroid:6",
+            "sphere:nan",
+            "wing:inf:12",
+        ] {
             let e = parse_body(bad, 1.0).unwrap_err();
             assert!(e.message.starts_with("--body: "), "{bad}: {}", e.message);
         }

@@ -29,10 +29,10 @@
 //! `ρ(τ_w/ρ)A Q̂` per panel and step joins the pressure force (both scales 1).
 
 use super::bodies::{WingOptions, eel_body, prolate_spheroid, rectangular_wing, sphere};
-use super::error::FluidError;
 use super::boundary_layer::{
     BoundaryLayerOptions, LaminarSeparation, laminar_separation, panel_mean, panel_stations, thwaites_boundary_layer,
 };
+use super::error::FluidError;
 use super::forces::MarchingLines;
 use super::kinematics::{Kinematics, StepMeshes, constant_acceleration, heave, pitch, rigid_steady, step_meshes};
 use super::output::{CellField, FlowFrame, frame_variables, unsteady_frames};
@@ -408,12 +408,17 @@ impl FlowCase {
                 if self.body.is_lifting() {
                     return Err(invalid(
                         "--motion",
-                        format!("accelerate:A is for closed bodies without a wake (sphere, spheroid); the body is a {body}"),
+                        format!(
+                            "accelerate:A is for closed bodies without a wake (sphere, spheroid); the body is a {body}"
+                        ),
                     ));
                 }
                 positive("--motion", "acceleration A (m/s²)", acceleration_m_s2)?;
                 if self.accelerate_steps < 2 {
-                    return Err(invalid("--steps", format!("{}: accelerate needs at least 2 steps", self.accelerate_steps)));
+                    return Err(invalid(
+                        "--steps",
+                        format!("{}: accelerate needs at least 2 steps", self.accelerate_steps),
+                    ));
                 }
             }
         }
@@ -481,7 +486,9 @@ fn wing_lines(surface: &Surface) -> Result<Lines, ModelError> {
         .chordwise
         .iter()
         .zip(&m.strips)
-        .map(|(chord, &j)| chord.iter().map(|&i| [node(i, j), node(i, j + 1), node(i + 1, j), node(i + 1, j + 1)]).collect())
+        .map(|(chord, &j)| {
+            chord.iter().map(|&i| [node(i, j), node(i, j + 1), node(i + 1, j), node(i + 1, j + 1)]).collect()
+        })
         .collect();
     let labels = m.strips.iter().zip(&m.upper).map(|(&j, &u)| (j, if u { "upper" } else { "lower" })).collect();
     Ok(Lines { panels: m.panels, edges, labels })
@@ -501,7 +508,9 @@ fn meridian_lines(surface: &Surface, x: &[f64], free_stream: [f64; 3]) -> Result
         let panels: Option<Vec<usize>> = order.iter().map(|&j| surface.live_index(i, j)).collect();
         let Some(panels) = panels else { continue };
         lines.panels.push(panels);
-        lines.edges.push(order.iter().map(|&j| [node(i, j), node(i + 1, j), node(i, j + 1), node(i + 1, j + 1)]).collect());
+        lines
+            .edges
+            .push(order.iter().map(|&j| [node(i, j), node(i + 1, j), node(i, j + 1), node(i + 1, j + 1)]).collect());
         lines.labels.push((i, "meridian"));
     }
     if lines.panels.is_empty() {
@@ -666,7 +675,8 @@ pub fn run_flow_case_with(case: &FlowCase, stage: &mut dyn FnMut(&str)) -> Resul
             let options = eel_sizes(case.panels);
             let (s, x, _) = eel_body(options)?;
             let xs: Vec<f64> = x.chunks(3).map(|p| p[0]).collect();
-            let length = xs.iter().copied().fold(f64::NEG_INFINITY, f64::max) - xs.iter().copied().fold(f64::INFINITY, f64::min);
+            let length =
+                xs.iter().copied().fold(f64::NEG_INFINITY, f64::max) - xs.iter().copied().fold(f64::INFINITY, f64::min);
             // The wetted area, summed from the panel areas once the run has them.
             let wetted = 0.0;
             let m = format!(
@@ -739,7 +749,11 @@ pub fn run_flow_case_with(case: &FlowCase, stage: &mut dyn FnMut(&str)) -> Resul
     let flow = unsteady_flow(&mut g, &surface, &x, &meshes, v_inf, &options)?;
     let last = last_geometry(&mut g, &surface, &meshes, v_inf)?;
     let lines = if case.viscous {
-        Some(if case.body.is_lifting() { wing_lines(&surface)? } else { meridian_lines(&surface, &x, free_stream_direction)? })
+        Some(if case.body.is_lifting() {
+            wing_lines(&surface)?
+        } else {
+            meridian_lines(&surface, &x, free_stream_direction)?
+        })
     } else {
         None
     };
@@ -798,10 +812,11 @@ pub fn run_flow_case_with(case: &FlowCase, stage: &mut dyn FnMut(&str)) -> Resul
         _ => None,
     };
     if let Some(v) = &viscous {
-        frames.last_mut().expect("a step").cell_data.extend([
-            CellField::scalar("theta_m", v.theta_m.clone()),
-            CellField::scalar("cf", v.cf.clone()),
-        ]);
+        frames
+            .last_mut()
+            .expect("a step")
+            .cell_data
+            .extend([CellField::scalar("theta_m", v.theta_m.clone()), CellField::scalar("cf", v.cf.clone())]);
     }
     let added_mass_kg = match case.motion {
         FlowMotion::Accelerate { acceleration_m_s2 } => {
@@ -893,7 +908,7 @@ mod tests {
             aspect_ratio: 4.0,
             chord_m: 1.0,
             thickness_ratio: 0.12,
-            n_chordwise: 4,
+            n_chordwise: 6,
             n_spanwise: 4,
         })
         .unwrap();

@@ -53,9 +53,9 @@
 //!   the body does.
 mod bodies;
 mod boundary_layer;
-mod cases;
 #[cfg(test)]
 mod boundary_layer_tests;
+mod cases;
 mod error;
 mod forces;
 mod influence;

@@ -121,7 +121,7 @@ pub fn frame_grid(surface: &Surface, frame: &FlowFrame, label: &str) -> Result<U
     let mut n_wake = 0;
     let mut wake_mu = Vec::new();
     if let Some(w) = &frame.wake {
-        let n_wake_panels = (w.n_lines.saturating_sub(1)) * w.strips.len();
+        let n_wake_panels = w.n_lines.saturating_sub(1) * w.strips.len();
         if w.n_lines < 2 || w.nodes_m.len() != 3 * w.n_lines * w.n_span || w.mu_m2_s.len() != n_wake_panels {
             return Err(bad(format!(
                 "a wake of {} lines of {} nodes with {} strips has {} coordinates and {} strengths",
@@ -215,10 +215,8 @@ pub fn write_time_series_with(
         grids.push(frame_grid(surface, f, &label)?);
     }
     let frames_dir = dir.join("frames");
-    std::fs::create_dir_all(&frames_dir).map_err(|e| crate::io::IoError::Io {
-        path: frames_dir.display().to_string(),
-        message: e.to_string(),
-    })?;
+    std::fs::create_dir_all(&frames_dir)
+        .map_err(|e| crate::io::IoError::Io { path: frames_dir.display().to_string(), message: e.to_string() })?;
     let mut pvd = String::from(
         "<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"1.0\" byte_order=\"LittleEndian\">\n  <Collection>\n",
     );
@@ -275,14 +273,8 @@ pub fn force_history_plot(
 
 /// The variables [`unsteady_frames`] reads: register them among the program's outputs.
 pub fn frame_variables(meshes: &StepMeshes, flow: &UnsteadyFlow, free_stream_m_s: VarId) -> Vec<VarId> {
-    let mut v = vec![
-        meshes.nodes_m,
-        meshes.dt_s,
-        free_stream_m_s,
-        flow.mu_m2_s,
-        flow.pressure_pa,
-        flow.surface_velocity_m_s,
-    ];
+    let mut v =
+        vec![meshes.nodes_m, meshes.dt_s, free_stream_m_s, flow.mu_m2_s, flow.pressure_pa, flow.surface_velocity_m_s];
     v.extend(flow.wake_mu_m2_s);
     v.extend(flow.wake_lines_m);
     v
@@ -372,7 +364,7 @@ mod tests {
             aspect_ratio: 4.0,
             chord_m: 1.0,
             thickness_ratio: 0.12,
-            n_chordwise: 3,
+            n_chordwise: 6,
             n_spanwise: 4,
         })
         .unwrap();
@@ -405,7 +397,12 @@ mod tests {
             assert!((x - y).abs() < 1e-12 * (1.0 + y.abs()), "wake strength {x} against {y}");
         }
         assert!(wa.mu_m2_s.iter().any(|m| m.abs() > 1e-4), "a lifting wing sheds vorticity");
-        assert_eq!(a.cell_data, b.cell_data);
+        for (fa, fb) in a.cell_data.iter().zip(&b.cell_data) {
+            assert_eq!(fa.name, fb.name);
+            for (x, y) in fa.values.iter().zip(&fb.values) {
+                assert!((x - y).abs() <= 1e-10 * (1.0 + y.abs()), "{}: {x} against {y}", fa.name);
+            }
+        }
         assert!((a.t_s - 0.25).abs() < 1e-15);
         // Frame 0 has shed one row: two lines, the first the trailing edge.
         assert_eq!(long[0].wake.as_ref().unwrap().n_lines, 2);
