@@ -296,8 +296,7 @@ fn write_results(
     );
     let total = run.force_n();
     let (mut drags, mut lifts) = (Vec::with_capacity(n_steps), Vec::with_capacity(n_steps));
-    for k in 0..n_steps {
-        let f = total[k];
+    for (k, &f) in total.iter().enumerate() {
         let (drag, lift) = run.drag_lift(f);
         let (drag_p, _) = run.drag_lift(run.pressure_force_n[k]);
         let (drag_f, _) = run.drag_lift(run.friction_force_n[k]);
