@@ -78,7 +78,7 @@ fn simulate_swim_writes_forces_summary_frames_and_plot() {
     let pvd = std::fs::read_to_string(out.join("swim.pvd")).unwrap();
     assert_eq!(pvd.matches("<DataSet").count(), 4);
     let last = std::fs::read_to_string(out.join("frames/swim_0003.vtu")).unwrap();
-    assert!(last.contains("\"cp\"") && last.contains("\"mu_m2_s\"") && last.contains("\"wake\""));
+    assert!(last.contains("\"cp\"") && last.contains("\"mu\"") && last.contains("\"part\""), "{last}");
 }
 
 #[test]

@@ -344,7 +344,7 @@ fn finish(
     out.write("report.md", report)?;
     out.write("cross_sections.svg", cross_sections(baseline, main)?.to_svg())?;
     out.write("convergence.svg", convergence_plot(baseline, main).to_svg())?;
-    write_swim_files(out, setup, &final_problem.point, &final_problem.result)?;
+    write_swim_files(out, &final_problem.point, &final_problem.result)?;
     out.commit()?;
     print_line(&summary.to_string())?;
     let _ = args;

@@ -123,7 +123,7 @@ fn execute(args: &SwimArgs, out: &mut RunDir) -> Result<(), CliError> {
         "t_solve_s": t_s,
         "provenance": provenance(0),
     });
-    write_swim_files(out, &setup, &point, &r)?;
+    write_swim_files(out, &point, &r)?;
     let text = serde_json::to_string_pretty(&summary).map_err(|e| CliError::error(format!("summary.json: {e}")))?;
     out.write("summary.json", format!("{text}\n"))?;
     out.commit()?;

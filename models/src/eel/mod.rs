@@ -36,8 +36,8 @@ pub use bending::{BendingOptions, BendingPoint, BendingResult, simulate_bending}
 pub use checkpoint::BendingCheckpoint;
 pub use codesign::{
     BASELINE_SPEED_M_S, BODY_LENGTHS_PER_SECOND, CodesignGraph, FREQUENCY_BOUNDS_HZ, FREQUENCY_SCALER, HEIGHT_SCALER,
-    NET_FORCE_SCALER, OBJECTIVE_SCALER, PRESSURE_BOUNDS_PA, PRESSURE_SCALER, Parametrization, StructureClock, WIDTH_SCALER,
-    check_control,
+    NET_FORCE_SCALER, OBJECTIVE_SCALER, PRESSURE_BOUNDS_PA, PRESSURE_SCALER, Parametrization, StructureClock,
+    WIDTH_SCALER, check_control,
 };
 pub use design::{
     DesignGraph, ModuleDesign, ModuleOptions, baseline_geometry, baseline_module_mesh, baseline_module_mesh_divided,
