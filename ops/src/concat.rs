@@ -2,8 +2,8 @@
 //! (one operation with several outputs). Their rules are each other: the transpose of a
 //! concatenation is a split (slices), that of a split a concatenation.
 
-use crate::index::slice;
 use crate::layout::{check_axis, check_rank, reshape, shape_of};
+use crate::slice::slice;
 use anguilla_graph::{
     ArrayMut, ArrayRef, Dependence, EvalCtx, EvalError, Graph, GraphError, Op, Shape, ShapeError, Site, Tangent, VarId,
     arity, materialize,

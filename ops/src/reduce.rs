@@ -1,5 +1,5 @@
-//! Reductions over axes — sum, mean, product and Euclidean norm — and the linear recurrence
-//! (a scan along one axis) that gives the product derivatives without dividing by `x`.
+//! Reductions over axes — sum, mean, product and Euclidean norm. The product's derivatives
+//! come from the linear recurrence (`recurrence.rs`) without dividing by `x`.
 //!
 //! A reduction removes the axes it reduces. Its reverse rule reshapes the cotangent to the
 //! keep-dims shape (reduced axes of length 1) and broadcasts it back with `broadcast_to`.
@@ -8,11 +8,12 @@
 
 use crate::broadcast::broadcast_to;
 use crate::elementwise::{div, mul, sign};
-use crate::index::{AxisSlice, pad, slice};
 use crate::layout::{MAX_RANK, around_axis, check_axis, check_rank, odometer2, ones, reshape, row_major, shape_of};
+use crate::recurrence::{linear_recurrence, shift_along};
+use crate::slice::{AxisSlice, pad};
 use anguilla_graph::{
     Array, ArrayMut, ArrayRef, Dependence, EvalCtx, EvalError, Graph, GraphError, Op, Shape, ShapeError, Site, Tangent,
-    VarId, add_tangents, arity, scale, zeros,
+    VarId, arity, scale,
 };
 
 /// Which axes of `x` are reduced, after checking `axes` (any order, no repeats).
@@ -467,19 +468,6 @@ impl Op for Prod {
     }
 }
 
-/// `x` moved by one position along `axis` with a zero entering: `y[k] = x[k − 1]`, `y[0] = 0`
-/// when `delay`, else `y[k] = x[k + 1]`, `y[n − 1] = 0`.
-fn shift_along(g: &mut Graph, x: VarId, axis: usize, delay: bool) -> Result<VarId, GraphError> {
-    let shape = g.shape(x).clone();
-    let n = shape[axis];
-    if n == 1 {
-        return Ok(zeros(g, shape));
-    }
-    let (from, to) = if delay { (0, 1) } else { (1, 0) };
-    let part = slice(g, x, axis, from, from + n - 1, 1)?;
-    pad(g, part, shape, &[AxisSlice::range(axis, to, to + n - 1)])
-}
-
 /// `p[k] = Π_{m≠k} x[m]` along `axis`, as prefix products times suffix products.
 fn prod_of_others(g: &mut Graph, x: VarId, axis: usize) -> Result<VarId, GraphError> {
     let shape = g.shape(x).clone();
@@ -500,101 +488,6 @@ fn prod_of_others(g: &mut Graph, x: VarId, axis: usize) -> Result<VarId, GraphEr
     let a = shift_along(g, x, axis, false)?;
     let suffix = linear_recurrence(g, a, last, axis, true)?;
     mul(g, prefix, suffix)
-}
-
-/// The first-order linear recurrence along one axis, `h[k] = a[k]·h[k−1] + b[k]` from
-/// `h[−1] = 0` (or, `reverse`, `h[k] = a[k]·h[k+1] + b[k]` from `h[n] = 0`), independently for
-/// every position of the other axes. Cumulative sums (`a = 1`) and products are special cases.
-///
-/// Its rules are recurrences too (the transposed one runs the other way), so it can be
-/// differentiated to any order.
-///
-/// # Rules
-/// - evaluate: as above; `a[0]` (`a[n − 1]` reversed) multiplies zero and is unused
-/// - jvp: `h_dot = recurrence(a, a_dot · h[k∓1] + b_dot)`
-/// - vjp: `b_bar = recurrence'(a[k±1], h_bar)` in the opposite direction, `a_bar = b_bar · h[k∓1]`
-#[derive(Debug, Clone, PartialEq)]
-pub struct LinearRecurrence {
-    /// The axis the recurrence runs along.
-    pub axis: usize,
-    /// Run from the last element to the first.
-    pub reverse: bool,
-}
-
-impl Op for LinearRecurrence {
-    fn name(&self) -> &'static str {
-        "linear_recurrence"
-    }
-    fn infer(&self, inputs: &[Shape]) -> Result<Vec<Shape>, ShapeError> {
-        let [a, b] = arity::<2>(self, inputs)?;
-        if a != b {
-            return Err(ShapeError::new(format!("coefficients a {a} and inputs b {b} differ in shape")));
-        }
-        check_axis(self.axis, a)?;
-        Ok(vec![a.clone()])
-    }
-    fn evaluate(&self, x: &[ArrayRef<'_>], y: &mut [ArrayMut<'_>], _: &mut EvalCtx<'_>) -> Result<(), EvalError> {
-        let (a, b, h) = (x[0].data, x[1].data, &mut *y[0].data);
-        let (outer, n, inner) = around_axis(x[0].shape, self.axis);
-        if h.is_empty() {
-            return Ok(());
-        }
-        for o in 0..outer {
-            let base = o * n * inner;
-            let line = &mut h[base..base + n * inner];
-            let (a, b) = (&a[base..base + n * inner], &b[base..base + n * inner]);
-            if self.reverse {
-                let last = (n - 1) * inner;
-                line[last..].copy_from_slice(&b[last..]);
-                for k in (0..n - 1).rev() {
-                    let (head, tail) = line.split_at_mut((k + 1) * inner);
-                    let (row, next) = (&mut head[k * inner..], &tail[..inner]);
-                    let (ak, bk) = (&a[k * inner..(k + 1) * inner], &b[k * inner..(k + 1) * inner]);
-                    for i in 0..inner {
-                        row[i] = ak[i] * next[i] + bk[i];
-                    }
-                }
-            } else {
-                line[..inner].copy_from_slice(&b[..inner]);
-                for k in 1..n {
-                    let (head, tail) = line.split_at_mut(k * inner);
-                    let (prev, row) = (&head[(k - 1) * inner..], &mut tail[..inner]);
-                    let (ak, bk) = (&a[k * inner..(k + 1) * inner], &b[k * inner..(k + 1) * inner]);
-                    for i in 0..inner {
-                        row[i] = ak[i] * prev[i] + bk[i];
-                    }
-                }
-            }
-        }
-        Ok(())
-    }
-    fn jvp(&self, g: &mut Graph, at: &Site, x_dot: &[Tangent]) -> Result<Vec<Tangent>, GraphError> {
-        let from_a = match x_dot[0] {
-            Some(t) => {
-                let h = shift_along(g, at.output(0), self.axis, !self.reverse)?;
-                Some(mul(g, t, h)?)
-            }
-            None => None,
-        };
-        let Some(rhs) = add_tangents(g, from_a, x_dot[1])? else { return Ok(vec![None]) };
-        Ok(vec![Some(g.apply1(self.clone(), &[at.input(0), rhs])?)])
-    }
-    fn vjp(&self, g: &mut Graph, at: &Site, y_bar: &[Tangent], wanted: &[bool]) -> Result<Vec<Tangent>, GraphError> {
-        let Some(t) = y_bar[0] else { return Ok(vec![None, None]) };
-        let a = shift_along(g, at.input(0), self.axis, self.reverse)?;
-        let back = LinearRecurrence { axis: self.axis, reverse: !self.reverse };
-        let b_bar = g.apply1(back, &[a, t])?;
-        let a_bar = if wanted[0] {
-            let h = shift_along(g, at.output(0), self.axis, !self.reverse)?;
-            Some(mul(g, b_bar, h)?)
-        } else {
-            None
-        };
-        Ok(vec![a_bar, wanted[1].then_some(b_bar)])
-    }
-    fn describe(&self) -> String {
-        format!("axis={}{}", self.axis, if self.reverse { ", reverse" } else { "" })
-    }
 }
 
 /// Adds the sum of `x` over `axes` (removed from the shape); returns `x` itself for no axes.
@@ -687,15 +580,6 @@ pub fn prod(g: &mut Graph, x: VarId, axes: &[usize]) -> Result<VarId, GraphError
 #[track_caller]
 pub fn norm(g: &mut Graph, x: VarId, axes: &[usize]) -> Result<VarId, GraphError> {
     g.apply1(Norm { axes: axes.to_vec() }, &[x])
-}
-
-/// Adds `h = linear_recurrence(a, b)` along `axis` (see [`LinearRecurrence`]).
-///
-/// # Errors
-/// [`GraphError::Shape`] when `a` and `b` differ in shape or `axis` is out of range.
-#[track_caller]
-pub fn linear_recurrence(g: &mut Graph, a: VarId, b: VarId, axis: usize, reverse: bool) -> Result<VarId, GraphError> {
-    g.apply1(LinearRecurrence { axis, reverse }, &[a, b])
 }
 
 #[cfg(test)]
@@ -827,23 +711,6 @@ mod tests {
     }
 
     #[test]
-    fn linear_recurrence_values_and_rules() {
-        let mut g = Graph::new();
-        let a = g.input_with("a", Array::new([2, 3], vec![9., 2., 3., 9., 1., 1.]));
-        let b = g.input_with("b", Array::new([2, 3], vec![1., 1., 1., 1., 2., 3.]));
-        let h = linear_recurrence(&mut g, a, b, 1, false).unwrap();
-        assert_eq!(run1(&g, h).data, vec![1., 3., 10., 1., 3., 6.]);
-        let h = linear_recurrence(&mut g, a, b, 1, true).unwrap();
-        assert_eq!(run1(&g, h).data, vec![9. * 3. + 1., 2. * 1. + 1., 1., 9. * 5. + 1., 1. * 3. + 2., 3.]);
-        for (shape, axis) in [(&[4][..], 0), (&[3, 2], 0), (&[2, 3, 2], 1), (&[1], 0)] {
-            for reverse in [false, true] {
-                let op = LinearRecurrence { axis, reverse };
-                check_op(op, &[arr(shape, 1), arr(shape, 2)], Tol::default()).unwrap();
-            }
-        }
-    }
-
-    #[test]
     fn reduction_errors_are_clear() {
         let mut g = Graph::new();
         let x = g.input("x", [2, 3]);
@@ -855,9 +722,6 @@ mod tests {
         assert!(e.contains("prod") && e.contains("axis 5 is out of range"), "{e}");
         let e = err(norm(&mut g, x, &[3]));
         assert!(e.contains("norm") && e.contains("axis 3"), "{e}");
-        let b = g.input("b", [3, 2]);
-        let e = err(linear_recurrence(&mut g, x, b, 0, false));
-        assert!(e.contains("linear_recurrence") && e.contains("a (2, 3) and inputs b (3, 2) differ"), "{e}");
     }
 
     fn shape_and_axes() -> impl Strategy<Value = (Vec<usize>, Vec<usize>)> {
