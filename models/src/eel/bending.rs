@@ -8,7 +8,8 @@ use super::error::EelError;
 use super::module::{DEFAULT_MODULE_LEVEL, MODULE_HEIGHT_M, baseline_parameters};
 use crate::geometry::Design;
 use crate::structure::{
-    Assembly, ElementKind, Material, OutputKind, STRUCTURE_LABEL, SolveOptions, StepOptions, StructureError, step_to,
+    Assembly, ElementKind, Material, MeshPart, OutputKind, STRUCTURE_LABEL, SolveOptions, StepOptions, StructureError,
+    step_to,
 };
 
 /// A virtual bending experiment on the module.
@@ -157,7 +158,7 @@ pub fn simulate_bending(options: &BendingOptions) -> Result<BendingResult, EelEr
     }
     for (index, &p) in options.pressures_pa.iter().enumerate() {
         if !p.is_finite() {
-            return Err(StructureError::Mesh(format!("pressure {p} Pa is not finite")).into());
+            return Err(StructureError::mesh(MeshPart::Problem, format!("pressure {p} Pa is not finite")).into());
         }
         if index < first_point {
             continue; // reached before the checkpoint

@@ -10,7 +10,7 @@ use crate::geometry::{
     DEFAULT_MESH_BUDGET_BYTES, Design, EelGeometry, GeometryError, GeometryVars, ModuleDimensions, ModuleMesh,
     NestedOptions, basis_matrix, geometry_model, module_nodes,
 };
-use crate::structure::{Assembly, ElementKind, Material, SolveOptions, StructureError, StructureGraph};
+use crate::structure::{Assembly, ElementKind, Material, MeshPart, SolveOptions, StructureError, StructureGraph};
 use anguilla_graph::{Array, Graph, Program, VarId};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock};
@@ -41,9 +41,11 @@ pub fn baseline_module_mesh(level: usize) -> Result<Arc<ModuleMesh>, EelError> {
 /// As [`baseline_module_mesh`].
 pub fn baseline_module_mesh_with_fill(level: usize, fill: bool) -> Result<Arc<ModuleMesh>, EelError> {
     if level > MAX_MODULE_LEVEL {
-        return Err(
-            StructureError::Mesh(format!("module: refinement level {level} is above {MAX_MODULE_LEVEL}")).into()
-        );
+        return Err(StructureError::mesh(
+            MeshPart::Inputs("module"),
+            format!("refinement level {level} is above {MAX_MODULE_LEVEL}"),
+        )
+        .into());
     }
     baseline_module_mesh_divided(1 << level, fill)
 }
@@ -59,9 +61,10 @@ pub fn baseline_module_mesh_divided(divisions: usize, fill: bool) -> Result<Arc<
     type Cache = Mutex<HashMap<(usize, bool), Arc<ModuleMesh>>>;
     static MESHES: OnceLock<Cache> = OnceLock::new();
     if divisions == 0 || divisions > MAX_MODULE_DIVISIONS {
-        return Err(StructureError::Mesh(format!(
-            "module: {divisions} divisions per block edge; 1 to {MAX_MODULE_DIVISIONS} are accepted"
-        ))
+        return Err(StructureError::mesh(
+            MeshPart::Inputs("module"),
+            format!("{divisions} divisions per block edge; 1 to {MAX_MODULE_DIVISIONS} are accepted"),
+        )
         .into());
     }
     let cache = MESHES.get_or_init(|| Mutex::new(HashMap::new()));

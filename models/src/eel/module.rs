@@ -64,7 +64,9 @@
 
 use super::error::EelError;
 use crate::geometry::{DEFAULT_MESH_BUDGET_BYTES, FacetTag, HexMesh, ModuleDimensions, module_mesh};
-use crate::structure::{CellShape, ElementKind, FemMesh, Material, PressureLoad, StructureError, StructureProblem};
+use crate::structure::{
+    CellShape, ElementKind, FemMesh, Material, MeshPart, PressureLoad, StructureError, StructureProblem,
+};
 
 /// The module's reference height (m): the body's mid-section height, 66.7 mm
 /// ([`ModuleDimensions`]).
@@ -119,10 +121,10 @@ pub const MAX_MODULE_DIVISIONS: usize = 5;
 /// either side or no clamp nodes.
 pub fn hex_mesh_problem(mesh: &HexMesh, element: ElementKind) -> Result<StructureProblem, StructureError> {
     if element.shape() != CellShape::Hex8 {
-        return Err(StructureError::Mesh(format!(
-            "module: the module mesh is hexahedral, element {element} needs {:?} cells",
-            element.shape()
-        )));
+        return Err(StructureError::mesh(
+            MeshPart::Inputs("module"),
+            format!("the module mesh is hexahedral, element {element} needs {:?} cells", element.shape()),
+        ));
     }
     let cells: Vec<u32> = mesh.cells.iter().chain(&mesh.fill_cells).flatten().map(|&n| n as u32).collect();
     let regions = mesh
@@ -137,12 +139,15 @@ pub fn hex_mesh_problem(mesh: &HexMesh, element: ElementKind) -> Result<Structur
     };
     let (left, right) = (facets(FacetTag::LeftChamber), facets(FacetTag::RightChamber));
     if left.is_empty() || right.is_empty() || mesh.clamp_nodes.is_empty() {
-        return Err(StructureError::Mesh(format!(
-            "module: the mesh has {} left-chamber facets, {} right-chamber facets and {} clamp nodes; all are needed",
-            left.len(),
-            right.len(),
-            mesh.clamp_nodes.len()
-        )));
+        return Err(StructureError::mesh(
+            MeshPart::Inputs("module"),
+            format!(
+                "the mesh has {} left-chamber facets, {} right-chamber facets and {} clamp nodes; all are needed",
+                left.len(),
+                right.len(),
+                mesh.clamp_nodes.len()
+            ),
+        ));
     }
     Ok(StructureProblem {
         mesh: fem,
@@ -168,7 +173,11 @@ pub fn hex_mesh_problem(mesh: &HexMesh, element: ElementKind) -> Result<Structur
 /// [`StructureError::Mesh`] for a level above [`MAX_MODULE_LEVEL`]; geometry errors.
 pub fn module_hex_mesh(k: usize) -> Result<HexMesh, EelError> {
     if k > MAX_MODULE_LEVEL {
-        return Err(StructureError::Mesh(format!("module: refinement level {k} is above {MAX_MODULE_LEVEL}")).into());
+        return Err(StructureError::mesh(
+            MeshPart::Inputs("module"),
+            format!("refinement level {k} is above {MAX_MODULE_LEVEL}"),
+        )
+        .into());
     }
     Ok(module_mesh(&ModuleDimensions::default(), k as u32, DEFAULT_MESH_BUDGET_BYTES)?)
 }
@@ -184,7 +193,11 @@ pub fn module_hex_mesh(k: usize) -> Result<HexMesh, EelError> {
 /// a non-hexahedral element.
 pub fn module_problem(k: usize, height_m: f64, element: ElementKind) -> Result<StructureProblem, EelError> {
     if !(height_m > 0.0 && height_m.is_finite()) {
-        return Err(StructureError::Mesh(format!("module: needs a positive height, got {height_m} m")).into());
+        return Err(StructureError::mesh(
+            MeshPart::Inputs("module"),
+            format!("needs a positive height, got {height_m} m"),
+        )
+        .into());
     }
     let mut problem = hex_mesh_problem(&module_hex_mesh(k)?, element)?;
     let scale_y = height_m / MODULE_HEIGHT_M;

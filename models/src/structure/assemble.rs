@@ -6,11 +6,11 @@
 //! `3·node + component`. Residual: `R = ∂Π/∂u + Σ_loads sign·P ∫ N n da` (N), restricted to
 //! the free dofs.
 
-use super::StructureError;
 use super::element::kernel::{Need, Prepared, prepare};
 use super::element::shape::{FacetPoint, MAX_NODES, QuadPoint, cell_rule, facet_rule};
 use super::loads;
 use super::mesh::StructureProblem;
+use super::{MeshPart, StructureError};
 
 const NONE: u32 = u32::MAX;
 
@@ -43,13 +43,6 @@ pub(crate) struct Inputs<'a> {
     pub(crate) params: &'a [&'a [f64]],
 }
 
-fn domain(e: StructureError, cell: usize) -> StructureError {
-    match e {
-        StructureError::Domain(m) => StructureError::Domain(format!("cell {cell}: {m}")),
-        other => other,
-    }
-}
-
 impl Assembly {
     /// Validates the problem and works out the free dofs, the pattern and the positions.
     ///
@@ -80,7 +73,7 @@ impl Assembly {
             }
         }
         if free_dofs.is_empty() {
-            return Err(StructureError::Mesh("every node is clamped: no unknowns".into()));
+            return Err(StructureError::mesh(MeshPart::Problem, "every node is clamped: no unknowns"));
         }
         // Node adjacency through cells and facets.
         let mut adj: Vec<Vec<u32>> = vec![Vec::new(); n_nodes];
@@ -119,7 +112,7 @@ impl Assembly {
             row_starts.push(cols.len());
         }
         if cols.len() > NONE as usize {
-            return Err(StructureError::Mesh("more than 2^32 tangent entries".into()));
+            return Err(StructureError::mesh(MeshPart::Problem, "more than 2^32 tangent entries"));
         }
         let position = |ra: usize, cb: usize| -> u32 {
             let (r, c) = (free_of[ra], free_of[cb]);
@@ -229,15 +222,18 @@ impl Assembly {
         params: &[&[f64]],
     ) -> Result<Vec<f64>, StructureError> {
         if u_free.len() != self.n_free() || x.len() != 3 * self.n_nodes() || params.len() != self.params_len.len() {
-            return Err(StructureError::Mesh(format!(
-                "tangent_values: {} unknowns, {} coordinates, {} parameter vectors for {} unknowns, {} nodes, {} regions",
-                u_free.len(),
-                x.len(),
-                params.len(),
-                self.n_free(),
-                self.n_nodes(),
-                self.params_len.len()
-            )));
+            return Err(StructureError::mesh(
+                MeshPart::Problem,
+                format!(
+                    "tangent_values: {} unknowns, {} coordinates, {} parameter vectors for {} unknowns, {} nodes, {} regions",
+                    u_free.len(),
+                    x.len(),
+                    params.len(),
+                    self.n_free(),
+                    self.n_nodes(),
+                    self.params_len.len()
+                ),
+            ));
         }
         let inp = Inputs { u: u_free, x, pressure_pa, params };
         let mut u_full = vec![0.0; 3 * self.n_nodes()];
@@ -294,7 +290,7 @@ impl Assembly {
             }
         };
         prepare(prep, &self.rule, n, self.problem.element.mean_dilatation(), material, params, &xe[..n], &ue[..n], need)
-            .map_err(|e| domain(e, c))
+            .map_err(|e| e.in_cell(c))
     }
 
     /// Facet node positions: deformed for follower loads, reference for dead loads.

@@ -8,7 +8,7 @@
 //! `s = sign(ε₃₂/ε₂₁)`. For equal ratios `q = 0` and `p = ln(ε₃₂/ε₂₁)/ln r`. A value
 //! `φ = φ₀ + c hᵖ` gives back `p` and `φ₀` exactly.
 
-use super::StructureError;
+use super::{MeshPart, StructureError};
 
 /// The observed order and the extrapolated limit of three meshes.
 #[derive(Copy, Clone, Debug, PartialEq)]
@@ -31,7 +31,9 @@ pub struct ObservedOrder {
 /// value is not finite, the two finer values are equal (no order can be observed), or the
 /// order's fixed-point iteration does not converge.
 pub fn observed_order(sizes: [f64; 3], values: [f64; 3]) -> Result<ObservedOrder, StructureError> {
-    let bad = |why: &str| Err(StructureError::Mesh(format!("observed order of {values:?} on sizes {sizes:?}: {why}")));
+    let bad = |why: &str| {
+        Err(StructureError::mesh(MeshPart::Inputs("observed order"), format!("{values:?} on sizes {sizes:?}: {why}")))
+    };
     if !(sizes[2] > 0.0 && sizes[1] > sizes[2] && sizes[0] > sizes[1] && sizes[0].is_finite()) {
         return bad("the mesh sizes must be positive and decrease from the coarsest to the finest");
     }

@@ -1,9 +1,9 @@
 //! The finite-element problem description: mesh, regions, pressure loads and clamps, and a
 //! structured box mesh for verification and benchmarks.
 
-use super::StructureError;
 use super::element::{CellShape, ElementKind};
 use super::material::Material;
+use super::{MeshPart, StructureError};
 
 /// A mesh of one cell shape: node coordinates (m), cells (node indices, VTK order) and a
 /// region index per cell (selecting the material).
@@ -153,51 +153,64 @@ impl StructureProblem {
     pub fn validate(&self) -> Result<(), StructureError> {
         let m = &self.mesh;
         if self.element.shape() != m.shape {
-            return Err(StructureError::Mesh(format!(
-                "element {} needs {:?} cells, the mesh has {:?}",
-                self.element,
-                self.element.shape(),
-                m.shape
-            )));
+            return Err(StructureError::mesh(
+                MeshPart::Problem,
+                format!("element {} needs {:?} cells, the mesh has {:?}", self.element, self.element.shape(), m.shape),
+            ));
         }
         let n = m.nodes_m.len() as u32;
         if !m.cells.len().is_multiple_of(m.shape.n_nodes()) || m.regions.len() != m.n_cells() {
-            return Err(StructureError::Mesh("cell and region arrays have inconsistent lengths".into()));
+            return Err(StructureError::mesh(MeshPart::Problem, "cell and region arrays have inconsistent lengths"));
         }
-        if let Some(bad) = m.cells.iter().find(|&&c| c >= n) {
-            return Err(StructureError::Mesh(format!("a cell refers to node {bad} of {n}")));
+        if let Some(k) = m.cells.iter().position(|&c| c >= n) {
+            let cell = k / m.shape.n_nodes();
+            return Err(StructureError::mesh(MeshPart::Cell(cell), format!("refers to node {} of {n}", m.cells[k])));
         }
         let n_regions = self.materials.len() + self.constant_materials.len();
-        if let Some(r) = m.regions.iter().find(|&&r| r as usize >= n_regions) {
-            return Err(StructureError::Mesh(format!("region {r} has no material ({n_regions} given)")));
+        if let Some(c) = m.regions.iter().position(|&r| r as usize >= n_regions) {
+            return Err(StructureError::mesh(
+                MeshPart::Region(m.regions[c] as usize),
+                format!("has no material ({n_regions} given; used by cell {c})"),
+            ));
         }
         for (k, (material, params)) in self.constant_materials.iter().enumerate() {
             material.validate(params).map_err(|e| {
-                StructureError::Mesh(format!("constant material of region {}: {e}", self.materials.len() + k))
+                StructureError::mesh(MeshPart::Region(self.materials.len() + k), format!("constant material: {e}"))
             })?;
         }
-        if m.nodes_m.iter().flatten().any(|v| !v.is_finite()) {
-            return Err(StructureError::Mesh("node coordinates must be finite".into()));
+        if let Some(node) = m.nodes_m.iter().position(|x| x.iter().any(|v| !v.is_finite())) {
+            return Err(StructureError::mesh(
+                MeshPart::Node(node),
+                format!("node coordinates must be finite, got {:?} m", m.nodes_m[node]),
+            ));
         }
         for load in &self.loads {
             for f in &load.facets {
                 if !(f.len() == 3 || f.len() == 4) || f.iter().any(|&v| v >= n) {
-                    return Err(StructureError::Mesh(format!(
-                        "load {}: a facet has {} nodes or an unknown node",
-                        load.name,
-                        f.len()
-                    )));
+                    return Err(StructureError::mesh(
+                        MeshPart::Load(load.name.clone()),
+                        format!("a facet has {} nodes or an unknown node ({f:?} of {n})", f.len()),
+                    ));
                 }
             }
             if load.sign != 1.0 && load.sign != -1.0 {
-                return Err(StructureError::Mesh(format!("load {}: sign must be +1 or -1", load.name)));
+                return Err(StructureError::mesh(
+                    MeshPart::Load(load.name.clone()),
+                    format!("sign must be +1 or -1, got {}", load.sign),
+                ));
             }
         }
-        if let Some(bad) = self.fixed_dofs.iter().find(|&&d| d >= 3 * n) {
-            return Err(StructureError::Mesh(format!("fixed dof {bad} of {}", 3 * n)));
+        if let Some(&bad) = self.fixed_dofs.iter().find(|&&d| d >= 3 * n) {
+            return Err(StructureError::mesh(
+                MeshPart::Dof(bad as usize),
+                format!("fixed, but the mesh has {} dofs", 3 * n),
+            ));
         }
-        if let Some(bad) = self.clamped_nodes.iter().find(|&&c| c >= n) {
-            return Err(StructureError::Mesh(format!("clamped node {bad} of {n}")));
+        if let Some(&bad) = self.clamped_nodes.iter().find(|&&c| c >= n) {
+            return Err(StructureError::mesh(
+                MeshPart::Node(bad as usize),
+                format!("clamped, but the mesh has {n} nodes"),
+            ));
         }
         Ok(())
     }

@@ -41,7 +41,7 @@ mod vtu;
 pub use assemble::Assembly;
 pub use convergence::{ObservedOrder, observed_order};
 pub use element::{CellShape, ElementKind};
-pub use error::StructureError;
+pub use error::{DomainViolation, MeshPart, SolverReport, StructureError};
 pub use material::homogeneous::{CouponMode, CouponPoint, coupon_curve};
 pub use material::{Law, MAX_PARAMS, Material, Tangent9};
 pub use mesh::{FemMesh, PressureLoad, StructureProblem, box_mesh};

@@ -24,11 +24,11 @@
 //!   converges at second order, which is what a mesh convergence study of the displacement
 //!   field needs.
 
-use super::StructureError;
 use super::assemble::Assembly;
 use super::element::shape::{MAX_NODES, cell_rule, facet_rule};
 use super::loads::flux;
 use super::op::{declined, eval_error};
+use super::{DomainViolation, StructureError};
 use anguilla_graph::materialize;
 use anguilla_graph::{
     ArrayMut, ArrayRef, EvalCtx, EvalError, Graph, GraphError, Op, Shape, ShapeError, Site, Tangent, VarId,
@@ -634,8 +634,10 @@ pub fn max_principal_stretch(asm: &Assembly, u_free: &[f64]) -> Result<Vec<f64>,
                     }
                 }
             }
-            let inv_t =
-                j0.try_inverse().ok_or_else(|| StructureError::Domain(format!("cell {c} is degenerate")))?.transpose();
+            let inv_t = j0
+                .try_inverse()
+                .ok_or(StructureError::Domain { cell: Some(c), violation: DomainViolation::SingularReference })?
+                .transpose();
             let mut f = nalgebra::Matrix3::<f64>::identity();
             for a in 0..n {
                 let g = inv_t * nalgebra::Vector3::new(q.dn[a][0], q.dn[a][1], q.dn[a][2]);

@@ -8,10 +8,10 @@
 //! exactly and no cell degenerates. Radially the `n_radial` layers are spaced geometrically,
 //! `R_k = A (B/A)^{k/n_radial}`, which keeps the cells' aspect ratio the same through the wall.
 
-use super::StructureError;
 use super::element::{CellShape, ElementKind};
 use super::material::Material;
 use super::mesh::{FemMesh, PressureLoad, StructureProblem};
+use super::{MeshPart, StructureError};
 use std::collections::HashMap;
 use std::f64::consts::FRAC_PI_4;
 
@@ -33,18 +33,22 @@ pub fn sphere_octant_problem(
     element: ElementKind,
 ) -> Result<StructureProblem, StructureError> {
     if !(inner_radius_m > 0.0 && outer_radius_m > inner_radius_m && outer_radius_m.is_finite()) {
-        return Err(StructureError::Mesh(format!(
-            "sphere: needs 0 < inner radius < outer radius, got {inner_radius_m} m and {outer_radius_m} m"
-        )));
+        return Err(StructureError::mesh(
+            MeshPart::Inputs("sphere"),
+            format!("needs 0 < inner radius < outer radius, got {inner_radius_m} m and {outer_radius_m} m"),
+        ));
     }
     if n_arc == 0 || n_radial == 0 {
-        return Err(StructureError::Mesh(format!("sphere: cell counts must be positive, got {n_arc} and {n_radial}")));
+        return Err(StructureError::mesh(
+            MeshPart::Inputs("sphere"),
+            format!("cell counts must be positive, got {n_arc} and {n_radial}"),
+        ));
     }
     if element.shape() != CellShape::Hex8 {
-        return Err(StructureError::Mesh(format!(
-            "sphere: the mesh is hexahedral, {element} needs {:?}",
-            element.shape()
-        )));
+        return Err(StructureError::mesh(
+            MeshPart::Inputs("sphere"),
+            format!("the mesh is hexahedral, {element} needs {:?}", element.shape()),
+        ));
     }
     let n = n_arc;
     // Surface grid: integer cube points (i, j, k) ∈ [0, n]³ with max = n, each a direction.

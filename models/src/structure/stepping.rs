@@ -3,10 +3,10 @@
 //! `LBLᵀ` with solves refined to the exact tangent), and adaptive load stepping
 //! (try the whole increment, halve it on failure, double it again after each success).
 
-use super::StructureError;
 use super::assemble::Assembly;
 use super::newton::{FemNewton, FemNewtonOptions};
 use super::op::fem_residual;
+use super::{MeshPart, StructureError};
 use anguilla_graph::{
     Array, EvalError, Graph, GraphError, ImplicitOptions, LinearKind, LinearSolver, Predictor, Program, VarId, implicit,
 };
@@ -310,11 +310,10 @@ impl StructureGraph {
     pub(crate) fn check_params(asm: &Assembly, params: &[Vec<f64>]) -> Result<(), StructureError> {
         let problem = asm.problem();
         if params.len() != problem.materials.len() {
-            return Err(StructureError::Mesh(format!(
-                "{} parameter vectors for {} regions",
-                params.len(),
-                problem.materials.len()
-            )));
+            return Err(StructureError::mesh(
+                MeshPart::Problem,
+                format!("{} parameter vectors for {} regions", params.len(), problem.materials.len()),
+            ));
         }
         for (m, p) in problem.materials.iter().zip(params) {
             m.validate(p)?;

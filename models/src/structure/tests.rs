@@ -377,3 +377,47 @@ fn inverted_elements_are_domain_errors_of_the_residual() {
     assert_eq!(err.kind, anguilla_graph::EvalErrorKind::Domain);
     assert!(err.to_string().contains("fem_residual") && err.to_string().contains("inverted"), "{err}");
 }
+
+#[test]
+fn malformed_problems_name_the_part_at_fault() {
+    let problem = sphere_octant_problem(0.5, 1.0, 2, 1, ElementKind::Hex8MeanDilatation).unwrap();
+    let n = problem.mesh.nodes_m.len() as u32;
+    let per_cell = problem.mesh.shape.n_nodes();
+    let mut bad = problem.clone();
+    bad.mesh.cells[2 * per_cell + 3] = n + 4;
+    let err = bad.validate().unwrap_err();
+    assert_eq!(err, StructureError::mesh(MeshPart::Cell(2), format!("refers to node {} of {n}", n + 4)));
+    assert_eq!(err.to_string(), format!("cell 2: refers to node {} of {n}", n + 4));
+    let mut bad = problem.clone();
+    bad.mesh.nodes_m[5][1] = f64::NAN;
+    let err = bad.validate().unwrap_err();
+    assert!(matches!(err, StructureError::Mesh { part: MeshPart::Node(5), .. }), "{err:?}");
+    assert!(err.to_string().starts_with("node 5: node coordinates must be finite"), "{err}");
+    let mut bad = problem;
+    bad.loads[0].sign = 2.0;
+    let name = bad.loads[0].name.clone();
+    let err = bad.validate().unwrap_err();
+    assert_eq!(err.to_string(), format!("load {name}: sign must be +1 or -1, got 2"));
+    let err = sphere_octant_problem(1.0, 0.5, 2, 1, ElementKind::Hex8MeanDilatation).unwrap_err();
+    assert!(matches!(err, StructureError::Mesh { part: MeshPart::Inputs("sphere"), .. }), "{err:?}");
+    assert!(err.to_string().starts_with("sphere: needs 0 < inner radius < outer radius"), "{err}");
+}
+
+#[test]
+fn a_stalled_solve_reports_its_last_state() {
+    let err = StructureError::NotConverged {
+        solve: "uniaxial at stretch 3: no traction-free lateral stretch found".into(),
+        report: SolverReport {
+            iterations: 61,
+            unknown: "a",
+            last_iterate: 0.5,
+            residual_name: "τ",
+            residual: 1.25e3,
+            residual_unit: "Pa",
+        },
+    };
+    assert_eq!(
+        err.to_string(),
+        "uniaxial at stretch 3: no traction-free lateral stretch found (after 61 residual evaluations: last a = 0.5, τ = 1.250e3 Pa)"
+    );
+}

@@ -23,8 +23,8 @@
 //! `δg_a = −δHᵀ g_a`, `δω = ω tr δH`, `δF = −(F − I) δH`.
 
 use super::shape::{MAX_NODES, MAX_QP, QuadPoint};
-use crate::structure::StructureError;
 use crate::structure::material::{MAX_PARAMS, Material, Tangent9};
+use crate::structure::{DomainViolation, StructureError};
 use nalgebra::{Matrix3, Vector3};
 
 /// Row-major flattening index of `(i, J)`.
@@ -172,9 +172,7 @@ pub(crate) fn prepare(
         }
         let det0 = j0.determinant();
         if !(det0 > 0.0) {
-            return Err(StructureError::Domain(format!(
-                "reference cell is inverted or degenerate (det dX/dxi = {det0:.3e})"
-            )));
+            return Err(StructureError::domain(DomainViolation::DegenerateReference { det_reference: det0 }));
         }
         let inv_t = j0.try_inverse().expect("det > 0").transpose();
         let mut f = Matrix3::<f64>::identity();
@@ -189,7 +187,7 @@ pub(crate) fn prepare(
         }
         let j = f.determinant();
         if !(j > 0.0) || !j.is_finite() {
-            return Err(StructureError::Domain(format!("inverted element: det F = {j:.3e} at a quadrature point")));
+            return Err(StructureError::domain(DomainViolation::InvertedElement { point: q, det_f: j }));
         }
         pt.omega = qp.weight * det0;
         pt.f = f;

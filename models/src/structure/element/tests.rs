@@ -2,6 +2,7 @@ use super::kernel::{Need, Prepared, prepare};
 use super::shape::{CellShape, cell_rule, hex_corners};
 use super::*;
 use crate::structure::material::Material;
+use crate::structure::{DomainViolation, StructureError};
 
 fn cell(shape: CellShape) -> Vec<[f64; 3]> {
     let base: Vec<[f64; 3]> = match shape {
@@ -198,4 +199,12 @@ fn inverted_cells_are_domain_errors() {
     let mut prep = Prepared::new();
     let err = prepare(&mut prep, &rule, 8, false, &m, &p, &x, &u, Need::Residual).unwrap_err();
     assert!(err.to_string().contains("inverted element"), "{err}");
+    let StructureError::Domain { cell: None, violation: DomainViolation::InvertedElement { point: 0, det_f } } = err
+    else {
+        panic!("expected an inverted element at the first quadrature point, got {err:?}")
+    };
+    assert!(det_f < 0.0, "{det_f}");
+    // Assembly locates it in its cell.
+    let located = err.in_cell(7);
+    assert!(located.to_string().starts_with("cell 7: inverted element: det F = "), "{located}");
 }

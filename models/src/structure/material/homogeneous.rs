@@ -9,7 +9,7 @@
 //! the sequence of stretches (the row order is the loading history).
 
 use super::Material;
-use crate::structure::StructureError;
+use crate::structure::{DomainViolation, MeshPart, SolverReport, StructureError};
 use nalgebra::Matrix3;
 use std::fmt;
 use std::str::FromStr;
@@ -49,7 +49,10 @@ impl FromStr for CouponMode {
             "uniaxial" => Ok(CouponMode::Uniaxial),
             "equibiaxial" => Ok(CouponMode::Equibiaxial),
             "pure-shear" => Ok(CouponMode::PureShear),
-            _ => Err(StructureError::Mesh(format!("unknown coupon mode '{s}' (uniaxial, equibiaxial, pure-shear)"))),
+            _ => Err(StructureError::mesh(
+                MeshPart::Problem,
+                format!("unknown coupon mode '{s}' (uniaxial, equibiaxial, pure-shear)"),
+            )),
         }
     }
 }
@@ -113,7 +116,7 @@ pub fn coupon_curve(
     let (set, free) = lateral(mode);
     for &stretch in stretches {
         if !(stretch > 0.0 && stretch.is_finite()) {
-            return Err(StructureError::Domain(format!("stretch {stretch} is not positive")));
+            return Err(StructureError::domain(DomainViolation::NonPositiveStretch { stretch }));
         }
         let (a, f) = if incompressible {
             let a = incompressible_lateral(mode, stretch);
@@ -135,9 +138,13 @@ pub fn coupon_curve(
         // Overflowing parameters (E = 1e308) or stretches far outside the law's range give
         // infinities or NaN here, not an error: refuse them naming the point and parameters.
         if !(nominal.is_finite() && a.is_finite() && w0.is_finite()) {
-            return Err(StructureError::Domain(format!(
-                "at stretch {stretch:?} the nominal stress is {nominal:?} Pa (lateral stretch {a:?}): not finite for {material} with parameters {p:?}"
-            )));
+            return Err(StructureError::domain(DomainViolation::NonFiniteStress {
+                stretch,
+                nominal_stress_pa: nominal,
+                lateral_stretch: a,
+                material: material.to_string(),
+                params: p.to_vec(),
+            }));
         }
         w_max = w_max.max(w0);
         out.push(CouponPoint { stretch, nominal_stress_pa: nominal, lateral_stretch: a });
@@ -171,7 +178,9 @@ fn solve_lateral(
 ) -> Result<f64, StructureError> {
     let mu = material.shear_modulus_pa(p);
     // (τ_free, dτ_free/d ln a) at a.
+    let evaluations = std::cell::Cell::new(0);
     let residual = |a: f64| -> Result<(f64, f64), StructureError> {
+        evaluations.set(evaluations.get() + 1);
         let f = kinematics(mode, stretch, a);
         let (_, pk, t) = material.evaluate(p, &f, w_max, true)?;
         let t = t.expect("requested");
@@ -180,10 +189,16 @@ fn solve_lateral(
         let pf = pk[(free, free)];
         Ok((a * pf, a * (pf + a * slope)))
     };
-    let stalled = |a: f64, r: f64| {
-        StructureError::NotConverged(format!(
-            "{mode} at stretch {stretch}: no traction-free lateral stretch found (last a = {a}, τ = {r:.3e} Pa)"
-        ))
+    let stalled = |a: f64, r: f64| StructureError::NotConverged {
+        solve: format!("{mode} at stretch {stretch}: no traction-free lateral stretch found"),
+        report: SolverReport {
+            iterations: evaluations.get(),
+            unknown: "a",
+            last_iterate: a,
+            residual_name: "τ",
+            residual: r,
+            residual_unit: "Pa",
+        },
     };
     let a0 = if guess > 0.0 && guess.is_finite() { guess } else { incompressible_lateral(mode, stretch) };
     let (r0, d0) = residual(a0)?;
@@ -213,7 +228,7 @@ fn solve_lateral(
                 }
             }
             // Only stretching the free direction can leave the domain (det F > 0 for a > 0).
-            Err(StructureError::Domain(_)) if lo.is_finite() => hi = probe,
+            Err(StructureError::Domain { .. }) if lo.is_finite() => hi = probe,
             Err(e) => return Err(e),
         }
     }
@@ -240,7 +255,7 @@ fn solve_lateral(
                 }
                 (x, r, d) = (next, rn, dn);
             }
-            Err(StructureError::Domain(_)) => hi = next,
+            Err(StructureError::Domain { .. }) => hi = next,
             Err(e) => return Err(e),
         }
     }

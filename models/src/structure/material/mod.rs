@@ -24,7 +24,7 @@ mod neo_hookean;
 mod ogden;
 mod yeoh;
 
-use super::StructureError;
+use super::{DomainViolation, MeshPart, StructureError};
 use invariant::{DevTerms, Kinematics};
 use moduli::mu_from_e_nu;
 use nalgebra::{Matrix3, SMatrix};
@@ -233,13 +233,10 @@ impl Material {
             reason: reason.to_string(),
         };
         if p.len() != keys.len() {
-            return Err(StructureError::Mesh(format!(
-                "{}: {} parameter values for {} keys ({})",
-                self,
-                p.len(),
-                keys.len(),
-                keys.join(", ")
-            )));
+            return Err(StructureError::mesh(
+                MeshPart::Problem,
+                format!("{}: {} parameter values for {} keys ({})", self, p.len(), keys.len(), keys.join(", ")),
+            ));
         }
         if let Some(i) = p.iter().position(|v| !v.is_finite()) {
             return Err(bad(i, "must be finite"));
@@ -327,11 +324,7 @@ impl Material {
         Ok(match self.law {
             Law::NeoHookean => neo_hookean::terms(p, k.i1),
             Law::Gent => gent::terms(p, k.i1).ok_or_else(|| {
-                StructureError::Domain(format!(
-                    "gent: I1 - 3 = {:.6e} reached the limit Jm = {:.6e} (chain locking)",
-                    k.i1 - 3.0,
-                    p[2]
-                ))
+                StructureError::domain(DomainViolation::ChainLocking { i1_minus_3: k.i1 - 3.0, jm: p[2] })
             })?,
             Law::Yeoh => yeoh::terms(p, k.i1),
             Law::MooneyRivlin => mooney_rivlin::terms(p, k.i1, k.i2),
@@ -341,11 +334,10 @@ impl Material {
 
     fn kinematics(&self, f: &Matrix3<f64>) -> Result<Kinematics, StructureError> {
         Kinematics::new(f).ok_or_else(|| {
-            StructureError::Domain(format!(
-                "{}: det F = {:.6e} is not positive (inverted material)",
-                self,
-                f.determinant()
-            ))
+            StructureError::domain(DomainViolation::InvertedMaterial {
+                material: self.to_string(),
+                det_f: f.determinant(),
+            })
         })
     }
 

@@ -201,10 +201,10 @@ fn invalid_parameters_are_refused_with_the_key() {
 fn inverted_and_over_stretched_states_are_domain_errors() {
     let (m, p) = Material::from_params("neo_hookean", &[("E", 1e5), ("nu", 0.3)]).unwrap();
     let inverted = Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, 1.0, -0.5));
-    assert!(matches!(m.stress(&p, &inverted), Err(StructureError::Domain(_))));
+    assert!(matches!(m.stress(&p, &inverted), Err(StructureError::Domain { .. })));
     let (g, q) = Material::from_params("gent", &[("E", 1e5), ("nu", 0.3), ("Jm", 1.0)]).unwrap();
     let far = Matrix3::from_diagonal(&nalgebra::Vector3::new(2.0, 1.0, 1.0));
-    assert!(matches!(g.stress(&q, &far), Err(StructureError::Domain(_))));
+    assert!(matches!(g.stress(&q, &far), Err(StructureError::Domain { .. })));
 }
 
 /// Closed-form incompressible nominal stresses (Pa) for each law and mode.
