@@ -236,7 +236,10 @@ fn predict_recomputes_the_reported_heldout_error() {
     std::fs::write(&data, text).unwrap();
     let out = d.join("out");
     let o = run(bin().arg("discover").arg(&data).arg("--out").arg(&out));
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    // A piped run draws no progress bar (indicatif redraws with carriage returns and escapes).
+    assert!(!err.contains('\r') && !err.contains('\u{1b}'), "{err:?}");
     let report = json(&out.join("report.json"));
     assert_eq!(report["verdict"], "explained");
     assert_eq!(report["cause"], serde_json::json!(["gent"]));
@@ -270,7 +273,7 @@ fn predict_recomputes_the_reported_heldout_error() {
     assert_eq!(std::fs::read(out.join("fit.svg")).unwrap(), std::fs::read(out2.join("fit.svg")).unwrap());
 }
 
-/// The README's table of what `discover` says about the shipped data sets.
+/// The table in docs/studies.md of what `discover` says about the shipped data sets.
 #[test]
 fn shipped_data_sets_give_the_documented_verdicts() {
     let d = tmp("shipped");
@@ -287,7 +290,7 @@ fn shipped_data_sets_give_the_documented_verdicts() {
         assert_eq!(r["verdict"], "explained", "{file}");
         assert_eq!(r["cause"], serde_json::json!([cause]), "{file}");
         let got = r["extended"]["params"][key].as_f64().unwrap();
-        assert!((got - want).abs() <= rel * want, "{file}: {key} = {got}, README says {want}");
+        assert!((got - want).abs() <= rel * want, "{file}: {key} = {got}, docs/studies.md says {want}");
         assert!(r["gain"].as_f64().unwrap() > 0.8, "{file}: gain {}", r["gain"]);
     }
     // Treloar's three modes of one rubber: no single extension leaves noise-like residuals, a

@@ -122,7 +122,8 @@ fn bending_runs_a_design_through_the_geometry_model() {
     ]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
-    // Progress lines go to stderr only when it is a terminal; here it is a pipe.
+    // Progress lines and the progress bar go to stderr only when it is a terminal; here it is
+    // a pipe, so nothing is printed (no bar redraws with carriage returns or escapes).
     assert!(err.is_empty(), "{err}");
     let csv = std::fs::read_to_string(dir.join("bending.csv")).unwrap();
     let rows: Vec<Vec<f64>> = csv.lines().skip(1).map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
@@ -137,6 +138,9 @@ fn bending_runs_a_design_through_the_geometry_model() {
         assert!(r[3] < r[1] && r[3] > 0.9 * r[1], "volume-weighted angle {} against {} ({csv})", r[3], r[1]);
     }
     assert!(dir.join("peak.vtu").exists() && dir.join("bending.svg").exists());
+    let svg = std::fs::read_to_string(dir.join("bending.svg")).unwrap();
+    assert!(svg.contains(">pressure (kPa)<") && svg.contains(">bending angle (deg)<"), "axis labels with units");
+    assert!(svg.contains(">simulated<"), "the legend");
 }
 
 #[test]

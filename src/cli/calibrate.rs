@@ -7,6 +7,7 @@ use super::measured::{ModuleArgs, check_compressible, key_values, module_model, 
 use super::run_dir::{CommonArgs, RunDir, log_line, provenance, run_in};
 use super::{CliError, print_line};
 use anguilla::models::assimilation::{BendingModel, CalibrateOptions, calibrate_with};
+use anguilla::models::io::progress_spinner;
 use clap::Args;
 use serde_json::{Map, Value, json};
 use std::path::PathBuf;
@@ -86,7 +87,11 @@ fn execute(args: &CalibrateArgs, out: &mut RunDir) -> Result<(), String> {
         ..CalibrateOptions::default()
     };
     let model: Option<Arc<dyn BendingModel>> = fem.clone().map(|m| m as Arc<dyn BendingModel>);
-    let c = calibrate_with(&experiment, &options, model.as_ref()).map_err(|e| e.to_string())?;
+    let spinner = progress_spinner("calibrate");
+    spinner.set_message(format!("{} rows of {}", experiment.rows.len(), experiment.file));
+    let c = calibrate_with(&experiment, &options, model.as_ref());
+    spinner.finish_and_clear();
+    let c = c.map_err(|e| e.to_string())?;
     if let Some(m) = &fem {
         let st = m.stats();
         log_line(&format!(

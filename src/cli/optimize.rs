@@ -6,6 +6,7 @@ use super::problem_file::{self, Kind, ProblemFile};
 use super::run_dir::{CommonArgs, RunDir, log_line, provenance, run_in, stderr_is_terminal};
 use super::{CliError, EXIT_NOT_CONVERGED, print_line};
 use anguilla::graph::{Graph, VarId};
+use anguilla::models::io::{ProgressBar, progress_bar};
 use anguilla::solvers::{
     Control, GraphResiduals, History, Iteration, LmIteration, LmOptions, Observer, Problem, RecordingResiduals,
     SqpOptions, Status, check_sizes, levenberg_marquardt, lm_iteration_json, lm_summary_json, sqp, summary_json,
@@ -132,6 +133,8 @@ struct CliObserver {
     history: History,
     stop_after: Option<usize>,
     table: bool,
+    /// Iterations against the limit (on a terminal only); the table prints above it.
+    bar: ProgressBar,
 }
 
 impl CliObserver {
@@ -140,18 +143,23 @@ impl CliObserver {
         if !self.table {
             return;
         }
-        let mut err = std::io::stderr().lock();
+        let say = |line: String| {
+            if self.bar.is_hidden() {
+                let _ = writeln!(std::io::stderr().lock(), "{line}");
+            } else {
+                self.bar.println(line);
+            }
+        };
         if k == 0 {
-            let _ = writeln!(
-                err,
+            say(format!(
                 "{:>5}  {:>22}  {:>10}  {:>10}  {:>10}  {:>6}  {:>6}",
                 "iter", "f", "optimality", "feasibility", "step", "n_fev", "n_gev"
-            );
+            ));
         }
-        let _ = writeln!(
-            err,
+        say(format!(
             "{k:>5}  {f:>22.15e}  {optimality:>10.3e}  {feasibility:>10.3e}  {step:>10.3e}  {n_fev:>6}  {n_gev:>6}"
-        );
+        ));
+        self.bar.set_position(k as u64);
     }
     fn stop(&self, k: usize) -> Control {
         match self.stop_after {
@@ -206,8 +214,10 @@ fn minimize(
     let (n, m) = (problem.n(), problem.m());
     let (history, records) = open_history(args, history_path, provenance.clone(), &|r| check_sizes(r, n, m, n))?;
     problem.set_replay(records);
-    let mut observer = CliObserver { history, stop_after: args.stop_after_iterations, table };
+    let bar = progress_bar(options.max_iterations as u64, "optimize");
+    let mut observer = CliObserver { history, stop_after: args.stop_after_iterations, table, bar };
     let report = sqp(&mut problem, options, &mut observer);
+    observer.bar.finish_and_clear();
     observer.history.finish().map_err(|e| e.to_string())?;
     let mut summary = summary_json(&problem, &report, &provenance);
     if problem.replay_diverged() {
@@ -272,7 +282,8 @@ fn least_squares(
     let (history, records) = open_history(args, history_path, provenance.clone(), &|r| check_sizes(r, n, m, 0))?;
     let (mut recording, log) = RecordingResiduals::new(&mut model);
     log.set_replay(records);
-    let mut observer = CliObserver { history, stop_after: args.stop_after_iterations, table };
+    let bar = progress_bar(options.max_iterations as u64, "optimize");
+    let mut observer = CliObserver { history, stop_after: args.stop_after_iterations, table, bar };
     let mut failure = None;
     let mut lm_observer = |it: &LmIteration| {
         observer.row(it.iteration, it.rss, [it.orthogonality, 0.0, it.step], [it.n_fev, it.n_jev]);
@@ -284,8 +295,9 @@ fn least_squares(
         }
         observer.stop(it.iteration)
     };
-    let report = levenberg_marquardt(&mut recording, &start, &lower, &upper, options, &mut lm_observer)
-        .map_err(|e| format!("{path}: {e}"))?;
+    let report = levenberg_marquardt(&mut recording, &start, &lower, &upper, options, &mut lm_observer);
+    observer.bar.finish_and_clear();
+    let report = report.map_err(|e| format!("{path}: {e}"))?;
     if let Some(e) = failure {
         return Err(e.to_string());
     }

@@ -5,6 +5,7 @@
 use super::measured::{read_data, report_model};
 use super::{CliError, print_line};
 use anguilla::models::assimilation::predict_rows;
+use anguilla::models::io::read_csv_records;
 use clap::Args;
 use std::path::PathBuf;
 
@@ -54,7 +55,10 @@ pub fn run(args: PredictArgs) -> Result<(), CliError> {
     let model = report_model(&report).map_err(|e| CliError::error(format!("{}: {e}", args.report.display())))?;
     let y = predict_rows(&report, &experiment, which, model.as_ref()).map_err(|e| CliError::error(e.to_string()))?;
     let text = std::fs::read_to_string(&args.data).map_err(|e| CliError::error(e.to_string()))?;
-    let mut lines = text.lines().filter(|l| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
+    // The rows are echoed as written (quotes kept), one record per line of the input.
+    let records =
+        read_csv_records(&args.data.display().to_string(), &text).map_err(|e| CliError::error(e.to_string()))?;
+    let mut lines = records.iter().map(|r| r.raw.as_str());
     let header = lines.next().unwrap_or_default();
     let mut out = format!("{},predicted", header.trim_end());
     for (line, v) in lines.zip(&y) {

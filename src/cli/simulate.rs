@@ -5,6 +5,7 @@ use super::CliError;
 use super::run_dir::{CommonArgs, RunDir, log_line, provenance, run_in, stderr_is_terminal};
 use anguilla::graph::LinearKind;
 use anguilla::models::eel::{BendingCheckpoint, BendingOptions, DEFAULT_MODULE_LEVEL, ModuleDesign, simulate_bending};
+use anguilla::models::io::{LinePlot, Series};
 use anguilla::models::structure::{CouponMode, ElementKind, FemNewtonOptions, Material, coupon_curve, solution_vtu};
 use anguilla::solvers::FaerLinearSolver;
 use clap::{Args, Subcommand};
@@ -201,31 +202,23 @@ fn material(args: &MaterialArgs, default: Option<&str>) -> Result<(Material, Vec
         .map_err(|e| CliError::error(format!("--param: {e}")))
 }
 
-/// A line plot of the bending curve as SVG (angle in degrees against pressure in kPa).
+/// The bending curve as an SVG line plot (angle in degrees against pressure in kPa).
 fn bending_svg(points: &[(f64, f64)]) -> String {
-    let (w, h, m) = (640.0, 420.0, 60.0);
-    let xmax = points.iter().map(|p| p.0).fold(1e-9f64, f64::max);
-    let ymin = points.iter().map(|p| p.1).fold(0.0f64, f64::min);
-    let ymax = points.iter().map(|p| p.1).fold(1e-9f64, f64::max);
-    let sx = |x: f64| m + (w - 2.0 * m) * x / xmax;
-    let sy = |y: f64| h - m - (h - 2.0 * m) * (y - ymin) / (ymax - ymin);
-    let path: Vec<String> = points.iter().map(|&(x, y)| format!("{:.2},{:.2}", sx(x), sy(y))).collect();
-    let dots: String =
-        points.iter().map(|&(x, y)| format!("<circle cx=\"{:.2}\" cy=\"{:.2}\" r=\"3\"/>", sx(x), sy(y))).collect();
-    format!(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n\
-<line x1=\"{m}\" y1=\"{y0:.2}\" x2=\"{x1}\" y2=\"{y0:.2}\" stroke=\"black\"/><line x1=\"{m}\" y1=\"{m}\" x2=\"{m}\" y2=\"{yb}\" stroke=\"black\"/>\n\
-<text x=\"{cx}\" y=\"{tb}\" text-anchor=\"middle\" font-size=\"14\">pressure (kPa), 0 to {xmax:.1}</text>\n\
-<text x=\"16\" y=\"{cy}\" font-size=\"14\" transform=\"rotate(-90 16 {cy})\" text-anchor=\"middle\">bending angle (deg), {ymin:.1} to {ymax:.1}</text>\n\
-<polyline fill=\"none\" stroke=\"steelblue\" stroke-width=\"2\" points=\"{}\"/>\n<g fill=\"steelblue\">{dots}</g>\n</svg>\n",
-        path.join(" "),
-        y0 = sy(0.0f64.max(ymin)),
-        x1 = w - m,
-        yb = h - m,
-        cx = w / 2.0,
-        tb = h - 15.0,
-        cy = h / 2.0,
-    )
+    LinePlot {
+        title: "Bending angle of the module".into(),
+        x_label: "pressure (kPa)".into(),
+        y_label: "bending angle (deg)".into(),
+        series: vec![Series {
+            name: "simulated".into(),
+            points: points.iter().map(|&(x, y)| [x, y]).collect(),
+            color: "steelblue".into(),
+            width: 2.0,
+            dashed: false,
+            closed: false,
+        }],
+        equal_aspect: false,
+    }
+    .to_svg()
 }
 
 /// Runs `anguilla simulate`.

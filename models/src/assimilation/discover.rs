@@ -32,6 +32,7 @@ use super::fit::{Fit, bounds, fit, starts};
 use super::model::{ModelSpec, Response, RowFailure, response_for, scales_for};
 use super::screening::{NUISANCE_GRID, Score, score_test};
 use super::stats::{chi2_sf, holm};
+use crate::io::progress_bar;
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::{RngCore, SeedableRng};
 use std::sync::Arc;
@@ -447,8 +448,17 @@ fn lane_map<T: Sync, R: Send>(
     lane: impl Fn(usize, &T) -> usize,
     f: impl Fn(&T) -> R + Sync,
 ) -> Vec<R> {
+    // Counting finished items only: what each computes does not depend on the bar.
+    let bar = progress_bar(items.len() as u64, "discover");
+    let f = |item: &T| {
+        let r = f(item);
+        bar.inc(1);
+        r
+    };
     if threads <= 1 || items.len() <= 1 {
-        return items.iter().map(f).collect();
+        let out = items.iter().map(f).collect();
+        bar.finish_and_clear();
+        return out;
     }
     let mut lanes: Vec<(usize, Vec<usize>)> = Vec::new();
     for (k, item) in items.iter().enumerate() {
@@ -480,6 +490,7 @@ fn lane_map<T: Sync, R: Send>(
             });
         }
     });
+    bar.finish_and_clear();
     results.into_inner().unwrap_or_default().into_iter().map(|r| r.expect("every item ran")).collect()
 }
 

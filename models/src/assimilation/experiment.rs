@@ -11,6 +11,7 @@
 //! The response column may be absent (rows to predict at); such an experiment cannot be fitted.
 
 use super::error::AssimilationError;
+use crate::io::{CsvRecord, IoError, read_csv_records};
 use crate::structure::CouponMode;
 
 /// Pascals per psi.
@@ -162,27 +163,6 @@ impl Experiment {
     }
 }
 
-fn split_line(line: &str) -> Vec<String> {
-    // Comma separated; a field may be double-quoted (with "" for a quote inside).
-    let mut fields = Vec::new();
-    let mut cur = String::new();
-    let mut quoted = false;
-    let mut chars = line.chars().peekable();
-    while let Some(c) = chars.next() {
-        match c {
-            '"' if quoted && chars.peek() == Some(&'"') => {
-                cur.push('"');
-                chars.next();
-            }
-            '"' => quoted = !quoted,
-            ',' if !quoted => fields.push(std::mem::take(&mut cur)),
-            _ => cur.push(c),
-        }
-    }
-    fields.push(cur);
-    fields.into_iter().map(|f| f.trim().to_string()).collect()
-}
-
 /// A recognised column.
 #[derive(Copy, Clone, Debug, PartialEq)]
 enum Col {
@@ -248,16 +228,19 @@ fn classify(file: &str, name: &str) -> Result<Option<Col>, AssimilationError> {
 /// column, mixed coupon and bending columns, or no data rows.
 pub fn read_experiment(file: &str, text: &str) -> Result<Experiment, AssimilationError> {
     let ferr = |message: String| AssimilationError::File { file: file.to_string(), message };
-    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
-    let Some((header_at, header)) = lines.next() else {
+    let records = read_csv_records(file, text).map_err(|e| match e {
+        IoError::Parse { line, message, .. } => ferr(format!("line {line}: {message}")),
+        IoError::Io { message, .. } => ferr(message),
+    })?;
+    let mut lines = records.into_iter();
+    let Some(CsvRecord { line: header_line, fields: names, .. }) = lines.next() else {
         return Err(ferr("empty file (no header line)".into()));
     };
-    let names = split_line(header.trim_start_matches('\u{feff}'));
     let mut cols: Vec<Option<Col>> = Vec::with_capacity(names.len());
     for name in &names {
         let c = classify(file, name).map_err(|e| match e {
             AssimilationError::Data { file, column, message, .. } => {
-                AssimilationError::Data { file, line: header_at + 1, column, message }
+                AssimilationError::Data { file, line: header_line, column, message }
             }
             other => other,
         })?;
@@ -321,9 +304,7 @@ pub fn read_experiment(file: &str, text: &str) -> Result<Experiment, Assimilatio
         },
     };
     let mut rows = Vec::new();
-    for (at, line) in lines {
-        let line_no = at + 1;
-        let fields = split_line(line);
+    for CsvRecord { line: line_no, fields, .. } in lines {
         if fields.len() != names.len() {
             return Err(ferr(format!(
                 "line {line_no}: {} fields, but the header has {} columns",
@@ -465,5 +446,19 @@ mod tests {
         assert!(msg("pressure,angle_deg\n1,1\n").contains("column 'pressure': unknown or missing unit"));
         assert!(msg("foo,bar\n1,2\n").starts_with("d.csv: missing columns"));
         assert_eq!(msg("mode,stretch,nominal_stress_pa\n"), "d.csv: no data rows after the header");
+        // A quoted comma is one field, so the row is one short; the message stays on one line.
+        let m = msg("mode,stretch,nominal_stress_pa\r\nuniaxial,1.2,1\r\n\"uniaxial,1.3\",2\r\n");
+        assert_eq!(m, "d.csv: line 3: 2 fields, but the header has 3 columns");
+    }
+
+    #[test]
+    fn quoted_fields_crlf_bom_and_blank_trailing_lines_are_read() {
+        let plain = read_experiment("p.csv", "mode,stretch,nominal_stress_pa,trial\nuniaxial,1.5,120,a b\n").unwrap();
+        let text = "\u{feff}\"mode\",stretch,nominal_stress_pa,trial\r\n\"uniaxial\", 1.5 ,\"120\",\"a b\"\r\n\r\n\r\n";
+        let e = read_experiment("q.csv", text).unwrap();
+        assert_eq!(e.rows, plain.rows);
+        assert_eq!(e.response_unit, plain.response_unit);
+        let trial = read_experiment("t.csv", "pressure_kpa,angle_deg,trial\n10,5,\"left, slow\"\n").unwrap();
+        assert_eq!(trial.rows[0].trial.as_deref(), Some("left, slow"));
     }
 }

@@ -7,6 +7,7 @@ use super::design::{ModuleDesign, ModuleOptions, module_design_graph};
 use super::error::EelError;
 use super::module::{DEFAULT_MODULE_LEVEL, MODULE_HEIGHT_M, baseline_parameters};
 use crate::geometry::Design;
+use crate::io::progress_bar;
 use crate::structure::{
     Assembly, ElementKind, Material, MeshPart, OutputKind, STRUCTURE_LABEL, SolveOptions, StepOptions, StructureError,
     step_to,
@@ -147,14 +148,23 @@ pub fn simulate_bending(options: &BendingOptions) -> Result<BendingResult, EelEr
         points = saved.curve();
     }
     let started = std::time::Instant::now();
+    // The bar counts pressure points; the per-point lines print above it (both on a terminal only).
+    let bar = if options.progress {
+        progress_bar(options.pressures_pa.len() as u64, "bending")
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_position(first_point.min(options.pressures_pa.len()) as u64);
+    // Progress lines go above the bar, or straight to stderr when asked for off a terminal.
+    let say = |line: String| if bar.is_hidden() { eprintln!("{line}") } else { bar.println(line) };
     if options.progress {
-        eprintln!(
+        say(format!(
             "bending: {}, {} unknowns, {} cells, {}",
             options.divisions.map_or(format!("level {}", options.refine), |k| format!("{k} divisions")),
             md.asm.n_free(),
             md.asm.problem().mesh.n_cells(),
             options.element
-        );
+        ));
     }
     for (index, &p) in options.pressures_pa.iter().enumerate() {
         if !p.is_finite() {
@@ -163,6 +173,7 @@ pub fn simulate_bending(options: &BendingOptions) -> Result<BendingResult, EelEr
         if index < first_point {
             continue; // reached before the checkpoint
         }
+        bar.set_message(format!("{:.2} kPa", p / 1e3));
         let iterations_before = program.counter("newton_iterations");
         // Each point starts from the increment the previous one ended with, so a point past
         // the previous one's difficulties does not begin by failing the whole span again.
@@ -174,12 +185,13 @@ pub fn simulate_bending(options: &BendingOptions) -> Result<BendingResult, EelEr
             Ok(r) => r,
             Err(e) => {
                 if options.progress {
-                    eprintln!(
+                    say(format!(
                         "bending: {:>7.2} kPa not carried after {:.1} s: {e}",
                         p / 1e3,
                         started.elapsed().as_secs_f64()
-                    );
+                    ));
                 }
+                bar.abandon();
                 return Err(e.into());
             }
         };
@@ -193,7 +205,7 @@ pub fn simulate_bending(options: &BendingOptions) -> Result<BendingResult, EelEr
             angle_volume_weighted_rad: program.get(angle_volume_weighted)?[0],
         };
         if options.progress {
-            eprintln!(
+            say(format!(
                 "bending: {:>7.2} kPa  angle {:>9.4} deg  work {:.4e} J  {} load steps ({} failed)  {} Newton iterations  {:.1} s",
                 p / 1e3,
                 point.angle_rad.to_degrees(),
@@ -202,13 +214,15 @@ pub fn simulate_bending(options: &BendingOptions) -> Result<BendingResult, EelEr
                 report.failures,
                 program.counter("newton_iterations") - iterations_before,
                 started.elapsed().as_secs_f64()
-            );
+            ));
         }
+        bar.inc(1);
         points.push(point);
         if let Some(path) = &options.checkpoint_path {
             BendingCheckpoint::new(options, &points, next_increment, program.get(sg.u)?.to_vec()).write(path)?;
         }
     }
+    bar.finish_and_clear();
     let peak_u = match &options.resume {
         // Nothing left to solve after the checkpoint: its state is the last one.
         Some(saved) if first_point == options.pressures_pa.len() => saved.u.clone(),

@@ -90,15 +90,38 @@ pub fn design_module_nodes(
     design: &Design,
 ) -> Result<Vec<[f64; 3]>, GeometryError> {
     geo.check_design(design)?;
-    let mut g = Graph::new();
-    let h = g.input_with("height_m", Array::scalar(design.height_m));
-    let d = g.input_with("width_deltas_m", Array::vector(design.width_deltas_m.to_vec()));
-    let vars = geometry_model(&mut g, geo, h, d, &NestedOptions::default())?;
-    let x = module_nodes(&mut g, geo, module, vars.body_points)?;
-    let mut prog = Program::compile(&g, &[x])?;
-    prog.run()?;
-    let v = prog.get(x)?;
-    Ok(v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
+    NodesGraph::build(geo, module, design)?.evaluate()
+}
+
+/// The geometry half of the design graph: design inputs (defaulting to a design) → the
+/// geometry model → the module's node coordinates `x`. Built once per [`ModuleDesign`]: run
+/// once for the assembly's reference nodes, then the start of every [`module_design_graph`].
+#[derive(Clone, Debug)]
+struct NodesGraph {
+    graph: Graph,
+    height: VarId,
+    width_deltas: VarId,
+    geometry: GeometryVars,
+    x: VarId,
+}
+
+impl NodesGraph {
+    fn build(geo: &EelGeometry, module: &ModuleMesh, design: &Design) -> Result<Self, GeometryError> {
+        let mut graph = Graph::new();
+        let height = graph.input_with("height_m", Array::scalar(design.height_m));
+        let width_deltas = graph.input_with("width_deltas_m", Array::vector(design.width_deltas_m.to_vec()));
+        let geometry = geometry_model(&mut graph, geo, height, width_deltas, &NestedOptions::default())?;
+        let x = module_nodes(&mut graph, geo, module, geometry.body_points)?;
+        Ok(NodesGraph { graph, height, width_deltas, geometry, x })
+    }
+
+    /// The node coordinates (m) at the inputs' defaults.
+    fn evaluate(&self) -> Result<Vec<[f64; 3]>, GeometryError> {
+        let mut prog = Program::compile(&self.graph, &[self.x])?;
+        prog.run()?;
+        let v = prog.get(self.x)?;
+        Ok(v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
+    }
 }
 
 /// Loads and contact of a [`ModuleDesign`].
@@ -133,6 +156,8 @@ pub struct ModuleDesign {
     pub design: Design,
     /// The structural problem, prepared for assembly.
     pub asm: Arc<Assembly>,
+    /// The geometry graph at `design`, whose values are the assembly's reference nodes.
+    nodes: Arc<NodesGraph>,
 }
 
 impl ModuleDesign {
@@ -189,13 +214,14 @@ impl ModuleDesign {
             None => baseline_module_mesh_with_fill(level, options.contact)?,
         };
         let mut problem = hex_mesh_problem(&module.mesh, element)?;
-        problem.mesh.nodes_m = design_module_nodes(&geometry, &module, design)?;
+        let nodes = NodesGraph::build(&geometry, &module, design)?;
+        problem.mesh.nodes_m = nodes.evaluate()?;
         problem.materials = materials.to_vec();
         if !options.push_pull {
             problem.loads.truncate(1);
         }
         let asm = Arc::new(Assembly::new(problem)?);
-        Ok(ModuleDesign { geometry, module, design: *design, asm })
+        Ok(ModuleDesign { geometry, module, design: *design, asm, nodes: Arc::new(nodes) })
     }
 
     /// The baseline design: the geometry's measured height, zero width deltas.
@@ -234,12 +260,9 @@ pub fn module_design_graph(
     options: &SolveOptions,
 ) -> Result<DesignGraph, EelError> {
     StructureGraph::check_params(&md.asm, params)?;
-    let mut g = Graph::new();
-    let height = g.input_with("height_m", Array::scalar(md.design.height_m));
-    let width_deltas = g.input_with("width_deltas_m", Array::vector(md.design.width_deltas_m.to_vec()));
-    let geometry = geometry_model(&mut g, &md.geometry, height, width_deltas, &NestedOptions::default())?;
-    let x = module_nodes(&mut g, &md.geometry, &md.module, geometry.body_points)?;
-    let structure = StructureGraph::on_nodes(g, md.asm.clone(), x, params, pressure_pa, options)?;
+    // The geometry half was built (and evaluated) with the module design; a copy is extended.
+    let NodesGraph { graph, height, width_deltas, geometry, x } = NodesGraph::clone(&md.nodes);
+    let structure = StructureGraph::on_nodes(graph, md.asm.clone(), x, params, pressure_pa, options)?;
     Ok(DesignGraph { structure, height, width_deltas, geometry })
 }
 

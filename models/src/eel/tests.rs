@@ -222,3 +222,27 @@ fn a_bending_run_resumed_from_its_checkpoint_gives_the_uninterrupted_curve_bit_f
     assert!(text.starts_with("checkpoint: ") && text.contains("checkpoint.json"), "{text}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn the_design_graph_starts_from_the_nodes_the_assembly_was_built_on() {
+    // One geometry graph serves both: the reference nodes and the design graph's `x` agree
+    // bit for bit with each other and with a fresh evaluation at the design.
+    let design = Design { height_m: 1.05 * MODULE_HEIGHT_M, width_deltas_m: [1e-4, -2e-4, 0.0, 3e-4] };
+    let md = ModuleDesign::new(0, ElementKind::Hex8MeanDilatation, [Material::NEO_HOOKEAN; 2], &design).unwrap();
+    let dg = module_design_graph(&md, &baseline_parameters(), 5e3, &SolveOptions::default()).unwrap();
+    let mut p = Program::compile(&dg.structure.graph, &[dg.structure.x]).unwrap();
+    p.run().unwrap();
+    let x: Vec<f64> = p.get(dg.structure.x).unwrap().to_vec();
+    let reference: Vec<f64> = md.asm.problem().mesh.nodes_m.iter().flatten().copied().collect();
+    let fresh: Vec<f64> =
+        design_module_nodes(&md.geometry, &md.module, &design).unwrap().into_iter().flatten().collect();
+    assert_eq!(
+        x.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+        reference.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+    );
+    assert_eq!(
+        fresh.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+        reference.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+    );
+    assert_eq!(dg.structure.graph.input_default(dg.height).unwrap().data, vec![design.height_m]);
+}

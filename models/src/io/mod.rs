@@ -1,18 +1,25 @@
 //! File formats: VTK XML unstructured grids (.vtu) for ParaView, Gmsh .msh 4.1 import, SVG
-//! plots, and atomic file writing.
+//! plots, CSV records, and atomic file writing.
 //!
 //! - `vtk`: [`UnstructuredGrid`], [`write_vtu`] and [`read_vtu`] (ASCII, any mix of cells).
 //! - `gmsh`: [`read_msh`], nodes, elements and physical tags of a .msh 4.1 ASCII file.
-//! - `svg`: [`LinePlot`], hand-written SVG line plots (cross-sections, curves).
+//! - `svg`: [`LinePlot`], SVG line plots (cross-sections, curves) drawn with `plotters`.
+//! - `csv`: [`read_csv_records`], the records of a measured-data CSV through the `csv` crate.
+//! - `progress`: [`progress_bar`] and [`progress_spinner`], on stderr and hidden off a terminal.
 //! - `error`: [`IoError`].
 
+mod csv;
 mod error;
 mod gmsh;
+mod progress;
 mod svg;
 mod vtk;
 
+pub use csv::{CsvRecord, read_csv_records};
 pub use error::IoError;
 pub use gmsh::{GmshElement, GmshElementKind, GmshMesh, parse_msh, read_msh};
+pub use indicatif::ProgressBar;
+pub use progress::{progress_bar, progress_spinner};
 pub use svg::{LinePlot, Series};
 pub use vtk::{CellType, DataArray, DataValues, UnstructuredGrid, parse_vtu, read_vtu, write_vtu};
 

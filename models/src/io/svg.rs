@@ -1,10 +1,10 @@
-//! Hand-written SVG line plots: axes with round ticks, labelled series (solid or dashed,
-//! open or closed polylines) and a legend; optionally equal aspect (for cross-sections).
+//! SVG line plots drawn with `plotters`: labelled axes with round ticks and a mesh, series
+//! (solid or dashed, open or closed polylines) and a legend; optionally equal aspect (for
+//! cross-sections). The bytes depend only on the data, so plots are reproducible.
 
 use super::error::IoError;
-use std::fmt::Write as _;
+use plotters::prelude::*;
 use std::path::Path;
-
 /// One polyline of a plot.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Series {
@@ -37,39 +37,47 @@ pub struct LinePlot {
     pub equal_aspect: bool,
 }
 
-/// Round tick positions covering `[lo, hi]`.
-fn ticks(lo: f64, hi: f64) -> Vec<f64> {
-    let span = (hi - lo).max(f64::MIN_POSITIVE);
-    let raw = span / 6.0;
-    let mag = 10f64.powf(raw.log10().floor());
-    let step = [1.0, 2.0, 2.5, 5.0, 10.0].iter().map(|m| m * mag).find(|&s| s >= raw).unwrap_or(10.0 * mag);
-    // By index, not by repeated addition (which stalls when the step is below the spacing of
-    // floating-point numbers at `lo`), and never more than a screenful.
-    let first = (lo / step).ceil();
-    let count = ((hi + 1e-9 * span) / step).floor() - first + 1.0;
-    if !(count.is_finite() && count >= 1.0) {
-        return vec![];
-    }
-    (0..count.min(16.0) as usize)
-        .map(|k| {
-            let t = (first + k as f64) * step;
-            if t.abs() < 1e-12 * span { 0.0 } else { t }
-        })
-        .collect()
-}
+/// Plot size (px).
+const SIZE_PX: (u32, u32) = (800, 600);
+/// Space around the chart, for the axis labels (x below, y left) and the tick labels (px).
+const MARGIN_PX: u32 = 15;
+const X_LABEL_AREA_PX: u32 = 50;
+const Y_LABEL_AREA_PX: u32 = 70;
+const TITLE_PX: u32 = 30;
 
-fn esc(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+/// An SVG colour (`#rrggbb`, `#rgb` or one of the names the plots use) as RGB; unknown names
+/// are black.
+fn rgb(color: &str) -> RGBColor {
+    let hex = |s: &str| u8::from_str_radix(s, 16).ok();
+    if let Some(h) = color.strip_prefix('#') {
+        let parsed = match h.len() {
+            6 => hex(&h[0..2]).zip(hex(&h[2..4])).zip(hex(&h[4..6])).map(|((r, g), b)| (r, g, b)),
+            3 => {
+                let d = |k: usize| hex(&h[k..k + 1]).map(|v| v * 17);
+                d(0).zip(d(1)).zip(d(2)).map(|((r, g), b)| (r, g, b))
+            }
+            _ => None,
+        };
+        return parsed.map_or(BLACK, |(r, g, b)| RGBColor(r, g, b));
+    }
+    match color.to_ascii_lowercase().as_str() {
+        "gray" | "grey" => RGBColor(128, 128, 128),
+        "steelblue" => RGBColor(70, 130, 180),
+        "red" => RGBColor(255, 0, 0),
+        "blue" => RGBColor(0, 0, 255),
+        "green" => RGBColor(0, 128, 0),
+        "orange" => RGBColor(255, 165, 0),
+        "white" => WHITE,
+        _ => BLACK,
+    }
 }
 
 impl LinePlot {
-    /// The plot as SVG text (800 × 600 px).
-    pub fn to_svg(&self) -> String {
-        let (w, h) = (800.0, 600.0);
-        let (ml, mr, mt, mb) = (80.0, 180.0, 50.0, 60.0);
-        let pts = self.series.iter().flat_map(|s| s.points.iter());
+    /// The data range `(x0, x1, y0, y1)`, padded by 5 % (or ±0.5 for a constant), and widened
+    /// on one axis for equal aspect in a plotting area of `pw × ph` px.
+    fn ranges(&self, pw: f64, ph: f64) -> (f64, f64, f64, f64) {
         let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
-        for p in pts.filter(|p| p[0].is_finite() && p[1].is_finite()) {
+        for p in self.series.iter().flat_map(|s| s.points.iter()).filter(|p| p[0].is_finite() && p[1].is_finite()) {
             x0 = x0.min(p[0]);
             x1 = x1.max(p[0]);
             y0 = y0.min(p[1]);
@@ -84,92 +92,70 @@ impl LinePlot {
         };
         (x0, x1) = pad(x0, x1);
         (y0, y1) = pad(y0, y1);
-        let (pw, ph) = (w - ml - mr, h - mt - mb);
-        let (mut sx, mut sy) = (pw / (x1 - x0), ph / (y1 - y0));
         if self.equal_aspect {
-            let s = sx.min(sy);
+            let s = (pw / (x1 - x0)).min(ph / (y1 - y0));
             let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
-            (sx, sy) = (s, s);
-            x0 = cx - 0.5 * pw / s;
-            x1 = cx + 0.5 * pw / s;
-            y0 = cy - 0.5 * ph / s;
-            y1 = cy + 0.5 * ph / s;
+            (x0, x1) = (cx - 0.5 * pw / s, cx + 0.5 * pw / s);
+            (y0, y1) = (cy - 0.5 * ph / s, cy + 0.5 * ph / s);
         }
-        let px = |x: f64| ml + (x - x0) * sx;
-        let py = |y: f64| mt + ph - (y - y0) * sy;
-        let mut s = String::new();
-        let _ = writeln!(
-            s,
-            "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" viewBox=\"0 0 {w} {h}\" font-family=\"sans-serif\">"
-        );
-        let _ = writeln!(s, "<rect width=\"{w}\" height=\"{h}\" fill=\"white\"/>");
-        let _ = writeln!(
-            s,
-            "<text x=\"{}\" y=\"28\" font-size=\"18\" text-anchor=\"middle\">{}</text>",
-            ml + pw / 2.0,
-            esc(&self.title)
-        );
-        let _ =
-            writeln!(s, "<rect x=\"{ml}\" y=\"{mt}\" width=\"{pw}\" height=\"{ph}\" fill=\"none\" stroke=\"black\"/>");
-        for t in ticks(x0, x1) {
-            let x = px(t);
-            let _ = writeln!(s, "<line x1=\"{x:.2}\" y1=\"{}\" x2=\"{x:.2}\" y2=\"{}\" stroke=\"#ddd\"/>", mt, mt + ph);
-            let _ = writeln!(
-                s,
-                "<text x=\"{x:.2}\" y=\"{}\" font-size=\"12\" text-anchor=\"middle\">{}</text>",
-                mt + ph + 18.0,
-                fmt_tick(t)
-            );
+        (x0, x1, y0, y1)
+    }
+
+    /// The plot as SVG text (800 × 600 px).
+    pub fn to_svg(&self) -> String {
+        let mut text = String::new();
+        // Drawing into a string cannot fail for I/O; a plotters error (none is expected for
+        // finite ranges) leaves what was drawn so far.
+        let _ = self.draw(&mut text);
+        one_line_text(&text)
+    }
+
+    fn draw(&self, text: &mut String) -> Result<(), Box<dyn std::error::Error + '_>> {
+        let root = SVGBackend::with_string(text, SIZE_PX).into_drawing_area();
+        root.fill(&WHITE)?;
+        let (w, h) = SIZE_PX;
+        let pw = f64::from(w - 2 * MARGIN_PX - Y_LABEL_AREA_PX);
+        let ph = f64::from(h - 2 * MARGIN_PX - X_LABEL_AREA_PX - TITLE_PX);
+        let (x0, x1, y0, y1) = self.ranges(pw, ph);
+        let mut chart = ChartBuilder::on(&root)
+            .caption(&self.title, ("sans-serif", 18))
+            .margin(MARGIN_PX)
+            .x_label_area_size(X_LABEL_AREA_PX)
+            .y_label_area_size(Y_LABEL_AREA_PX)
+            .build_cartesian_2d(x0..x1, y0..y1)?;
+        chart
+            .configure_mesh()
+            .x_desc(&self.x_label)
+            .y_desc(&self.y_label)
+            .label_style(("sans-serif", 12))
+            .axis_desc_style(("sans-serif", 14))
+            .light_line_style(WHITE)
+            .bold_line_style(RGBColor(221, 221, 221))
+            .draw()?;
+        for series in &self.series {
+            let style = rgb(&series.color).stroke_width(series.width.round().max(1.0) as u32);
+            let mut points: Vec<(f64, f64)> = series.points.iter().map(|p| (p[0], p[1])).collect();
+            if series.closed && points.len() > 2 {
+                points.push(points[0]);
+            }
+            let legend = move |(x, y): (i32, i32)| PathElement::new(vec![(x, y), (x + 25, y)], style);
+            if series.dashed {
+                chart.draw_series(DashedLineSeries::new(points, 6, 4, style))?.label(&series.name).legend(legend);
+            } else {
+                chart.draw_series(LineSeries::new(points, style))?.label(&series.name).legend(legend);
+            }
         }
-        for t in ticks(y0, y1) {
-            let y = py(t);
-            let _ = writeln!(s, "<line x1=\"{ml}\" y1=\"{y:.2}\" x2=\"{}\" y2=\"{y:.2}\" stroke=\"#ddd\"/>", ml + pw);
-            let _ = writeln!(
-                s,
-                "<text x=\"{}\" y=\"{:.2}\" font-size=\"12\" text-anchor=\"end\">{}</text>",
-                ml - 6.0,
-                y + 4.0,
-                fmt_tick(t)
-            );
+        if self.series.iter().any(|s| !s.name.is_empty()) {
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::UpperRight)
+                .background_style(WHITE.mix(0.9))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 13))
+                .draw()?;
         }
-        let _ = writeln!(
-            s,
-            "<text x=\"{}\" y=\"{}\" font-size=\"14\" text-anchor=\"middle\">{}</text>",
-            ml + pw / 2.0,
-            h - 15.0,
-            esc(&self.x_label)
-        );
-        let _ = writeln!(
-            s,
-            "<text x=\"0\" y=\"0\" font-size=\"14\" text-anchor=\"middle\" transform=\"translate(22 {}) rotate(-90)\">{}</text>",
-            mt + ph / 2.0,
-            esc(&self.y_label)
-        );
-        for (k, ser) in self.series.iter().enumerate() {
-            let path: Vec<String> = ser.points.iter().map(|p| format!("{:.2},{:.2}", px(p[0]), py(p[1]))).collect();
-            let tag = if ser.closed { "polygon" } else { "polyline" };
-            let dash = if ser.dashed { " stroke-dasharray=\"6 4\"" } else { "" };
-            let _ = writeln!(
-                s,
-                "<{tag} points=\"{}\" fill=\"none\" stroke=\"{}\" stroke-width=\"{}\"{dash}/>",
-                path.join(" "),
-                esc(&ser.color),
-                ser.width
-            );
-            let ly = mt + 20.0 + 22.0 * k as f64;
-            let lx = ml + pw + 15.0;
-            let _ = writeln!(
-                s,
-                "<line x1=\"{lx}\" y1=\"{ly}\" x2=\"{}\" y2=\"{ly}\" stroke=\"{}\" stroke-width=\"{}\"{dash}/>",
-                lx + 30.0,
-                esc(&ser.color),
-                ser.width
-            );
-            let _ =
-                writeln!(s, "<text x=\"{}\" y=\"{}\" font-size=\"13\">{}</text>", lx + 38.0, ly + 4.0, esc(&ser.name));
-        }
-        s.push_str("</svg>\n");
-        s
+        root.present()?;
+        Ok(())
     }
 
     /// Writes the plot to `path` (atomically).
@@ -181,10 +167,25 @@ impl LinePlot {
     }
 }
 
-fn fmt_tick(t: f64) -> String {
-    let s = format!("{t:.6}");
-    let s = s.trim_end_matches('0').trim_end_matches('.');
-    if s == "-0" { "0".into() } else { s.into() }
+/// `svg` with each `<text>` element's content on the line of its tag (plotters puts it on a
+/// line of its own), so labels are not padded with line breaks and read as `>label<`.
+fn one_line_text(svg: &str) -> String {
+    let lines: Vec<&str> = svg.lines().collect();
+    let mut out = String::with_capacity(svg.len());
+    let mut i = 0;
+    while i < lines.len() {
+        if lines[i].starts_with("<text") && lines.get(i + 2) == Some(&"</text>") {
+            out.push_str(lines[i]);
+            out.push_str(lines[i + 1]);
+            out.push_str("</text>\n");
+            i += 3;
+        } else {
+            out.push_str(lines[i]);
+            out.push('\n');
+            i += 1;
+        }
+    }
+    out
 }
 
 #[cfg(test)]
@@ -219,10 +220,18 @@ mod tests {
         };
         let s = plot.to_svg();
         assert!(s.starts_with("<svg") && s.trim_end().ends_with("</svg>"));
-        assert_eq!(s.matches("<polygon").count(), 1);
-        assert_eq!(s.matches("<polyline").count(), 1);
-        assert!(s.contains(">baseline<") && s.contains(">design<") && s.contains("a &lt; b"));
-        assert_eq!(ticks(0.0, 10.0), vec![0.0, 2.0, 4.0, 6.0, 8.0, 10.0]);
-        assert_eq!(fmt_tick(2.5), "2.5");
+        assert!(s.contains(">baseline<") && s.contains(">design<") && s.contains("a &lt; b"), "{s}");
+        assert!(s.contains(">z (mm)<") && s.contains(">y (mm)<"), "axis labels with units");
+        // The closed baseline returns to its first point; the dashed design is cut into dashes.
+        let solid = s.lines().filter(|l| l.contains("<polyline") && l.contains("#808080")).count();
+        let dashes = s.lines().filter(|l| l.contains("<polyline") && l.contains("#D62728")).count();
+        assert!(solid >= 1 && dashes > 2, "{solid} solid, {dashes} dashed polylines");
+        assert_eq!(plot.to_svg(), s, "the bytes depend only on the data");
+        // Equal aspect: one data unit spans as many pixels along x as along y.
+        let (x0, x1, y0, y1) = plot.ranges(400.0, 300.0);
+        assert!(((x1 - x0) / 400.0 - (y1 - y0) / 300.0).abs() < 1e-12);
+        assert!(x0 <= 0.0 && x1 >= 2.0 && y0 <= 0.0 && y1 >= 2.0);
+        assert_eq!(rgb("#d62728"), RGBColor(0xd6, 0x27, 0x28));
+        assert_eq!(rgb("gray"), RGBColor(128, 128, 128));
     }
 }

@@ -30,6 +30,24 @@
 //! the test can land where the fresh tangent's decrement is three times the first, so the
 //! attempt diverges, and in the quadratic tail the old tangent contracts `‖R‖` only ~3× per
 //! step (15 chord steps, at a tenth of a factorization each, for two Newton iterations).
+//!
+//! Why this solver and `stability.rs` stay here rather than in `solvers/` beside the general
+//! Newton (`anguilla_solvers::Newton`): their pieces take any `&mut dyn NonlinearSystem`, but
+//! each is correct only for a system whose residual is the gradient of an energy,
+//! `R = ∂Π/∂y`, with a symmetric tangent factorized as `LBLᵀ`:
+//! - the divergence test reads the Newton decrement `|Δuᵀ R| = |Rᵀ K⁻¹ R|` as an energy norm,
+//!   which it is only for a symmetric positive tangent (for a general Jacobian it can be zero
+//!   or change sign with a good step);
+//! - the shifted steps and the departures from saddles need `factor_jacobian_shifted` and the
+//!   factor's `inertia`, which only the structure's systems provide (Sylvester's law holds for
+//!   the symmetric `LBLᵀ`, not for the LU of a general Jacobian);
+//! - the critical-point line search and `descend_along` use `−R·Δu` as the energy's slope.
+//!
+//! `solvers/` holds methods for general residuals (Armijo on `‖R‖²`, bounds), and none of these
+//! preconditions can be checked there from a `NonlinearSystem`. Moving the pieces would give
+//! that crate a public API with unverifiable preconditions and a single caller; they move,
+//! as an energy-minimizing Newton in `solvers/src/nonlinear/`, when a second discipline with an
+//! energy (a shell or beam model, say) needs them.
 
 use super::stability::{definite, descend_along, negative_curvature_direction, shift_until_definite, smallest_scale};
 use anguilla_graph::{
