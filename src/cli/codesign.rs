@@ -42,7 +42,7 @@ pub struct CodesignArgs {
     #[command(flatten)]
     pub swim: SwimSettingsArgs,
     /// SQP iterations at most, per problem.
-    #[arg(long, default_value_t = 60)]
+    #[arg(long, default_value_t = 40)]
     pub max_iterations: usize,
     /// Continue the runs recorded in DIR (baseline_history.jsonl, history.jsonl): recorded
     /// evaluations are replayed, not re-evaluated.
@@ -334,7 +334,11 @@ fn finish(
     let text = serde_json::to_string_pretty(&summary).map_err(|e| CliError::error(format!("summary.json: {e}")))?;
     out.write("summary.json", format!("{text}\n"))?;
     // No zero net force inside the bounds: show where the net force is over f and p.
-    let map = if status == Status::Infeasible { Some(net_force_map(setup, &final_problem.point)?) } else { None };
+    // No zero net force found: show where the net force is over f and p — unless the run was
+    // only paused by --stop-after-iterations.
+    let untrimmed = final_problem.result.net_force_mean_n.abs() > TRIM_TOLERANCE_N;
+    let paused = args.stop_after_iterations.is_some() && status == Status::IterationLimit;
+    let map = if untrimmed && !paused { Some(net_force_map(setup, &final_problem.point)?) } else { None };
     let mut report = report_md(parametrization, baseline, main, settings, reduction, wall_s);
     if let Some((csv, plot, rows)) = &map {
         out.write("net_force_map.csv", csv)?;
@@ -347,7 +351,6 @@ fn finish(
     write_swim_files(out, &final_problem.point, &final_problem.result)?;
     out.commit()?;
     print_line(&summary.to_string())?;
-    let _ = args;
     Ok(status)
 }
 
@@ -495,6 +498,9 @@ fn convergence_plot(baseline: &Solved, main: Option<&Solved>) -> LinePlot {
     }
 }
 
+/// The net force (N) below which a design counts as trimmed (the issue's |mean net force| ≤ 1e-6 N).
+const TRIM_TOLERANCE_N: f64 = 1e-6;
+
 /// Frequencies and pressures of the net-force map written when no design trims.
 const MAP_FREQUENCIES_HZ: [f64; 3] = [0.5, 0.75, 1.0];
 const MAP_PRESSURES_KPA: [f64; 4] = [5.0, 15.0, 25.0, 35.0];
@@ -555,7 +561,7 @@ fn map_section(point: &SwimPoint, rows: &[MapRow], setup: &SwimSetup) -> String 
         _ => Some(r),
     });
     let mut md = format!(
-        "\n## No zero net force inside the bounds\n\nSQP ended infeasible. The map of the cycle-mean net force over f and p at the final shape and {:.4} m/s (`net_force_map.csv`, `net_force_map.svg`):\n\n| f (Hz) | p (kPa) | net (N) | pressure thrust (N) | friction drag (N) |\n|---|---|---|---|---|\n",
+        "\n## No zero net force found\n\nSQP ended without a trimmed design. The map of the cycle-mean net force over f and p at the final shape and {:.4} m/s (`net_force_map.csv`, `net_force_map.svg`):\n\n| f (Hz) | p (kPa) | net (N) | pressure thrust (N) | friction drag (N) |\n|---|---|---|---|---|\n",
         point.speed_m_s
     );
     for r in rows {
