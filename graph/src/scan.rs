@@ -6,7 +6,9 @@
 //! differentiated again. Reverse mode is a model operation: recursive bisection over the steps
 //! with at most `checkpoints` stored carries, recomputing forward from the nearest one, so
 //! stored memory grows like `min(checkpoints, log₂ n)` carries instead of `n`, at the price of
-//! about `log₂ n` extra forward sweeps. It declines second derivatives (use forward mode over
+//! about `log₂ n` extra forward sweeps; a range whose carries all fit in the slots left is
+//! swept forward once storing them, so with `checkpoints` near `√n` the reverse sweep
+//! recomputes about two forward sweeps. It declines second derivatives (use forward mode over
 //! it, or store every step).
 //!
 //! When every step is stored (`checkpoints ≥ n_steps`) and the program also runs the reverse
@@ -753,6 +755,32 @@ impl Sweep<'_, '_, '_> {
                 r?;
             }
             return Ok(());
+        }
+        if slots >= b - a - 1 {
+            // Room for every carry of the range: one forward pass stores them, and each step is
+            // reversed from its own (b − a − 1 recomputed steps instead of bisecting down to
+            // single steps, which recomputes about ½(b − a)·log₂(b − a)).
+            let n = carry_a.len();
+            let mut stored = carry_a.to_vec();
+            for s in a..b - 1 {
+                let mut c = stored[stored.len() - n..].to_vec();
+                advance(self.def, &mut self.st.step, &mut c, self.xs, s)?;
+                self.st.recomputed_steps += 1;
+                stored.extend_from_slice(&c);
+            }
+            let extra = (stored.len() - n) as u64;
+            self.stored += extra;
+            self.st.peak_stored_floats = self.st.peak_stored_floats.max(self.stored);
+            let mut result = Ok(());
+            for t in (a..b).rev() {
+                let k = t - a;
+                result = self.reverse_step(t, &stored[k * n..(k + 1) * n]);
+                if result.is_err() {
+                    break;
+                }
+            }
+            self.stored -= extra;
+            return result;
         }
         let m = a + (b - a) / 2;
         let mut c = carry_a.to_vec();

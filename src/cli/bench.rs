@@ -22,6 +22,9 @@ pub struct BenchArgs {
     /// B5: actuation cycles from rest (default 1).
     #[arg(long, value_name = "C")]
     pub cycles: Option<usize>,
+    /// B5: carried states the reverse sweep of the march stores at once (default 64).
+    #[arg(long, value_name = "K")]
+    pub checkpoints: Option<usize>,
     /// `--threads`.
     #[command(flatten)]
     pub common: super::run_dir::CommonArgs,
@@ -60,6 +63,7 @@ pub fn run(args: BenchArgs) -> Result<(), CliError> {
         allocations: crate::allocations,
         steps_per_cycle: args.steps_per_cycle,
         cycles: args.cycles,
+        checkpoints: args.checkpoints,
     };
     for bench in selected {
         let mut printed = Ok(());

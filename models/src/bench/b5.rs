@@ -38,7 +38,8 @@ pub struct B5Options {
     pub a_tail_fraction: f64,
     /// Kinematic viscosity ν (m²/s; default 1e-6).
     pub viscosity_m2_s: f64,
-    /// Carried states the reverse sweep stores at once (default 8).
+    /// Carried states the reverse sweep stores at once (default 64: every step at 30 steps, with
+    /// the steps' factorizations; a bounded number beyond, each a few hundred kB).
     pub checkpoints: usize,
 }
 
@@ -52,7 +53,7 @@ impl Default for B5Options {
             frequency_hz: 0.7,
             a_tail_fraction: 0.1,
             viscosity_m2_s: 1.0e-6,
-            checkpoints: UnsteadyOptions::default().checkpoints,
+            checkpoints: 64,
         }
     }
 }
@@ -135,7 +136,7 @@ pub fn build_b5(options: &B5Options) -> Result<B5Graph, ModelError> {
     for (option, value) in [
         ("--steps-per-cycle", options.steps_per_cycle),
         ("--cycles", options.cycles),
-        ("checkpoints", options.checkpoints),
+        ("--checkpoints", options.checkpoints),
     ] {
         if value == 0 {
             return Err(ModelError::InvalidOption {

@@ -103,12 +103,14 @@ pub struct BenchOptions {
     pub steps_per_cycle: Option<usize>,
     /// B5: cycles from rest (`--cycles`; `None` for 1).
     pub cycles: Option<usize>,
+    /// B5: carried states the reverse sweep stores at once (`--checkpoints`; `None` for 64).
+    pub checkpoints: Option<usize>,
 }
 
 impl Default for BenchOptions {
     /// Default sizes, no allocation counter (it reads 0).
     fn default() -> Self {
-        BenchOptions { size: None, allocations: || 0, steps_per_cycle: None, cycles: None }
+        BenchOptions { size: None, allocations: || 0, steps_per_cycle: None, cycles: None, checkpoints: None }
     }
 }
 
@@ -257,6 +259,7 @@ pub fn run_benchmark(
             let b5 = B5Options {
                 steps_per_cycle: options.steps_per_cycle.unwrap_or(defaults.steps_per_cycle),
                 cycles: options.cycles.unwrap_or(defaults.cycles),
+                checkpoints: options.checkpoints.unwrap_or(defaults.checkpoints),
                 ..defaults
             };
             emit(&BenchRecord::B5(run_b5(&b5)?));

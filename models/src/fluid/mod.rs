@@ -7,7 +7,8 @@
 //!   [`eel_body`].
 //! - `panels`: [`panel_geometry`], centres, normals, areas and frames as graph values.
 //! - `influence`: [`influence`], the doublet and source influence matrices as a model operation
-//!   with hand-derived forward and reverse rules (`kernel` holds the loops).
+//!   with hand-derived forward and reverse rules (`kernel` holds the loops), and
+//!   [`doublet_potential`], the fused doublet-only potential of a wake over the rows shed so far.
 //! - `steady`: [`steady_flow`], a closed body in a steady free stream without a wake.
 //! - `kinematics`: prescribed motions ([`rigid_steady`], [`heave`], [`pitch`],
 //!   [`constant_acceleration`], [`travelling_wave`]) and the mid-step meshes ([`step_meshes`]).
@@ -15,6 +16,8 @@
 //! - `boundary_layer`: Thwaites' laminar boundary layer on a batch of marching lines (graph
 //!   operations), the laminar separation point, and the maps between panels and stations.
 //! - `forces`: skin [`friction`] from the boundary layer and the [`total_force`] model.
+//! - `step_check`: [`StepCheck`], the march's run-time checks of each step's mesh and doublet
+//!   strengths.
 //! - `error`: [`FluidError`].
 //!
 //! # Conventions
@@ -59,6 +62,7 @@ mod kernel;
 mod kinematics;
 mod panels;
 mod steady;
+mod step_check;
 mod surface;
 #[cfg(test)]
 mod tests;
@@ -83,5 +87,6 @@ pub use kinematics::{
 };
 pub use panels::{PanelGeometry, panel_geometry};
 pub use steady::{SteadyFlow, node_input, steady_flow, surface_gradient, surface_gradient_unfolded};
+pub use step_check::{Checked, StepCheck};
 pub use surface::{Closure, NEIGHBOUR_SLOTS, Orientation, Surface, SurfaceOptions, TrailingEdge};
 pub use unsteady::{UnsteadyFlow, UnsteadyOptions, unsteady_flow};

@@ -13,8 +13,11 @@
 //!   previous step's line `r − 1` moved by `V∞·Δt`. Wake strengths shift one row downstream
 //!   and stay frozen; rows not yet shed hold zero strength (the mask of the growing wake) on
 //!   placeholder panels downstream of the first trailing edge;
-//! - `(C + K_w) μ = −B σ − C_w μ_w,old`, with `K_w` adding the new row's influence `±C_w0` to the
-//!   columns of the upper and lower trailing-edge panels (`μ_w0 = μ_upper − μ_lower`);
+//! - `(C + K_w) μ = −B σ − φ_w,old`, with `K_w` adding the new row's influence `±C_w0` to the
+//!   columns of the upper and lower trailing-edge panels (`μ_w0 = μ_upper − μ_lower`) and
+//!   `φ_w,old` the doublet potential of the older rows ([`super::doublet_potential`]: no source
+//!   coefficients, no matrix, and only the `k` rows shed before step `k`, so a step costs in
+//!   proportion to the wake it has, not to the buffer);
 //! - `Q = (V_rel·l̂ − ∂μ/∂l) l̂ + (V_rel·m̂ − ∂μ/∂m) m̂`, the gradient of μ by least squares
 //!   over offsets measured along the surface ([`super::surface_gradient_unfolded`]);
 //! - `p − p∞ = ½ρ(|V_rel|² − |Q|²) + ρ ∂μ/∂t`, i.e.
@@ -22,6 +25,10 @@
 //!   first step); the gauge pressure is formed without dividing by `|V_rel|²`, so a body
 //!   starting from rest in still fluid has finite pressures;
 //! - pressure force `F = −Σ_j (p_j − p∞) A_j n̂_j` (N).
+//!
+//! Every step checks its mesh nodes and velocities and its doublet strengths when it runs: a
+//! non-finite value stops the run with a one-line error naming the step and the node or panel
+//! (a singular system is reported by the solve, with the step).
 //!
 //! Closed bodies without a trailing edge run without a wake. The reverse sweep keeps at most
 //! [`UnsteadyOptions::checkpoints`] carried states (wake lines, wake strengths, previous μ)
@@ -32,6 +39,7 @@ use super::influence::{PanelTopology, doublet_potential, influence};
 use super::kinematics::StepMeshes;
 use super::panels::{PanelGeometry, panel_geometry};
 use super::steady::surface_gradient_unfolded;
+use super::step_check::{Checked, step_check};
 use super::surface::Surface;
 use anguilla_graph::{Array, Graph, GraphError, ScanOptions, StepOutputs, VarId, scale, scan};
 use anguilla_ops::{
@@ -138,6 +146,28 @@ fn corner_mean(g: &mut Graph, topology: &PanelTopology, v: VarId) -> Result<VarI
     scale(g, total.expect("four corners"), 0.25)
 }
 
+/// A step's mesh nodes and node velocities, checked finite when the program runs (an error
+/// naming the step and node otherwise).
+fn checked_step_mesh(
+    g: &mut Graph,
+    surface: &Surface,
+    step: VarId,
+    nodes: VarId,
+    velocities: VarId,
+) -> Result<(VarId, VarId), GraphError> {
+    let n_span = surface.n_span();
+    let nodes = step_check(g, surface.name(), Checked::Nodes { n_span, what: "position" }, step, nodes)?;
+    let velocities = step_check(g, surface.name(), Checked::Nodes { n_span, what: "velocity" }, step, velocities)?;
+    Ok((nodes, velocities))
+}
+
+/// A step's doublet strengths, checked finite when the program runs (an error naming the step
+/// and panel otherwise).
+fn checked_strengths(g: &mut Graph, surface: &Surface, step: VarId, mu: VarId) -> Result<VarId, GraphError> {
+    let grid = Arc::new((0..surface.n_panels()).map(|p| surface.grid_index(p)).collect());
+    step_check(g, surface.name(), Checked::Strengths { grid }, step, mu)
+}
+
 /// Per-step quantities shared by the wake and wake-free bodies.
 struct StepFlow {
     nodes: VarId,
@@ -242,6 +272,7 @@ pub fn unsteady_flow(
     let mask: Vec<f64> = (0..n_steps).map(|k| if k == 0 && options.start_from_rest { 0.0 } else { 1.0 }).collect();
     let mask = g.constant(Array::new([n_steps, 1], mask));
     let mu0 = g.constant(Array::zeros([n]));
+    let step_index = g.constant(Array::vector((0..n_steps).map(|k| k as f64).collect()));
     let surface_arc = Arc::new(surface.clone());
     let label = format!("unsteady flow on {}", surface.name());
     let wake = surface.trailing_edge().filter(|te| !te.strips.is_empty()).cloned();
@@ -251,14 +282,16 @@ pub fn unsteady_flow(
             scan(
                 g,
                 &[mu0],
-                &[meshes.nodes_m, meshes.velocities_m_s, mask],
+                &[meshes.nodes_m, meshes.velocities_m_s, mask, step_index],
                 &[free_stream_m_s, meshes.dt_s],
                 n_steps,
                 move |b, carry, x, p| {
-                    let flow = step_flow(b, &s, x[0], x[1], p[0])?;
+                    let (nodes, velocities) = checked_step_mesh(b, &s, x[3], x[0], x[1])?;
+                    let flow = step_flow(b, &s, nodes, velocities, p[0])?;
                     let b_sigma = mat_vec(b, flow.source, flow.sigma)?;
                     let rhs = neg(b, b_sigma)?;
                     let mu = solve(b, flow.doublet, rhs)?;
+                    let mu = checked_strengths(b, &s, x[3], mu)?;
                     let dmu = sub(b, mu, carry[0])?;
                     let dmu = mul(b, dmu, x[2])?;
                     let dmu_dt = anguilla_ops::div(b, dmu, p[1])?;
@@ -312,12 +345,13 @@ pub fn unsteady_flow(
             scan(
                 g,
                 &[lines0, wake_mu0, mu0],
-                &[meshes.nodes_m, meshes.velocities_m_s, mask, live_rows],
+                &[meshes.nodes_m, meshes.velocities_m_s, mask, live_rows, step_index],
                 &[free_stream_m_s, meshes.dt_s],
                 n_steps,
                 move |b, carry, x, p| {
                     let (lines, wake_mu, mu_prev) = (carry[0], carry[1], carry[2]);
-                    let (nodes, velocities, first_mask, n_live) = (x[0], x[1], x[2], x[3]);
+                    let (first_mask, n_live, step) = (x[2], x[3], x[4]);
+                    let (nodes, velocities) = checked_step_mesh(b, &s, step, x[0], x[1])?;
                     let (v_inf, dt) = (p[0], p[1]);
                     let flow = step_flow(b, &s, nodes, velocities, v_inf)?;
                     // Wake lines: TE, TE + f·V_TE·Δt, older lines convected with the free stream.
@@ -359,6 +393,7 @@ pub fn unsteady_flow(
                     };
                     let rhs = neg(b, known)?;
                     let mu = solve(b, a, rhs)?;
+                    let mu = checked_strengths(b, &s, step, mu)?;
                     let mu_up = gather(b, mu, 0, &upper)?;
                     let mu_lo = gather(b, mu, 0, &lower)?;
                     let shed = sub(b, mu_up, mu_lo)?;

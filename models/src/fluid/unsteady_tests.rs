@@ -310,3 +310,46 @@ fn eel_travelling_wave_thrust_is_positive_and_scales_with_amplitude_squared() {
     assert!(t[2] > 0.0, "{t:?}");
     assert!((ratio / 0.25 - 1.0).abs() < 0.1, "{ratio}");
 }
+
+/// The error of a march on a 96-panel sphere over 3 steps whose step meshes are the sphere's
+/// nodes except at step 1, where `spoil` changes them.
+fn march_error(spoil: impl Fn(&mut [f64])) -> String {
+    let (surface, x) = sphere(1.0, 96).unwrap();
+    let n_nodes = surface.n_nodes();
+    let mut nodes = Vec::new();
+    for k in 0..3 {
+        let mut step = x.clone();
+        if k == 1 {
+            spoil(&mut step);
+        }
+        nodes.extend(step);
+    }
+    let mut g = Graph::new();
+    let meshes = StepMeshes {
+        nodes_m: g.input_with("step_nodes", Array::new([3, n_nodes, 3], nodes)),
+        velocities_m_s: g.constant(Array::zeros([3, n_nodes, 3])),
+        dt_s: g.constant(Array::scalar(0.1)),
+        n_steps: 3,
+    };
+    let v = g.input_with("free_stream_m_s", Array::vector(vec![1.0, 0.0, 0.0]));
+    let flow = unsteady_flow(&mut g, &surface, &x, &meshes, v, &UnsteadyOptions::default()).unwrap();
+    let mut p = Program::compile(&g, &[flow.mean_pressure_force_n]).unwrap();
+    p.run().unwrap_err().to_string()
+}
+
+#[test]
+fn a_non_finite_node_during_the_march_is_a_one_line_error_naming_the_step_and_node() {
+    let e = march_error(|x| x[3 * 7 + 1] = f64::NAN);
+    eprintln!("{e}");
+    assert!(e.contains("step 1") && e.contains("position of node (") && e.contains("(index 7)"), "{e}");
+    assert!(!e.contains('\n'), "{e}");
+}
+
+#[test]
+fn a_degenerate_step_mesh_is_a_one_line_error_naming_the_step_not_a_nan() {
+    // The sphere squashed flat: its two halves coincide and its equator has no area.
+    let e = march_error(|x| x.chunks_mut(3).for_each(|p| p[2] = 0.0));
+    eprintln!("{e}");
+    assert!(e.contains("step 1"), "{e}");
+    assert!(!e.contains('\n'), "{e}");
+}
