@@ -75,6 +75,8 @@ pub struct B5Graph {
     pub thrust_pressure_mean_n: VarId,
     /// Mean total force (pressure + friction) along +x `[1]` (N).
     pub net_force_mean_n: VarId,
+    /// Pressure force of every step `[n_steps, 3]` (N).
+    pub pressure_force_n: VarId,
     /// Live panels.
     pub panels: usize,
     /// Solver steps.
@@ -118,6 +120,8 @@ pub struct B5Report {
     pub gradient_nodes_norm_n_m: f64,
     /// Carried states the reverse sweep stored at once.
     pub checkpoints: usize,
+    /// The pressure force along +x at every step (N), to compare step by step with a peer.
+    pub thrust_pressure_per_step_n: Vec<f64>,
 }
 
 fn fluid_error(e: FluidError) -> ModelError {
@@ -175,6 +179,7 @@ pub fn build_b5(options: &B5Options) -> Result<B5Graph, ModelError> {
         a_tail_m: a_tail,
         thrust_pressure_mean_n,
         net_force_mean_n,
+        pressure_force_n: flow.pressure_force_n,
         panels: surface.n_panels(),
         steps: meshes.n_steps,
     })
@@ -200,12 +205,14 @@ pub fn run_b5(options: &B5Options) -> Result<B5Report, ModelError> {
     let mut b5 = build_b5(options)?;
     let inputs = b5.inputs();
     let grads = derivative(&mut b5.graph, b5.net_force_mean_n, &inputs)?;
-    let mut forward = Program::compile(&b5.graph, &[b5.thrust_pressure_mean_n, b5.net_force_mean_n])?;
+    let mut forward =
+        Program::compile(&b5.graph, &[b5.thrust_pressure_mean_n, b5.net_force_mean_n, b5.pressure_force_n])?;
     let start = Instant::now();
     forward.run()?;
     let t_forward_s = start.elapsed().as_secs_f64();
     let thrust_pressure_mean_n = forward.get(b5.thrust_pressure_mean_n)?[0];
     let net_force_mean_n = forward.get(b5.net_force_mean_n)?[0];
+    let thrust_pressure_per_step_n = forward.get(b5.pressure_force_n)?.chunks(3).map(|f| f[0]).collect();
     drop(forward);
     let mut outs = vec![b5.net_force_mean_n];
     outs.extend(&grads);
@@ -228,6 +235,7 @@ pub fn run_b5(options: &B5Options) -> Result<B5Report, ModelError> {
         peak_rss_mb: peak_rss_mb(),
         gradient_nodes_norm_n_m,
         checkpoints: options.checkpoints,
+        thrust_pressure_per_step_n,
     })
 }
 
@@ -251,6 +259,10 @@ mod tests {
         // The friction only pulls back: the net force is below the pressure force.
         assert!(r.net_force_mean_n < r.thrust_pressure_mean_n, "{r:?}");
         assert!(r.gradient_nodes_norm_n_m.is_finite() && r.gradient_nodes_norm_n_m > 0.0, "{r:?}");
+        let per_step = &r.thrust_pressure_per_step_n;
+        let mean = per_step.iter().sum::<f64>() / per_step.len() as f64;
+        assert_eq!(per_step.len(), 3);
+        assert!((mean - r.thrust_pressure_mean_n).abs() <= 1e-12 * mean.abs().max(1e-12), "{mean} vs {r:?}");
         let line = serde_json::to_string(&r).unwrap();
         for field in [
             "\"bench\":\"B5\"",

@@ -371,7 +371,7 @@ fn check_potential(
 
 /// The live panel count of a `n_live` input: rounded and kept within `0..=n`.
 fn live_count(value: f64, n: usize) -> Result<usize, EvalError> {
-    if !(value.is_finite() && value >= -0.5 && value <= n as f64 + 0.5) {
+    if !(value.is_finite() && (-0.5..=n as f64 + 0.5).contains(&value)) {
         return Err(EvalError::domain(format!("doublet potential: live panel count {value} is not in 0..={n}")));
     }
     Ok(value.round() as usize)
@@ -466,14 +466,14 @@ impl Op for DoubletPotentialJvp {
         let (nodes_dot, points_dot, mu_dot) = (x[4].data, x[5].data, x[6].data);
         let out = &mut *y[0].data;
         out.fill(0.0);
-        for j in 0..live {
+        for (j, (&mu_j, &mu_dot_j)) in mu.iter().zip(mu_dot).enumerate().take(live) {
             let f = topo.frame(nodes, j);
             let fd = f.jvp(topo.corners_of(nodes_dot, j));
             for (i, o) in out.iter_mut().enumerate() {
                 let p = point(points, i);
-                let mut v = mu_dot[j] * doublet(p, &f);
-                if mu[j] != 0.0 {
-                    v += mu[j] * doublet_jvp(p, point(points_dot, i), &f, &fd);
+                let mut v = mu_dot_j * doublet(p, &f);
+                if mu_j != 0.0 {
+                    v += mu_j * doublet_jvp(p, point(points_dot, i), &f, &fd);
                 }
                 *o += v;
             }
@@ -521,7 +521,7 @@ impl Op for DoubletPotentialVjp {
         let mut points_bar = vec![0.0; points.len()];
         let mut mu_bar = vec![0.0; mu.len()];
         let geometry_wanted = self.wanted[0] || self.wanted[1];
-        for j in 0..live {
+        for (j, (&mu_j, mu_bar_j)) in mu.iter().zip(mu_bar.iter_mut()).enumerate().take(live) {
             let f = topo.frame(nodes, j);
             let mut fb = FrameBar::default();
             for (i, &pb_i) in phi_bar.iter().enumerate() {
@@ -530,16 +530,16 @@ impl Op for DoubletPotentialVjp {
                 }
                 let p = point(points, i);
                 if self.wanted[2] {
-                    mu_bar[j] += pb_i * doublet(p, &f);
+                    *mu_bar_j += pb_i * doublet(p, &f);
                 }
-                let d_bar = pb_i * mu[j];
+                let d_bar = pb_i * mu_j;
                 if geometry_wanted && d_bar != 0.0 {
                     let mut pb = point(&points_bar, i);
                     doublet_vjp(p, &f, d_bar, &mut pb, &mut fb);
                     points_bar[3 * i..3 * i + 3].copy_from_slice(&pb);
                 }
             }
-            if self.wanted[0] && mu[j] != 0.0 {
+            if self.wanted[0] && mu_j != 0.0 {
                 let rb = f.vjp(&fb);
                 for (c, &k) in topo.corners[j].iter().enumerate() {
                     for d in 0..3 {
