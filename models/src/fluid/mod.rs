@@ -7,7 +7,8 @@
 //!   [`eel_body`].
 //! - `panels`: [`panel_geometry`], centres, normals, areas and frames as graph values.
 //! - `influence`: [`influence`], the doublet and source influence matrices as a model operation
-//!   with hand-derived forward and reverse rules (`kernel` holds the loops).
+//!   with hand-derived forward and reverse rules (`kernel` holds the loops), and
+//!   [`doublet_potential`], the fused doublet-only potential of a wake over the rows shed so far.
 //! - `steady`: [`steady_flow`], a closed body in a steady free stream without a wake.
 //! - `kinematics`: prescribed motions ([`rigid_steady`], [`heave`], [`pitch`],
 //!   [`constant_acceleration`], [`travelling_wave`]) and the mid-step meshes ([`step_meshes`]).
@@ -18,6 +19,8 @@
 //! - `output`: ParaView time series of a surface and its wake ([`write_time_series`]), the
 //!   frames of an unsteady run ([`unsteady_frames`]) and force-history plots.
 //! - `cases`: the validation cases of `anguilla simulate flow` ([`run_flow_case`]).
+//! - `step_check`: [`StepCheck`], the march's run-time checks of each step's mesh and doublet
+//!   strengths.
 //! - `error`: [`FluidError`].
 //!
 //! # Conventions
@@ -64,6 +67,7 @@ mod kinematics;
 mod output;
 mod panels;
 mod steady;
+mod step_check;
 mod surface;
 #[cfg(test)]
 mod tests;
@@ -96,5 +100,6 @@ pub use output::{
 };
 pub use panels::{PanelGeometry, panel_geometry};
 pub use steady::{SteadyFlow, node_input, steady_flow, surface_gradient, surface_gradient_unfolded};
+pub use step_check::{Checked, StepCheck};
 pub use surface::{Closure, NEIGHBOUR_SLOTS, Orientation, Surface, SurfaceOptions, TrailingEdge};
 pub use unsteady::{UnsteadyFlow, UnsteadyOptions, unsteady_flow};
