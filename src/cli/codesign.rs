@@ -58,6 +58,9 @@ pub struct CodesignArgs {
     /// `--threads`.
     #[command(flatten)]
     pub common: CommonArgs,
+    /// Print the summary on stdout (off when `bench B6` runs the command).
+    #[arg(skip = true)]
+    pub print_summary: bool,
 }
 
 /// Runs the command.
@@ -309,7 +312,10 @@ fn finish(
     let final_problem = main.unwrap_or(baseline);
     let status = final_problem.status;
     let base_cot = baseline.result.cost_of_transport_j_per_m;
-    let reduction = 1.0 - final_problem.result.cost_of_transport_j_per_m / base_cot;
+    // A reduction compares two trimmed designs; without both it is not reported.
+    let trimmed = |s: &Solved| s.status == Status::Converged;
+    let reduction = (trimmed(baseline) && trimmed(final_problem))
+        .then(|| 1.0 - final_problem.result.cost_of_transport_j_per_m / base_cot);
     let mut optimized = point_json(&final_problem.point, &final_problem.result);
     optimized["optimality"] = json!(final_problem.optimality);
     optimized["feasibility"] = json!(final_problem.feasibility);
@@ -350,7 +356,9 @@ fn finish(
     out.write("convergence.svg", convergence_plot(baseline, main).to_svg())?;
     write_swim_files(out, &final_problem.point, &final_problem.result)?;
     out.commit()?;
-    print_line(&summary.to_string())?;
+    if args.print_summary {
+        print_line(&summary.to_string())?;
+    }
     Ok(status)
 }
 
@@ -395,7 +403,7 @@ fn report_md(
     baseline: &Solved,
     main: Option<&Solved>,
     settings: &Value,
-    reduction: f64,
+    reduction: Option<f64>,
     wall_s: f64,
 ) -> String {
     let paper_col = match parametrization {
@@ -404,7 +412,7 @@ fn report_md(
         Parametrization::Multilevel => 2,
     };
     let ours_base = column(baseline, None);
-    let ours_main = main.map(|m| column(m, Some(reduction)));
+    let ours_main = main.map(|m| column(m, reduction));
     let mut md = format!("# Co-design: {}\n\n", parametrization.name());
     md.push_str(&format!(
         "Status: baseline (control at 0.13 m/s) {}; {} {}. Wall time {:.1} s.\n\n",
@@ -586,9 +594,10 @@ pub fn bench_b6() -> Result<Value, CliError> {
     let _ = std::fs::remove_dir_all(&out);
     let cli = super::Cli::try_parse_from(["anguilla", "codesign", "--out", &out.display().to_string()])
         .map_err(|e| CliError::error(format!("B6: {e}")))?;
-    let super::Command::Codesign(args) = cli.command else {
+    let super::Command::Codesign(mut args) = cli.command else {
         return Err(CliError::error("B6: not a codesign command line"));
     };
+    args.print_summary = false;
     let started = Instant::now();
     let status = run_in(&args.out, |dir| execute(&args, dir)).map(|_| ());
     let wall_s = started.elapsed().as_secs_f64();
