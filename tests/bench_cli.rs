@@ -45,13 +45,11 @@ fn b3_prints_its_line_with_no_factorization_in_the_adjoint() {
 }
 
 #[test]
-fn missing_benchmarks_say_so() {
-    let out = anguilla(&["bench", "b6"]);
-    assert!(out.status.success());
-    assert_eq!(
-        String::from_utf8(out.stdout).unwrap(),
-        "{\"bench\":\"B6\",\"status\":\"not_available\",\"reason\":\"the eel co-design does not exist yet\"}\n"
-    );
+fn an_unknown_benchmark_is_a_usage_error_naming_the_choices() {
+    let out = anguilla(&["bench", "b7"]);
+    assert_eq!(out.status.code(), Some(2));
+    let e = String::from_utf8(out.stderr).unwrap();
+    assert!(e.contains("b7") && e.contains("B0 … B6"), "{e}");
 }
 
 #[test]

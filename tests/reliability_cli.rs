@@ -497,7 +497,7 @@ fn every_command_takes_threads() {
     let csv = write(&d, "nh.csv", &neo_hookean_rows(12));
     let o = anguilla(&["expr", "x^2", "--at", "x=3", "--threads", "2"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let o = anguilla(&["bench", "B6", "--threads", "2"]);
+    let o = anguilla(&["bench", "B0", "--threads", "2"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let o = anguilla(&["optimize", &data("hs001.toml"), "--threads", "2", "--out", s(&out)]);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -544,7 +544,7 @@ fn nothing_but_the_final_error_line_reaches_a_redirected_stderr() {
     let c = s(&coupon).to_string();
     let successes: Vec<Vec<String>> = vec![
         vec!["expr".into(), "x^2".into(), "--at".into(), "x=3".into()],
-        vec!["bench".into(), "B6".into()],
+        vec!["bench".into(), "B0".into()],
         vec!["geometry".into(), "--refine".into(), "0".into(), "--out".into(), o("geo")],
         vec!["optimize".into(), data("hs071.toml"), "--out".into(), o("opt")],
         vec![

@@ -8,8 +8,8 @@ use clap::Args;
 /// Arguments of `anguilla bench`.
 #[derive(Debug, Args)]
 pub struct BenchArgs {
-    /// B0 … B6 (any case), or all. A benchmark whose workload does not exist yet prints
-    /// {"bench", "status": "not_available", "reason"}; all runs every one in order.
+    /// B0 … B6 (any case), or all (every one in order). B6 runs `codesign --parametrization
+    /// multilevel` at its defaults in a scratch directory (minutes).
     #[arg(value_name = "NAME", value_parser = parse_selection)]
     pub name: Selection,
     /// Workload size, read by each benchmark in its own way (B0: elements per value, default 1
