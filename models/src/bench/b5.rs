@@ -149,7 +149,7 @@ pub fn build_b5(options: &B5Options) -> Result<B5Graph, ModelError> {
             });
         }
     }
-    let (surface, x, _) = eel_body(options.mesh.clone()).map_err(fluid_error)?;
+    let (surface, x, _) = eel_body(options.mesh).map_err(fluid_error)?;
     let xs: Vec<f64> = x.chunks(3).map(|p| p[0]).collect();
     let x_nose = xs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let length = x_nose - xs.iter().copied().fold(f64::INFINITY, f64::min);
