@@ -577,8 +577,19 @@ fn map_section(point: &SwimPoint, rows: &[MapRow], setup: &SwimSetup) -> String 
     }
     if let Some(r) = best {
         md.push_str(&format!(
-            "\nThe largest net force on the map is {:+.4e} N (at {} Hz, {} kPa): {a} × the pressure thrust {:+.4e} N against {b} × the friction drag {:.4e} N = {:.4e} N. The pressure thrust would have to reach {:.4e} N for trim; the friction multiplier fitted by the paper to its robot's towed drag makes the drag larger than anything the module's strokes produce inside the bounds, so the zero-net-force constraint has no solution here and the run says so instead of forcing it.\n",
-            r.2, r.0, r.1, r.3, r.4, b * r.4, b * r.4 / a
+            "\nThe largest net force on the map is {:+.4e} N (at {} Hz, {} kPa): {a} × the pressure thrust {:+.4e} N against {b} × the friction drag {:.4e} N = {:.4e} N. The pressure thrust would have to reach {:.4e} N for trim. {} so the zero-net-force constraint has no solution here and the run says so instead of forcing it.\n",
+            r.2,
+            r.0,
+            r.1,
+            r.3,
+            r.4,
+            b * r.4,
+            b * r.4 / a,
+            if b > 1.0 {
+                "The friction multiplier (fitted by the paper to its robot's towed drag) makes the drag larger than any thrust the module's strokes produce inside the bounds,"
+            } else {
+                "The module's strokes inside the bounds produce no pressure thrust as large as the drag,"
+            }
         ));
     }
     md
