@@ -141,8 +141,8 @@ fn execute(args: &CodesignArgs, out: &mut RunDir) -> Result<Status, CliError> {
         // Stopped by --stop-after-iterations or --max-iterations: --resume goes on from here.
         return finish(args, out, &setup, &settings, parametrization, &baseline, None, started);
     } else {
-        let main_start = SwimPoint { speed_m_s, ..baseline.point };
-        let main_start = SwimPoint { design: baseline_design, ..main_start };
+        // The baseline's control at the baseline shape, at this problem's speed.
+        let main_start = SwimPoint { speed_m_s, design: baseline_design, ..baseline.point };
         Some(solve(
             &setup,
             &main_start,

@@ -19,8 +19,7 @@ use super::energy::cost_of_transport;
 use super::error::EelError;
 use super::module::baseline_parameters;
 use crate::fluid::{
-    Closure, Friction, Orientation, StepMeshes, Surface, SurfaceOptions, UnsteadyFlow, UnsteadyOptions, friction,
-    total_force, unsteady_flow,
+    Friction, StepMeshes, Surface, UnsteadyFlow, UnsteadyOptions, eel_surface, friction, total_force, unsteady_flow,
 };
 use crate::geometry::{Design, PanelMesh, PanelMeshOptions, basis_matrix};
 use crate::structure::{ElementKind, Material, OutputKind, STRUCTURE_LABEL, SolveOptions, StepOptions, step_to};
@@ -314,17 +313,7 @@ impl SwimFluid {
         options: &SwimFluidOptions,
     ) -> Result<SwimFluid, EelError> {
         let reference_nodes_m: Vec<f64> = panel_nodes.iter().flatten().copied().collect();
-        let surface = Surface::new(
-            SurfaceOptions {
-                name: "eel body".into(),
-                n_chord: panel_mesh.n_chordwise(),
-                n_span: panel_mesh.n_spanwise(),
-                orientation: Orientation::GridOrderInward,
-                closure: Closure::Closed,
-                trailing_edge: true,
-            },
-            &reference_nodes_m,
-        )?;
+        let surface = eel_surface(panel_mesh, &reference_nodes_m)?;
         let n_steps = g.shape(panels.mid_positions).dims()[0];
         let period = reciprocal(g, frequency_hz)?;
         let dt_s = scale(g, period, 1.0 / n_steps as f64)?;

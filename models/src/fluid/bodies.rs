@@ -159,7 +159,18 @@ pub fn eel_body(options: PanelMeshOptions) -> Result<(Surface, Vec<f64>, PanelMe
         .map_err(|e| FluidError::InvalidInput(format!("eel panel mesh basis: {e}")))?;
     let nodes = basis.apply(geo.body.volume.control_points());
     let x: Vec<f64> = nodes.iter().flatten().copied().collect();
-    let surface = Surface::new(
+    let surface = eel_surface(&mesh, &x)?;
+    Ok((surface, x, mesh))
+}
+
+/// The panel surface of an eel body's `geometry::PanelMesh` at the node coordinates `x`
+/// (flattened `[n_nodes, 3]`, m): closed, grid order inward, the ring's seam (the tail tip) the
+/// trailing edge.
+///
+/// # Errors
+/// The surface checks.
+pub fn eel_surface(mesh: &PanelMesh, x: &[f64]) -> Result<Surface, FluidError> {
+    Surface::new(
         SurfaceOptions {
             name: "eel body".into(),
             n_chord: mesh.n_chordwise(),
@@ -168,7 +179,6 @@ pub fn eel_body(options: PanelMeshOptions) -> Result<(Surface, Vec<f64>, PanelMe
             closure: Closure::Closed,
             trailing_edge: true,
         },
-        &x,
-    )?;
-    Ok((surface, x, mesh))
+        x,
+    )
 }

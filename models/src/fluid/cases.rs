@@ -29,11 +29,9 @@
 //! `ρ(τ_w/ρ)A Q̂` per panel and step joins the pressure force (both scales 1).
 
 use super::bodies::{WingOptions, eel_body, prolate_spheroid, rectangular_wing, sphere};
-use super::boundary_layer::{
-    BoundaryLayerOptions, LaminarSeparation, laminar_separation, panel_mean, panel_stations, thwaites_boundary_layer,
-};
+use super::boundary_layer::{LaminarSeparation, laminar_separation};
 use super::error::FluidError;
-use super::forces::MarchingLines;
+use super::forces::{LineBoundaryLayer, MarchingLines, line_boundary_layer};
 use super::kinematics::{Kinematics, StepMeshes, constant_acceleration, heave, pitch, rigid_steady, step_meshes};
 use super::output::{CellField, FlowFrame, frame_variables, unsteady_frames};
 use super::panels::panel_geometry;
@@ -43,7 +41,7 @@ use super::unsteady::{UnsteadyFlow, UnsteadyOptions, unsteady_flow};
 use crate::error::ModelError;
 use crate::geometry::PanelMeshOptions;
 use anguilla_graph::{Array, Graph, Program, VarId, scale};
-use anguilla_ops::{Indices, add, div, expand_dims, gather, mul, neg, norm, reshape, shift, slice, sub, sum};
+use anguilla_ops::{Indices, add, expand_dims, gather, mul, neg, reshape, slice, sub, sum};
 use std::f64::consts::PI;
 
 /// The body of a case.
@@ -519,18 +517,8 @@ fn meridian_lines(surface: &Surface, x: &[f64], free_stream: [f64; 3]) -> Result
     Ok(lines)
 }
 
-/// The boundary-layer variables of every step on `lines`.
-struct LineBoundaryLayer {
-    force_n: VarId,
-    theta_m: VarId,
-    cf: VarId,
-    lambda: VarId,
-    stations_m: VarId,
-}
-
-/// Thwaites' boundary layer on every step's surface speed along `lines`, and the friction
-/// force `ρ(τ_w/ρ)A Q̂` of every step, `[n_steps, 3]` (as [`super::friction`] does on its
-/// lines).
+/// Thwaites' boundary layer and the friction force of every step on `lines`
+/// ([`line_boundary_layer`], as [`super::friction`] uses it on a lifting surface's lines).
 fn line_friction(
     g: &mut Graph,
     meshes: &StepMeshes,
@@ -539,41 +527,8 @@ fn line_friction(
     viscosity_m2_s: f64,
     density_kg_m3: f64,
 ) -> Result<LineBoundaryLayer, ModelError> {
-    let (n_lines, n_per) = (lines.panels.len(), lines.panels[0].len());
-    let s = meshes.n_steps;
-    let idx = Indices::vector(lines.panels.iter().flatten().copied().collect());
-    let mut corners = Vec::new();
-    for c in 0..4 {
-        let list: Vec<usize> = lines.edges.iter().flatten().map(|e| e[c]).collect();
-        corners.push(gather(g, meshes.nodes_m, 1, &Indices::vector(list))?);
-    }
-    let edge_a = add(g, corners[0], corners[1])?;
-    let edge_b = add(g, corners[2], corners[3])?;
-    let d = sub(g, edge_b, edge_a)?;
-    let d = scale(g, d, 0.5)?;
-    let length = norm(g, d, &[2])?;
-    let length = reshape(g, length, [s * n_lines, n_per])?;
-    let speed = gather(g, flow.surface_speed_m_s, 1, &idx)?;
-    let speed = reshape(g, speed, [s * n_lines, n_per])?;
-    let stations = panel_stations(g, speed, length, None, None)?;
     let nu = g.constant(Array::scalar(viscosity_m2_s));
-    let bl = thwaites_boundary_layer(g, stations.s_m, stations.ue_m_s, nu, &BoundaryLayerOptions::default())?;
-    let shear = panel_mean(g, bl.kinematic_wall_shear_m2_s2)?;
-    let theta_m = panel_mean(g, bl.momentum_thickness_m)?;
-    let cf = panel_mean(g, bl.skin_friction)?;
-    let shear_steps = reshape(g, shear, [s, n_lines * n_per])?;
-    let q = gather(g, flow.surface_velocity_m_s, 1, &idx)?;
-    let q_speed = gather(g, flow.surface_speed_m_s, 1, &idx)?;
-    let q_speed = shift(g, q_speed, 1e-12)?;
-    let q_speed = expand_dims(g, q_speed, 2)?;
-    let q_hat = div(g, q, q_speed)?;
-    let areas = gather(g, flow.areas_m2, 1, &idx)?;
-    let shear_area = mul(g, shear_steps, areas)?;
-    let shear_area = expand_dims(g, shear_area, 2)?;
-    let df = mul(g, shear_area, q_hat)?;
-    let f = sum(g, df, &[1])?;
-    let force_n = scale(g, f, density_kg_m3)?;
-    Ok(LineBoundaryLayer { force_n, theta_m, cf, lambda: bl.pressure_gradient_parameter, stations_m: stations.s_m })
+    Ok(line_boundary_layer(g, meshes, flow, &lines.panels, &lines.edges, nu, density_kg_m3)?)
 }
 
 /// The last step's panel geometry and sources `σ = −(V∞ − v_body)·n̂`.

@@ -108,25 +108,66 @@ pub fn friction(
     density_kg_m3: f64,
 ) -> Result<Friction, FluidError> {
     let lines = MarchingLines::new(surface)?;
-    let (n_lines, n_per) = (lines.n_lines(), lines.n_per_line());
-    let s = meshes.n_steps;
     let n_span = surface.n_span();
-    let flat: Vec<usize> = lines.panels.iter().flatten().copied().collect();
-    let idx = Indices::vector(flat);
-    // Panel lengths along the line: between the midpoints of the panel's two chordwise edges.
     let node = |i: usize, j: usize| i * n_span + j;
-    let (mut a0, mut a1, mut b0, mut b1) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    for (l, chord) in lines.chordwise.iter().enumerate() {
-        let j = lines.strips[l];
-        for &i in chord {
-            a0.push(node(i, j));
-            a1.push(node(i, j + 1));
-            b0.push(node(i + 1, j));
-            b1.push(node(i + 1, j + 1));
-        }
-    }
+    // Each panel's two chordwise edges: (i, j)–(i, j+1) and (i+1, j)–(i+1, j+1).
+    let edges: Vec<Vec<[usize; 4]>> = lines
+        .chordwise
+        .iter()
+        .zip(&lines.strips)
+        .map(|(chord, &j)| {
+            chord.iter().map(|&i| [node(i, j), node(i, j + 1), node(i + 1, j), node(i + 1, j + 1)]).collect()
+        })
+        .collect();
+    let layer = line_boundary_layer(g, meshes, flow, &lines.panels, &edges, viscosity_m2_s, density_kg_m3)?;
+    Ok(Friction {
+        force_n: layer.force_n,
+        wall_shear_m2_s2: layer.wall_shear_m2_s2,
+        lambda: layer.lambda,
+        stations_m: layer.stations_m,
+    })
+}
+
+/// The boundary layer on arbitrary marching lines and its friction force.
+#[derive(Copy, Clone, Debug)]
+pub(crate) struct LineBoundaryLayer {
+    /// Friction force of every step `[n_steps, 3]` (N).
+    pub force_n: VarId,
+    /// Kinematic wall shear `τ_w/ρ` on every line panel `[n_steps·n_lines, n_per_line]` (m²/s²).
+    pub wall_shear_m2_s2: VarId,
+    /// Momentum thickness on every line panel (m).
+    pub theta_m: VarId,
+    /// Skin-friction coefficient on every line panel.
+    pub cf: VarId,
+    /// Thwaites' λ at every station.
+    pub lambda: VarId,
+    /// Station arc lengths (m).
+    pub stations_m: VarId,
+}
+
+/// Thwaites' boundary layer on every step's surface speed along the lines `panels` (live-panel
+/// indices, nose to trailing edge, all lines of one length), each panel's length measured
+/// between the midpoints of its two chordwise edges `edges` (node indices `[a0, a1, b0, b1]`:
+/// edge a from a0 to a1, edge b from b0 to b1), and the friction force `ρ(τ_w/ρ)A Q̂` of every
+/// step `[n_steps, 3]`.
+///
+/// # Errors
+/// [`FluidError::Graph`] from building.
+pub(crate) fn line_boundary_layer(
+    g: &mut Graph,
+    meshes: &StepMeshes,
+    flow: &UnsteadyFlow,
+    panels: &[Vec<usize>],
+    edges: &[Vec<[usize; 4]>],
+    viscosity_m2_s: VarId,
+    density_kg_m3: f64,
+) -> Result<LineBoundaryLayer, FluidError> {
+    let (n_lines, n_per) = (panels.len(), panels[0].len());
+    let s = meshes.n_steps;
+    let idx = Indices::vector(panels.iter().flatten().copied().collect());
     let mut corners = Vec::new();
-    for list in [a0, a1, b0, b1] {
+    for c in 0..4 {
+        let list: Vec<usize> = edges.iter().flatten().map(|e| e[c]).collect();
         corners.push(gather(g, meshes.nodes_m, 1, &Indices::vector(list))?);
     }
     let edge_a = add(g, corners[0], corners[1])?;
@@ -141,6 +182,8 @@ pub fn friction(
     let bl =
         thwaites_boundary_layer(g, stations.s_m, stations.ue_m_s, viscosity_m2_s, &BoundaryLayerOptions::default())?;
     let shear = panel_mean(g, bl.kinematic_wall_shear_m2_s2)?;
+    let theta_m = panel_mean(g, bl.momentum_thickness_m)?;
+    let cf = panel_mean(g, bl.skin_friction)?;
     let shear_steps = reshape(g, shear, [s, n_lines * n_per])?;
     let q = gather(g, flow.surface_velocity_m_s, 1, &idx)?;
     let q_speed = gather(g, flow.surface_speed_m_s, 1, &idx)?;
@@ -153,7 +196,14 @@ pub fn friction(
     let df = mul(g, shear_area, q_hat)?;
     let f = sum(g, df, &[1])?;
     let force_n = scale(g, f, density_kg_m3)?;
-    Ok(Friction { force_n, wall_shear_m2_s2: shear, lambda: bl.pressure_gradient_parameter, stations_m: stations.s_m })
+    Ok(LineBoundaryLayer {
+        force_n,
+        wall_shear_m2_s2: shear,
+        theta_m,
+        cf,
+        lambda: bl.pressure_gradient_parameter,
+        stations_m: stations.s_m,
+    })
 }
 
 /// Total force of every step `[n_steps, 3]` and its mean over the steps `[3]`:

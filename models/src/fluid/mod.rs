@@ -75,7 +75,7 @@ mod unsteady;
 #[cfg(test)]
 mod unsteady_tests;
 
-pub use bodies::{WingOptions, eel_body, naca_half_thickness, prolate_spheroid, rectangular_wing, sphere};
+pub use bodies::{WingOptions, eel_body, eel_surface, naca_half_thickness, prolate_spheroid, rectangular_wing, sphere};
 pub use boundary_layer::{
     BoundaryLayer, BoundaryLayerCheck, BoundaryLayerError, BoundaryLayerOptions, LaminarSeparation, PanelStations,
     SEPARATION_LAMBDA, ThwaitesQuadrature, check_stations, laminar_separation, panel_mean, panel_stations,
